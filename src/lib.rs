@@ -1,0 +1,1 @@
+//! vslam: EKF visual SLAM (placeholder facade).
