@@ -60,7 +60,15 @@ pub struct MountOffsets {
 impl Default for MountOffsets {
     /// The offsets of the project's reference rig (also used by `ptz_golden.json`).
     fn default() -> Self {
-        Self { x_pr: 0.1, z_pr: 0.3, x_tp: 0.02, z_tp: 0.05, x_ct: 0.03, y_ct: 0.0, z_ct: 0.02 }
+        Self {
+            x_pr: 0.1,
+            z_pr: 0.3,
+            x_tp: 0.02,
+            z_tp: 0.05,
+            x_ct: 0.03,
+            y_ct: 0.0,
+            z_ct: 0.02,
+        }
     }
 }
 
@@ -107,7 +115,9 @@ impl MountOffsets {
 
     /// `robot_from_camera = robot_from_pan * pan_from_tilt * tilt_from_camera`.
     pub fn robot_from_camera(&self, pan_tilt: PanTilt) -> Transform3 {
-        self.robot_from_pan(pan_tilt.pan) * self.pan_from_tilt(pan_tilt.tilt) * self.tilt_from_camera()
+        self.robot_from_pan(pan_tilt.pan)
+            * self.pan_from_tilt(pan_tilt.tilt)
+            * self.tilt_from_camera()
     }
 
     /// `world_from_camera = world_from_robot * robot_from_camera`.
@@ -156,7 +166,10 @@ mod tests {
     #[test]
     fn positive_pan_turns_right_positive_tilt_raises() {
         let m = MountOffsets::default();
-        let axis = |pt| m.world_from_camera(&Pose2::identity(), pt).transform_vector(&Vector3::z());
+        let axis = |pt| {
+            m.world_from_camera(&Pose2::identity(), pt)
+                .transform_vector(&Vector3::z())
+        };
         assert!(axis(PanTilt::new(0.3, 0.0)).y < 0.0);
         assert!(axis(PanTilt::new(0.0, 0.3)).z > 0.0);
     }

@@ -59,7 +59,11 @@ pub fn max_relative_error<const M: usize, const N: usize>(
         for c in 0..N {
             let a = analytic[(r, c)];
             let n = numeric[(r, c)];
-            let e = if a.is_finite() && n.is_finite() { (a - n).abs() / scale } else { f64::INFINITY };
+            let e = if a.is_finite() && n.is_finite() {
+                (a - n).abs() / scale
+            } else {
+                f64::INFINITY
+            };
             if e > worst.0 || (e.is_infinite() && worst.0.is_finite()) {
                 worst = (e, r, c);
             }
@@ -133,6 +137,8 @@ mod tests {
     fn nan_analytic_fails() {
         let f = |x: &SVector<f64, 1>| *x;
         let a = SMatrix::<f64, 1, 1>::new(f64::NAN);
-        assert!(check_jacobian("id", f, &SVector::<f64, 1>::new(1.0), &a, 1.0, |a, b| a - b).is_err());
+        assert!(
+            check_jacobian("id", f, &SVector::<f64, 1>::new(1.0), &a, 1.0, |a, b| a - b).is_err()
+        );
     }
 }

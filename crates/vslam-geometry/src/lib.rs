@@ -36,9 +36,7 @@ pub mod strategies;
 pub use angle::{angle_diff, wrap_angle};
 pub use chain::{MountOffsets, PanTilt, tilt_from_camera_rotation};
 pub use error::GeometryError;
-pub use jacobian::{
-    DEFAULT_STEP, check_jacobian, max_relative_error, numeric_jacobian,
-};
+pub use jacobian::{DEFAULT_STEP, check_jacobian, max_relative_error, numeric_jacobian};
 pub use pose2::Pose2;
 pub use transform3::{Transform3, rot_y, rot_z};
 

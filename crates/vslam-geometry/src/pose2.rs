@@ -37,7 +37,11 @@ impl Pose2 {
 
     /// A pose from its parts, rejecting NaN or infinite values with an error naming the part.
     pub fn try_new(x: f64, y: f64, theta: f64) -> Result<Self, GeometryError> {
-        Ok(Self::new(finite("pose x", x)?, finite("pose y", y)?, finite("pose theta", theta)?))
+        Ok(Self::new(
+            finite("pose x", x)?,
+            finite("pose y", y)?,
+            finite("pose theta", theta)?,
+        ))
     }
 
     /// The identity pose (origin, heading 0).

@@ -34,14 +34,25 @@ pub fn pan_tilt(max_pan: f64, max_tilt: f64) -> impl Strategy<Value = PanTilt> {
 
 /// A point in a camera frame (x right, y down, z forward) in front of the camera:
 /// depth in `[min_depth, max_depth]`, inside the cone |x/z|, |y/z| ≤ `half_tan`.
-pub fn point_in_front(min_depth: f64, max_depth: f64, half_tan: f64) -> impl Strategy<Value = Vector3<f64>> {
-    (min_depth..max_depth, -half_tan..half_tan, -half_tan..half_tan)
+pub fn point_in_front(
+    min_depth: f64,
+    max_depth: f64,
+    half_tan: f64,
+) -> impl Strategy<Value = Vector3<f64>> {
+    (
+        min_depth..max_depth,
+        -half_tan..half_tan,
+        -half_tan..half_tan,
+    )
         .prop_map(|(z, a, b)| Vector3::new(a * z, b * z, z))
 }
 
 /// A symmetric positive-definite N×N matrix with eigenvalues in about
 /// `[min_eig, min_eig + max_scale²·N]`: A Aᵀ + min_eig·I with A's entries in ±`max_scale`.
-pub fn spd_matrix<const N: usize>(min_eig: f64, max_scale: f64) -> impl Strategy<Value = SMatrix<f64, N, N>> {
+pub fn spd_matrix<const N: usize>(
+    min_eig: f64,
+    max_scale: f64,
+) -> impl Strategy<Value = SMatrix<f64, N, N>> {
     proptest::collection::vec(-max_scale..max_scale, N * N).prop_map(move |v| {
         let a = SMatrix::<f64, N, N>::from_column_slice(&v);
         let s = a * a.transpose() + SMatrix::<f64, N, N>::identity() * min_eig;

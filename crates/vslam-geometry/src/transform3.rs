@@ -25,7 +25,9 @@ pub struct Transform3 {
 impl Transform3 {
     /// The identity transform.
     pub fn identity() -> Self {
-        Self { matrix: Matrix4::identity() }
+        Self {
+            matrix: Matrix4::identity(),
+        }
     }
 
     /// A transform from a rotation and translation (the rotation is trusted to be proper;
@@ -41,20 +43,32 @@ impl Transform3 {
     /// last row (0, 0, 0, 1).
     pub fn try_from_matrix(matrix: Matrix4<f64>) -> Result<Self, GeometryError> {
         if matrix.iter().any(|v| !v.is_finite()) {
-            return Err(GeometryError::NotRigid { reason: "non-finite entry".into() });
+            return Err(GeometryError::NotRigid {
+                reason: "non-finite entry".into(),
+            });
         }
         let r: Matrix3<f64> = matrix.fixed_view::<3, 3>(0, 0).into_owned();
         let ortho = (r.transpose() * r - Matrix3::identity()).abs().max();
         if ortho > 1e-9 {
-            return Err(GeometryError::NotRigid { reason: format!("|RᵀR − I| = {ortho:e}") });
+            return Err(GeometryError::NotRigid {
+                reason: format!("|RᵀR − I| = {ortho:e}"),
+            });
         }
         let det = r.determinant();
         if (det - 1.0).abs() > 1e-9 {
-            return Err(GeometryError::NotRigid { reason: format!("det R = {det}") });
+            return Err(GeometryError::NotRigid {
+                reason: format!("det R = {det}"),
+            });
         }
         let last = matrix.fixed_view::<1, 4>(3, 0).into_owned();
-        if (last - nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0)).abs().max() > 0.0 {
-            return Err(GeometryError::NotRigid { reason: format!("last row {last}") });
+        if (last - nalgebra::RowVector4::new(0.0, 0.0, 0.0, 1.0))
+            .abs()
+            .max()
+            > 0.0
+        {
+            return Err(GeometryError::NotRigid {
+                reason: format!("last row {last}"),
+            });
         }
         Ok(Self { matrix })
     }
@@ -100,7 +114,9 @@ impl Mul for Transform3 {
     type Output = Transform3;
     /// Composition `a_from_b * b_from_c = a_from_c`.
     fn mul(self, rhs: Transform3) -> Transform3 {
-        Transform3 { matrix: self.matrix * rhs.matrix }
+        Transform3 {
+            matrix: self.matrix * rhs.matrix,
+        }
     }
 }
 
@@ -135,7 +151,10 @@ mod tests {
     fn validation_rejects_reflection() {
         let mut m = Matrix4::identity();
         m[(0, 0)] = -1.0;
-        assert!(matches!(Transform3::try_from_matrix(m), Err(GeometryError::NotRigid { .. })));
+        assert!(matches!(
+            Transform3::try_from_matrix(m),
+            Err(GeometryError::NotRigid { .. })
+        ));
         assert!(Transform3::try_from_matrix(Matrix4::identity()).is_ok());
     }
 }

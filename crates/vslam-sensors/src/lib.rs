@@ -1,1 +1,47 @@
-//! vslam-sensors.
+//! Sensor models for vslam, each paired with its analytic Jacobians:
+//!
+//! - [`Unicycle`] odometry u = (v, ω) (paper eq. 3–5), a [`MotionModel`];
+//! - [`PtzCamera`], a pinhole camera on a pan–tilt unit (eq. 6–11), an
+//!   [`ObservationModel`] with the two-view least-squares [`InverseModel`] (eq. 12–15);
+//! - [`RangeBearing`] and [`BearingOnly`], planar models that plug in through the same traits.
+//!
+//! Every Jacobian is checked against central differences by [`testing`]'s one-line entry
+//! points, which a new model can call too.
+//!
+//! # Example: project, then triangulate back
+//! ```
+//! use vslam_sensors::{InverseModel, ObservationModel, PtzCamera, View};
+//! use vslam_geometry::{PanTilt, Pose2};
+//! use nalgebra::Vector3;
+//!
+//! let cam = PtzCamera::default();
+//! let landmark = Vector3::new(5.0, 1.0, 1.0);
+//! let poses = [(Pose2::new(0.0, 0.0, 0.0), PanTilt::new(0.0, 0.0)),
+//!              (Pose2::new(1.0, -0.5, 0.2), PanTilt::new(0.1, 0.05))];
+//! let views: Vec<_> = poses.iter().map(|(p, pt)| View {
+//!     pose: *p, setting: *pt, z: cam.observe(pt, p, &landmark).unwrap() }).collect();
+//! let init = cam.initialize(&views).unwrap();
+//! assert!((init.landmark - landmark).norm() < 1e-9);
+//! ```
+
+mod error;
+mod lsq;
+mod planar;
+mod ptz;
+pub mod testing;
+mod traits;
+mod unicycle;
+
+pub use error::SensorError;
+pub use planar::{BearingOnly, PlanarFov, RangeBearing};
+pub use ptz::{
+    ImageSize, Intrinsics, Matrix2x3, PixelNoise, Projection, PtzCamera, TriangulationConfig,
+};
+pub use traits::{
+    Initialization, InverseModel, MotionLinearization, MotionModel, ObservationLinearization,
+    ObservationModel, View,
+};
+pub use unicycle::{Odometry, Unicycle, UnicycleNoise};
+
+/// Re-export of the geometry crate these models build on.
+pub use vslam_geometry;
