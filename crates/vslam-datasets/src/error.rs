@@ -1,0 +1,69 @@
+//! The datasets crate's error type: every variant names the file (and line) it is about.
+
+use std::path::PathBuf;
+
+/// What went wrong while reading a dataset or a trajectory file.
+///
+/// Line numbers are 1-based and count every physical line of the file, header and blank
+/// lines included, so `Malformed { line: 7, .. }` is what an editor shows as line 7.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    /// Reading or writing failed in the operating system.
+    #[error("I/O error on {}: {source}", path.display())]
+    Io {
+        /// The file being read or written (`<stream>` for a reader or writer without a
+        /// name, as given to [`read_tum`](crate::read_tum) or [`write_tum`](crate::write_tum)).
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file the dataset needs does not exist.
+    #[error("missing file {}", path.display())]
+    MissingFile {
+        /// The path that was looked for.
+        path: PathBuf,
+    },
+    /// A robot number outside the dataset's robots (MRCLAM has robots 1–5).
+    #[error("unknown robot {0}: MRCLAM has robots 1 to 5")]
+    UnknownRobot(u8),
+    /// A data line that could not be parsed: wrong column count, a token that is not a
+    /// number, a NaN or infinite value, or a value out of its range.
+    #[error("{}:{line}: {reason}", file.display())]
+    Malformed {
+        /// The file (or stream name) the line is in.
+        file: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What was wrong, quoting the bad token or the column count.
+        reason: String,
+    },
+    /// A time stamp smaller than the one on the line before (the MRCLAM files are
+    /// non-decreasing in time; equal stamps are allowed).
+    #[error(
+        "{}:{line}: time {t} is earlier than the previous data line's time {previous}",
+        file.display()
+    )]
+    NonMonotonicTime {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line number of the offending row.
+        line: usize,
+        /// Its time stamp \[s\].
+        t: f64,
+        /// The previous row's time stamp \[s\].
+        previous: f64,
+    },
+    /// A pose to be written holds a NaN or infinite value (it would not read back).
+    #[error("pose {index} has a NaN or infinite value")]
+    NonFinitePose {
+        /// 0-based index of the pose in the slice.
+        index: usize,
+    },
+    /// A file that must hold data rows holds none (only comments or blank lines).
+    #[error("{} has no data rows", file.display())]
+    Empty {
+        /// The file.
+        file: PathBuf,
+    },
+}
