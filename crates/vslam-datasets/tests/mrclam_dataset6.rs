@@ -6,6 +6,7 @@ use std::collections::HashSet;
 use std::path::PathBuf;
 
 use vslam_datasets::*;
+use vslam_geometry::Pose2;
 
 fn dataset6() -> PathBuf {
     let dir = PathBuf::from(concat!(
@@ -177,14 +178,35 @@ fn interpolated_truth_turns_the_short_way_on_real_data() {
     assert!(crossings > 0, "Robot 1 crosses ±π");
 }
 
+/// Per robot, by awk over the raw files as for Robot 1: odometry rows, measurement rows,
+/// landmark sightings kept, robot sightings, unknown barcodes, odometry rows sharing a
+/// stamp with the next row, ground-truth rows, steps (distinct stamps).
+const ALL_ROBOTS: [(u8, [usize; 8]); 5] = [
+    (1, [61_785, 1_942, 1_534, 407, 1, 0, 49_241, 62_750]),
+    (2, [65_005, 4_031, 3_239, 792, 0, 1, 59_705, 66_853]),
+    (3, [61_158, 5_627, 4_348, 1_277, 2, 8, 56_977, 63_235]),
+    (4, [52_916, 2_399, 2_023, 373, 3, 10, 61_714, 54_041]),
+    (5, [60_567, 5_378, 4_239, 1_139, 0, 4, 57_467, 62_707]),
+];
+
 #[test]
-fn every_robot_loads_and_its_steps_are_consistent() {
+fn every_robot_loads_with_pinned_counts_and_consistent_steps() {
     let mut barcodes_seen = HashSet::new();
-    for k in Mrclam::ROBOTS {
+    for (k, want) in ALL_ROBOTS {
         let r = robot(k);
-        assert!(r.odometry.len() > 50_000, "robot {k}");
-        assert!(r.measurements.len() > 1_000, "robot {k}");
         let steps = r.steps();
+        let got = [
+            r.odometry.len(),
+            r.measurements.len() + r.dropped.measurements_dropped(),
+            r.measurements.len(),
+            r.dropped.robot_sightings,
+            r.dropped.unknown_barcodes,
+            r.dropped.superseded_odometry,
+            r.groundtruth.len(),
+            steps.len(),
+        ];
+        assert_eq!(got, want, "robot {k}");
+        assert_eq!(r.dropped.before_first_odometry, 0, "robot {k}");
         let sum: f64 = steps.iter().map(|s| s.dt).sum();
         let span = r.odometry.last().unwrap().t - r.first_odometry_time().unwrap();
         assert!((sum - span).abs() < 1e-6, "robot {k}");
@@ -198,6 +220,39 @@ fn every_robot_loads_and_its_steps_are_consistent() {
         15,
         "all 15 landmarks are seen by someone"
     );
+}
+
+#[test]
+fn dead_reckoning_reproduces_the_reference_odometry_ate() {
+    // The data README gives each robot's odometry ATE (dead reckoning from the true start
+    // pose, full run). Integrating the steps with the unicycle model (seed eq. 3–5) and
+    // comparing with the interpolated truth wherever it exists must land close to it:
+    // this checks the step timeline, the controls, the interpolation and the ATE at once.
+    let reference = [(1, 2.64), (2, 2.99), (3, 4.26), (4, 1.85), (5, 1.74)];
+    for (k, ate_ref) in reference {
+        let r = robot(k);
+        let mut p = r.start_pose().unwrap();
+        let (mut est, mut truth) = (Vec::new(), Vec::new());
+        for s in r.iter_steps() {
+            let (v, w, dt) = (s.control.v, s.control.omega, s.dt);
+            p = Pose2::new(
+                p.x + v * p.theta.cos() * dt,
+                p.y + v * p.theta.sin() * dt,
+                p.theta + w * dt,
+            );
+            if let Some(g) = r.groundtruth.interpolate(s.t) {
+                est.push((p.x, p.y));
+                truth.push((g.x, g.y));
+            }
+        }
+        let ate = ate_rmse(&est, &truth).unwrap();
+        let aligned = aligned_ate_rmse(&est, &truth).unwrap();
+        assert!(
+            (ate - ate_ref).abs() < 0.05 * ate_ref,
+            "robot {k}: odometry ATE {ate:.3} m, reference {ate_ref} m"
+        );
+        assert!(aligned <= ate, "robot {k}");
+    }
 }
 
 #[test]
