@@ -80,6 +80,11 @@ pub trait ObservationModel<const Z: usize, const L: usize> {
         a - b
     }
 
+    /// Checks a sensor setting is usable (e.g. finite pan and tilt). Default: always usable.
+    fn validate_setting(&self, _setting: &Self::Setting) -> Result<(), SensorError> {
+        Ok(())
+    }
+
     /// Checks a measurement is usable (finite, in range); the error names the value.
     fn validate_measurement(&self, z: &SVector<f64, Z>) -> Result<(), SensorError> {
         crate::error::finite_slice("measurement", z.as_slice())
