@@ -1,0 +1,119 @@
+//! The simulation crate's error type: what was wrong with which scenario key, world,
+//! file or input slice.
+
+use std::path::PathBuf;
+
+use vslam_sensors::SensorError;
+
+/// Everything that can go wrong building, running or writing out a simulation.
+///
+/// Scenario errors name the dotted key (`camera.alpha_u`, `faults[1].at`) they are about.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The scenario has a key that no table of the format knows.
+    #[error("unknown key `{key}`{}: expected one of {expected}", line_suffix(*.line))]
+    UnknownKey {
+        /// Dotted path of the unknown key, e.g. `camera.alpah_u`.
+        key: String,
+        /// 1-based line of the key in the scenario text, when known.
+        line: Option<usize>,
+        /// The keys the table accepts, as the TOML parser lists them.
+        expected: String,
+    },
+    /// A required key is missing.
+    #[error("missing key `{key}`{}", line_suffix(*.line))]
+    MissingKey {
+        /// Dotted path of the missing key (its table, then the key).
+        key: String,
+        /// 1-based line of the table that lacks it, when known.
+        line: Option<usize>,
+    },
+    /// A key has a value outside its valid range.
+    #[error("`{key}` = {value}: {reason}")]
+    OutOfRange {
+        /// Dotted path of the key.
+        key: String,
+        /// The offending value.
+        value: f64,
+        /// What the valid range is, e.g. `must be > 0`.
+        reason: String,
+    },
+    /// The scenario is not valid TOML or has a value of the wrong type.
+    #[error("scenario: {0}")]
+    Toml(#[from] toml::de::Error),
+    /// The scenario could not be written back as TOML.
+    #[error("scenario: {0}")]
+    TomlWrite(#[from] toml::ser::Error),
+    /// The world the scenario describes cannot be built (e.g. the start outside the room).
+    #[error("invalid world: {reason}")]
+    InvalidWorld {
+        /// Why.
+        reason: String,
+    },
+    /// Reading or writing a file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// Drawing a figure failed.
+    #[error("{}: drawing failed: {message}", path.display())]
+    Plot {
+        /// The figure file.
+        path: PathBuf,
+        /// The plotting library's message.
+        message: String,
+    },
+    /// Serializing to JSON failed.
+    #[error("{}: {source}", path.display())]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: serde_json::Error,
+    },
+    /// Input data for metrics or figures is inconsistent (e.g. runs of different length).
+    #[error("invalid input: {reason}")]
+    InvalidInput {
+        /// What was wrong.
+        reason: String,
+    },
+    /// A sensor model rejected its parameters or input.
+    #[error(transparent)]
+    Sensor(#[from] SensorError),
+}
+
+fn line_suffix(line: Option<usize>) -> String {
+    line.map(|l| format!(" (line {l})")).unwrap_or_default()
+}
+
+impl SimError {
+    /// An [`SimError::OutOfRange`] from its parts.
+    pub fn out_of_range(key: impl Into<String>, value: f64, reason: impl Into<String>) -> Self {
+        Self::OutOfRange {
+            key: key.into(),
+            value,
+            reason: reason.into(),
+        }
+    }
+
+    /// An [`SimError::Io`] for `path`.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Self::Io {
+            path: path.into(),
+            source,
+        }
+    }
+
+    /// The dotted scenario key this error is about, if it is about one.
+    pub fn key(&self) -> Option<&str> {
+        match self {
+            Self::UnknownKey { key, .. }
+            | Self::MissingKey { key, .. }
+            | Self::OutOfRange { key, .. } => Some(key),
+            _ => None,
+        }
+    }
+}

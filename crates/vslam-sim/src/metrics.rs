@@ -1,0 +1,508 @@
+//! Metrics of a run from plain per-step records (so simulated and real-data runs share
+//! them): position and squared position error per step (the paper's Fig. 11–12) for
+//! odometry and estimate, ATE (RMSE of position), final and heading errors, robot NEES
+//! (3-dof, heading residual wrapped), NIS, landmark RMSE, time per step; and the Monte
+//! Carlo mean NEES with its two-sided χ² band.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::Serialize;
+use vslam_geometry::{Pose2, angle_diff};
+
+use crate::SimError;
+use crate::stats::chi2_quantile;
+use crate::world::World;
+
+/// What a run records at each step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRecord {
+    /// Time \[s\].
+    pub t: f64,
+    /// True pose.
+    pub truth: Pose2,
+    /// Odometry-only dead-reckoning pose.
+    pub odometry: Pose2,
+    /// The estimator's pose.
+    pub estimate: Pose2,
+    /// The estimator's 3×3 pose covariance (x, y, θ).
+    pub estimate_cov: Matrix3<f64>,
+    /// Normalized innovation squared of the step's update, if there was one.
+    pub nis: Option<f64>,
+    /// Degrees of freedom of `nis` (2 per matched image point).
+    pub nis_dof: usize,
+    /// Landmarks in the state after the step.
+    pub landmarks_mapped: usize,
+    /// Wall-clock time of the step \[s\].
+    pub step_seconds: f64,
+}
+
+/// Errors of one step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepErrors {
+    /// Time \[s\].
+    pub t: f64,
+    /// ‖odometry − truth‖ in the plane \[m\].
+    pub odometry_error: f64,
+    /// Its square \[m²\].
+    pub odometry_sq_error: f64,
+    /// ‖estimate − truth‖ in the plane \[m\].
+    pub estimate_error: f64,
+    /// Its square \[m²\].
+    pub estimate_sq_error: f64,
+    /// Heading error of the odometry, wrap(θ_odo − θ_true) \[rad\].
+    pub odometry_heading_error: f64,
+    /// Heading error of the estimate, wrap(θ_est − θ_true) \[rad\].
+    pub estimate_heading_error: f64,
+    /// Robot NEES of the estimate (none where the covariance is singular).
+    pub nees: Option<f64>,
+}
+
+/// Planar distance between two poses \[m\].
+pub fn position_error(truth: &Pose2, other: &Pose2) -> f64 {
+    (other.x - truth.x).hypot(other.y - truth.y)
+}
+
+/// Wrapped heading error wrap(θ_other − θ_truth) \[rad\].
+pub fn heading_error(truth: &Pose2, other: &Pose2) -> f64 {
+    angle_diff(other.theta, truth.theta)
+}
+
+/// Robot NEES eᵀ P⁻¹ e with e = (x̂ − x, ŷ − y, wrap(θ̂ − θ)); `None` when P is not
+/// positive definite (e.g. the zero covariance at the start) or not finite.
+///
+/// ```
+/// use vslam_sim::robot_nees;
+/// use vslam_geometry::Pose2;
+/// use nalgebra::Matrix3;
+/// let p = Matrix3::from_diagonal(&nalgebra::Vector3::new(0.25, 1.0, 0.01));
+/// let n = robot_nees(&Pose2::identity(), &Pose2::new(0.5, 0.0, 0.1), &p).unwrap();
+/// assert!((n - 2.0).abs() < 1e-12);
+/// ```
+pub fn robot_nees(truth: &Pose2, estimate: &Pose2, cov: &Matrix3<f64>) -> Option<f64> {
+    let e = Vector3::new(
+        estimate.x - truth.x,
+        estimate.y - truth.y,
+        heading_error(truth, estimate),
+    );
+    let sym = 0.5 * (cov + cov.transpose());
+    let chol = sym.cholesky()?;
+    let n = e.dot(&chol.solve(&e));
+    n.is_finite().then_some(n)
+}
+
+impl StepErrors {
+    /// The errors of one record.
+    pub fn of(r: &StepRecord) -> Self {
+        let eo = position_error(&r.truth, &r.odometry);
+        let ee = position_error(&r.truth, &r.estimate);
+        Self {
+            t: r.t,
+            odometry_error: eo,
+            odometry_sq_error: eo * eo,
+            estimate_error: ee,
+            estimate_sq_error: ee * ee,
+            odometry_heading_error: heading_error(&r.truth, &r.odometry),
+            estimate_heading_error: heading_error(&r.truth, &r.estimate),
+            nees: robot_nees(&r.truth, &r.estimate, &r.estimate_cov),
+        }
+    }
+}
+
+/// The errors of every record.
+pub fn step_errors(records: &[StepRecord]) -> Vec<StepErrors> {
+    records.iter().map(StepErrors::of).collect()
+}
+
+/// A landmark estimate at the end of a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EstimatedLandmark {
+    /// The feature's identity (the world landmark's id in simulation).
+    pub feature_id: u64,
+    /// Estimated position \[m\].
+    pub mean: Vector3<f64>,
+    /// Its 3×3 covariance.
+    pub cov: Matrix3<f64>,
+}
+
+/// A landmark estimate compared with the truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandmarkError {
+    /// The feature's identity.
+    pub feature_id: u64,
+    /// Estimated position \[m\].
+    pub estimate: Vector3<f64>,
+    /// Standard deviations along x, y, z \[m\].
+    pub sigma: Vector3<f64>,
+    /// True position, if the world has this id.
+    pub truth: Option<Vector3<f64>>,
+    /// ‖estimate − truth‖ \[m\], if known.
+    pub error: Option<f64>,
+}
+
+/// Each estimated landmark against the world's truth.
+pub fn landmark_errors(landmarks: &[EstimatedLandmark], world: &World) -> Vec<LandmarkError> {
+    landmarks
+        .iter()
+        .map(|l| {
+            let truth = world.get(l.feature_id).map(|w| w.position);
+            LandmarkError {
+                feature_id: l.feature_id,
+                estimate: l.mean,
+                sigma: l.cov.diagonal().map(|v| v.max(0.0).sqrt()),
+                truth,
+                error: truth.map(|t| (l.mean - t).norm()),
+            }
+        })
+        .collect()
+}
+
+/// RMSE of the landmark position errors, over those with a known truth; `None` if none.
+pub fn landmark_rmse(errors: &[LandmarkError]) -> Option<f64> {
+    rms(errors.iter().filter_map(|e| e.error))
+}
+
+fn rms(values: impl Iterator<Item = f64>) -> Option<f64> {
+    mean(values.map(|v| v * v)).map(f64::sqrt)
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for v in values {
+        sum += v;
+        n += 1;
+    }
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// The two-sided band of a mean of `runs` NEES values with `dof` degrees of freedom each:
+/// K·NEES̄ ~ χ²(dof·K), so the band is
+/// \[χ²⁻¹((1−c)/2, dof·K) / K, χ²⁻¹((1+c)/2, dof·K) / K\].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct NeesBand {
+    /// Lower bound.
+    pub lower: f64,
+    /// Upper bound.
+    pub upper: f64,
+    /// Number of runs K averaged.
+    pub runs: usize,
+    /// Degrees of freedom of one NEES.
+    pub dof: usize,
+    /// Confidence c (e.g. 0.95).
+    pub confidence: f64,
+}
+
+impl NeesBand {
+    /// The band for `runs` runs of `dof`-dimensional NEES at confidence `confidence`.
+    ///
+    /// ```
+    /// use vslam_sim::NeesBand;
+    /// let b = NeesBand::new(20, 3, 0.95).unwrap();
+    /// assert!((b.lower - 40.48175 / 20.0).abs() < 1e-5 && (b.upper - 83.29767 / 20.0).abs() < 1e-5);
+    /// ```
+    pub fn new(runs: usize, dof: usize, confidence: f64) -> Result<Self, SimError> {
+        if runs == 0 || dof == 0 {
+            return Err(SimError::InvalidInput {
+                reason: format!("a NEES band needs runs ≥ 1 and dof ≥ 1 (got {runs}, {dof})"),
+            });
+        }
+        if !(confidence > 0.0 && confidence < 1.0) {
+            return Err(SimError::InvalidInput {
+                reason: format!("confidence {confidence} is not in (0, 1)"),
+            });
+        }
+        let k = (runs * dof) as f64;
+        let tail = (1.0 - confidence) / 2.0;
+        Ok(Self {
+            lower: chi2_quantile(tail, k) / runs as f64,
+            upper: chi2_quantile(1.0 - tail, k) / runs as f64,
+            runs,
+            dof,
+            confidence,
+        })
+    }
+
+    /// True if `value` lies in \[lower, upper\].
+    pub fn contains(&self, value: f64) -> bool {
+        value >= self.lower && value <= self.upper
+    }
+}
+
+/// Mean NEES per step over K runs, the band, and the fraction of steps inside it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MonteCarloNees {
+    /// Mean NEES per step; `None` at steps where some run has no NEES.
+    pub mean: Vec<Option<f64>>,
+    /// The 95 % (or other) band of the mean.
+    pub band: NeesBand,
+    /// Steps with a mean.
+    pub steps_counted: usize,
+    /// Fraction of those inside the band (`None` if there are none).
+    pub fraction_inside: Option<f64>,
+}
+
+/// Monte Carlo NEES: `runs[k][i]` is run k's NEES at step i (all runs equally long).
+///
+/// ```
+/// use vslam_sim::monte_carlo_nees;
+/// let runs = vec![vec![None, Some(2.0), Some(3.0)], vec![None, Some(4.0), Some(30.0)]];
+/// let mc = monte_carlo_nees(&runs, 3, 0.95).unwrap();
+/// assert_eq!(mc.mean, vec![None, Some(3.0), Some(16.5)]);
+/// assert_eq!(mc.steps_counted, 2);
+/// assert_eq!(mc.fraction_inside, Some(0.5));
+/// ```
+pub fn monte_carlo_nees(
+    runs: &[Vec<Option<f64>>],
+    dof: usize,
+    confidence: f64,
+) -> Result<MonteCarloNees, SimError> {
+    let band = NeesBand::new(runs.len(), dof, confidence)?;
+    let n = runs[0].len();
+    if let Some((k, r)) = runs.iter().enumerate().find(|(_, r)| r.len() != n) {
+        return Err(SimError::InvalidInput {
+            reason: format!("run {k} has {} steps, run 0 has {n}", r.len()),
+        });
+    }
+    let mean: Vec<Option<f64>> = (0..n)
+        .map(|i| {
+            let mut sum = 0.0;
+            for r in runs {
+                sum += r[i]?;
+            }
+            Some(sum / runs.len() as f64)
+        })
+        .collect();
+    let counted: Vec<f64> = mean.iter().flatten().copied().collect();
+    let inside = counted.iter().filter(|&&m| band.contains(m)).count();
+    Ok(MonteCarloNees {
+        steps_counted: counted.len(),
+        fraction_inside: (!counted.is_empty()).then(|| inside as f64 / counted.len() as f64),
+        mean,
+        band,
+    })
+}
+
+/// The summary of a run, written as `summary.json`. Optional values are `null` when
+/// undefined (no landmarks mapped, no NEES, no update).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Number of step records.
+    pub steps: usize,
+    /// Time of the last record \[s\].
+    pub duration_s: f64,
+    /// Landmarks in the world.
+    pub landmarks_true: usize,
+    /// Landmarks estimated at the end.
+    pub landmarks_mapped: usize,
+    /// ATE of the odometry: RMSE of its position error over the steps \[m\].
+    pub ate_odometry_m: f64,
+    /// ATE of the estimate \[m\].
+    pub ate_estimate_m: f64,
+    /// Final position error of the odometry \[m\].
+    pub final_error_odometry_m: f64,
+    /// Final position error of the estimate \[m\].
+    pub final_error_estimate_m: f64,
+    /// Largest position error of the odometry \[m\].
+    pub max_error_odometry_m: f64,
+    /// Largest position error of the estimate \[m\].
+    pub max_error_estimate_m: f64,
+    /// RMSE of the odometry's heading error \[deg\].
+    pub heading_rmse_odometry_deg: f64,
+    /// RMSE of the estimate's heading error \[deg\].
+    pub heading_rmse_estimate_deg: f64,
+    /// |final heading error| of the odometry \[deg\].
+    pub final_heading_error_odometry_deg: f64,
+    /// |final heading error| of the estimate \[deg\].
+    pub final_heading_error_estimate_deg: f64,
+    /// RMSE of the mapped landmarks' position errors \[m\].
+    pub landmark_rmse_m: Option<f64>,
+    /// Mean robot NEES over the steps where it is defined (3 for a consistent filter).
+    pub mean_nees: Option<f64>,
+    /// Steps with a defined NEES.
+    pub nees_steps: usize,
+    /// Fraction of those steps with NEES inside the two-sided 95 % χ²(3) interval.
+    pub nees_fraction_in_95: Option<f64>,
+    /// Mean NIS over the steps with an update.
+    pub mean_nis: Option<f64>,
+    /// Mean of NIS / dof over the steps with an update (1 for a consistent filter).
+    pub mean_nis_per_dof: Option<f64>,
+    /// Mean wall-clock time per step \[ms\].
+    pub ms_per_step: f64,
+    /// Total wall-clock time of the steps \[s\].
+    pub total_seconds: f64,
+}
+
+impl Summary {
+    /// Summarizes a run; errors on an empty record list.
+    pub fn compute(
+        records: &[StepRecord],
+        landmarks: &[EstimatedLandmark],
+        world: &World,
+    ) -> Result<Self, SimError> {
+        let (Some(first), Some(last)) = (records.first(), records.last()) else {
+            return Err(SimError::InvalidInput {
+                reason: "no step records".into(),
+            });
+        };
+        let _ = first;
+        let errors = step_errors(records);
+        let fin = errors.last().expect("non-empty");
+        let nees: Vec<f64> = errors.iter().filter_map(|e| e.nees).collect();
+        let band3 = NeesBand::new(1, 3, 0.95)?;
+        let nis: Vec<(f64, usize)> = records
+            .iter()
+            .filter_map(|r| r.nis.map(|n| (n, r.nis_dof)))
+            .collect();
+        let total: f64 = records.iter().map(|r| r.step_seconds).sum();
+        let max = |f: fn(&StepErrors) -> f64| errors.iter().map(f).fold(0.0, f64::max);
+        Ok(Self {
+            steps: records.len(),
+            duration_s: last.t,
+            landmarks_true: world.len(),
+            landmarks_mapped: landmarks.len(),
+            ate_odometry_m: rms(errors.iter().map(|e| e.odometry_error)).unwrap_or(0.0),
+            ate_estimate_m: rms(errors.iter().map(|e| e.estimate_error)).unwrap_or(0.0),
+            final_error_odometry_m: fin.odometry_error,
+            final_error_estimate_m: fin.estimate_error,
+            max_error_odometry_m: max(|e| e.odometry_error),
+            max_error_estimate_m: max(|e| e.estimate_error),
+            heading_rmse_odometry_deg: rms(errors.iter().map(|e| e.odometry_heading_error))
+                .unwrap_or(0.0)
+                .to_degrees(),
+            heading_rmse_estimate_deg: rms(errors.iter().map(|e| e.estimate_heading_error))
+                .unwrap_or(0.0)
+                .to_degrees(),
+            final_heading_error_odometry_deg: fin.odometry_heading_error.abs().to_degrees(),
+            final_heading_error_estimate_deg: fin.estimate_heading_error.abs().to_degrees(),
+            landmark_rmse_m: landmark_rmse(&landmark_errors(landmarks, world)),
+            mean_nees: mean(nees.iter().copied()),
+            nees_steps: nees.len(),
+            nees_fraction_in_95: (!nees.is_empty()).then(|| {
+                nees.iter().filter(|&&n| band3.contains(n)).count() as f64 / nees.len() as f64
+            }),
+            mean_nis: mean(nis.iter().map(|(n, _)| *n)),
+            mean_nis_per_dof: mean(
+                nis.iter()
+                    .filter(|(_, d)| *d > 0)
+                    .map(|(n, d)| n / *d as f64),
+            ),
+            ms_per_step: 1e3 * total / records.len() as f64,
+            total_seconds: total,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(t: f64, truth: Pose2, odometry: Pose2, estimate: Pose2) -> StepRecord {
+        StepRecord {
+            t,
+            truth,
+            odometry,
+            estimate,
+            estimate_cov: Matrix3::from_diagonal(&Vector3::new(0.01, 0.04, 0.0025)),
+            nis: None,
+            nis_dof: 0,
+            landmarks_mapped: 0,
+            step_seconds: 0.002,
+        }
+    }
+
+    #[test]
+    fn hand_computed_summary() {
+        let o = Pose2::identity();
+        let records = [
+            // Odometry errors 0, 3, 4 → ATE √(25/3); estimate errors 0, 0.1, 0.2.
+            record(0.0, o, o, o),
+            StepRecord {
+                nis: Some(4.0),
+                nis_dof: 2,
+                ..record(0.1, o, Pose2::new(3.0, 0.0, 0.0), Pose2::new(0.1, 0.0, 0.0))
+            },
+            StepRecord {
+                nis: Some(2.0),
+                nis_dof: 4,
+                ..record(
+                    0.2,
+                    Pose2::new(1.0, 1.0, 3.1),
+                    Pose2::new(1.0, 5.0, -3.1),
+                    Pose2::new(1.0, 1.2, 3.0),
+                )
+            },
+        ];
+        let world = World::from_positions([Vector3::new(1.0, 2.0, 3.0), Vector3::zeros()]);
+        let landmarks = [
+            EstimatedLandmark {
+                feature_id: 0,
+                mean: Vector3::new(1.0, 2.0, 3.3),
+                cov: Matrix3::identity() * 0.04,
+            },
+            EstimatedLandmark {
+                feature_id: 1,
+                mean: Vector3::new(0.4, 0.0, 0.0),
+                cov: Matrix3::identity(),
+            },
+        ];
+        let s = Summary::compute(&records, &landmarks, &world).unwrap();
+        assert_eq!(s.steps, 3);
+        assert_eq!((s.landmarks_true, s.landmarks_mapped), (2, 2));
+        assert!((s.ate_odometry_m - (25.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!((s.ate_estimate_m - (0.05f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!((s.final_error_odometry_m - 4.0).abs() < 1e-12);
+        assert!((s.final_error_estimate_m - 0.2).abs() < 1e-12);
+        assert!((s.max_error_odometry_m - 4.0).abs() < 1e-12);
+        // Heading errors wrap: −3.1 − 3.1 = −6.2 ≡ 2π − 6.2 ≈ 0.0832.
+        let wrapped = 2.0 * std::f64::consts::PI - 6.2;
+        assert!((s.final_heading_error_odometry_deg - wrapped.to_degrees()).abs() < 1e-9);
+        assert!((s.final_heading_error_estimate_deg - 0.1f64.to_degrees()).abs() < 1e-9);
+        // NEES: 0, 0.01/0.01 = 1, 0.04/0.04 + 0.01/0.0025 = 5.
+        assert!((s.mean_nees.unwrap() - 2.0).abs() < 1e-9);
+        assert_eq!(s.nees_steps, 3);
+        // 0 is outside [0.2158, 9.348]; 1 and 5 are inside.
+        assert!((s.nees_fraction_in_95.unwrap() - 2.0 / 3.0).abs() < 1e-12);
+        assert_eq!(s.mean_nis, Some(3.0));
+        assert_eq!(s.mean_nis_per_dof, Some(1.25));
+        // Landmark errors 0.3 and 0.4: RMSE √(0.125).
+        assert!((s.landmark_rmse_m.unwrap() - 0.125f64.sqrt()).abs() < 1e-12);
+        assert!((s.ms_per_step - 2.0).abs() < 1e-12);
+        let json = serde_json::to_value(&s).unwrap();
+        for key in [
+            "steps",
+            "landmarks_true",
+            "landmarks_mapped",
+            "ate_odometry_m",
+            "ate_estimate_m",
+            "final_error_odometry_m",
+            "final_error_estimate_m",
+            "landmark_rmse_m",
+            "mean_nees",
+            "mean_nis",
+            "ms_per_step",
+            "heading_rmse_estimate_deg",
+        ] {
+            assert!(json.get(key).is_some(), "summary.json lacks {key}");
+        }
+    }
+
+    #[test]
+    fn nees_is_none_for_a_singular_covariance_and_wraps_heading() {
+        let truth = Pose2::new(0.0, 0.0, 3.1);
+        let est = Pose2::new(0.0, 0.0, -3.1);
+        assert_eq!(robot_nees(&truth, &est, &Matrix3::zeros()), None);
+        let p = Matrix3::identity() * 0.01;
+        let e = 2.0 * std::f64::consts::PI - 6.2;
+        assert!((robot_nees(&truth, &est, &p).unwrap() - e * e / 0.01).abs() < 1e-9);
+    }
+
+    #[test]
+    fn monte_carlo_band_and_errors() {
+        let b = NeesBand::new(20, 3, 0.95).unwrap();
+        assert!((b.lower * 20.0 - 40.48175).abs() < 1e-4);
+        assert!((b.upper * 20.0 - 83.29767).abs() < 1e-4);
+        assert!(b.contains(3.0) && !b.contains(1.9) && !b.contains(4.2));
+        let bad = vec![vec![Some(1.0)], vec![Some(1.0), Some(2.0)]];
+        assert!(monte_carlo_nees(&bad, 3, 0.95).is_err());
+        assert!(monte_carlo_nees(&[], 3, 0.95).is_err());
+        assert!(Summary::compute(&[], &[], &World::default()).is_err());
+    }
+}

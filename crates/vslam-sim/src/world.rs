@@ -1,0 +1,201 @@
+//! The simulated world: 3-D point landmarks with identities, built deterministically from
+//! a scenario's world table and seed (a room with landmarks on its walls, or a random field).
+
+use nalgebra::Vector3;
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+
+use crate::SimError;
+use crate::rng::stream;
+use crate::scenario::{RandomFieldConfig, RoomConfig, WorldConfig};
+
+/// One true landmark.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorldLandmark {
+    /// Its identity (what a simulated feature detector reports), unique in the world.
+    pub id: u64,
+    /// Its position in the world frame \[m\].
+    pub position: Vector3<f64>,
+}
+
+/// The set of true landmarks, with ids 0, 1, 2, … in order.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct World {
+    /// The landmarks.
+    pub landmarks: Vec<WorldLandmark>,
+    /// The room's outline (x_min, y_min, x_max, y_max), when the world is a room (for figures).
+    pub room: Option<[f64; 4]>,
+}
+
+impl World {
+    /// Builds the world a scenario's `world` table describes; the same seed gives the same
+    /// world.
+    pub fn from_config(config: &WorldConfig, seed: u64) -> Result<Self, SimError> {
+        let mut rng = stream(seed, crate::rng::WORLD_STREAM);
+        let world = match config {
+            WorldConfig::Room(r) => Self::room(r, &mut rng),
+            WorldConfig::Random(f) => Self::random(f, &mut rng),
+        };
+        if world.landmarks.is_empty() {
+            return Err(SimError::InvalidWorld {
+                reason: "the world has no landmarks".into(),
+            });
+        }
+        Ok(world)
+    }
+
+    /// A world from given positions (ids 0, 1, … in order).
+    pub fn from_positions(positions: impl IntoIterator<Item = Vector3<f64>>) -> Self {
+        Self {
+            landmarks: positions
+                .into_iter()
+                .enumerate()
+                .map(|(i, position)| WorldLandmark {
+                    id: i as u64,
+                    position,
+                })
+                .collect(),
+            room: None,
+        }
+    }
+
+    /// The landmark with this id.
+    pub fn get(&self, id: u64) -> Option<&WorldLandmark> {
+        // Ids are indices unless the world was assembled by hand.
+        match self.landmarks.get(id as usize) {
+            Some(l) if l.id == id => Some(l),
+            _ => self.landmarks.iter().find(|l| l.id == id),
+        }
+    }
+
+    /// Number of landmarks.
+    pub fn len(&self) -> usize {
+        self.landmarks.len()
+    }
+
+    /// True when there are no landmarks.
+    pub fn is_empty(&self) -> bool {
+        self.landmarks.is_empty()
+    }
+
+    fn room(r: &RoomConfig, rng: &mut ChaCha8Rng) -> Self {
+        let (cx, cy) = (r.center[0], r.center[1]);
+        let (hx, hy) = (r.width / 2.0, r.depth / 2.0);
+        let corners = [
+            (cx - hx, cy - hy),
+            (cx + hx, cy - hy),
+            (cx + hx, cy + hy),
+            (cx - hx, cy + hy),
+        ];
+        let mut positions = Vec::new();
+        // Walls counter-clockwise from the south-west corner.
+        for w in 0..4 {
+            let (a, b) = (corners[w], corners[(w + 1) % 4]);
+            let length = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+            let n = match (r.per_wall, r.spacing) {
+                (Some(n), _) => n as usize,
+                (None, Some(s)) => ((length / s).floor() as usize).max(1),
+                (None, None) => 1,
+            };
+            let step = 1.0 / n as f64;
+            for i in 0..n {
+                let jitter = if r.jitter > 0.0 {
+                    rng.random_range(-0.5..0.5) * r.jitter
+                } else {
+                    0.0
+                };
+                let s = (i as f64 + 0.5 + jitter) * step;
+                let z = if r.max_height > r.min_height {
+                    rng.random_range(r.min_height..r.max_height)
+                } else {
+                    r.min_height
+                };
+                positions.push(Vector3::new(
+                    a.0 + s * (b.0 - a.0),
+                    a.1 + s * (b.1 - a.1),
+                    z,
+                ));
+            }
+        }
+        Self {
+            room: Some([cx - hx, cy - hy, cx + hx, cy + hy]),
+            ..Self::from_positions(positions)
+        }
+    }
+
+    fn random(f: &RandomFieldConfig, rng: &mut ChaCha8Rng) -> Self {
+        let positions: Vec<_> = (0..f.count)
+            .map(|_| {
+                Vector3::new(
+                    rng.random_range(f.x[0]..f.x[1]),
+                    rng.random_range(f.y[0]..f.y[1]),
+                    rng.random_range(f.z[0]..f.z[1]),
+                )
+            })
+            .collect();
+        Self::from_positions(positions)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn room(spacing: f64) -> RoomConfig {
+        RoomConfig {
+            width: 10.0,
+            depth: 8.0,
+            height: 3.0,
+            center: [3.0, 2.0],
+            spacing: Some(spacing),
+            per_wall: None,
+            min_height: 0.3,
+            max_height: 2.5,
+            jitter: 0.3,
+        }
+    }
+
+    #[test]
+    fn room_landmarks_lie_on_the_walls() {
+        let w = World::from_config(&WorldConfig::Room(room(1.0)), 7).unwrap();
+        assert_eq!(w.len(), 10 + 8 + 10 + 8);
+        for l in &w.landmarks {
+            let p = l.position;
+            let on_x = (p.x + 2.0).abs() < 1e-12 || (p.x - 8.0).abs() < 1e-12;
+            let on_y = (p.y + 2.0).abs() < 1e-12 || (p.y - 6.0).abs() < 1e-12;
+            assert!(on_x || on_y, "{p:?} is not on a wall");
+            assert!((-2.0..=8.0).contains(&p.x) && (-2.0..=6.0).contains(&p.y));
+            assert!((0.3..=2.5).contains(&p.z));
+        }
+        for (i, l) in w.landmarks.iter().enumerate() {
+            assert_eq!(l.id, i as u64);
+            assert_eq!(w.get(l.id), Some(l));
+        }
+        assert_eq!(w.room, Some([-2.0, -2.0, 8.0, 6.0]));
+    }
+
+    #[test]
+    fn same_seed_same_world_other_seed_other_heights() {
+        let c = WorldConfig::Room(room(0.8));
+        let a = World::from_config(&c, 1).unwrap();
+        assert_eq!(a, World::from_config(&c, 1).unwrap());
+        assert_ne!(a, World::from_config(&c, 2).unwrap());
+    }
+
+    #[test]
+    fn random_field_in_its_box() {
+        let c = WorldConfig::Random(RandomFieldConfig {
+            count: 200,
+            x: [-1.0, 1.0],
+            y: [2.0, 3.0],
+            z: [0.0, 0.5],
+        });
+        let w = World::from_config(&c, 3).unwrap();
+        assert_eq!(w.len(), 200);
+        assert!(w.landmarks.iter().all(|l| {
+            (-1.0..1.0).contains(&l.position.x)
+                && (2.0..3.0).contains(&l.position.y)
+                && (0.0..0.5).contains(&l.position.z)
+        }));
+    }
+}
