@@ -29,6 +29,14 @@ pub trait MotionModel<const U: usize> {
 
     /// Covariance of the control noise for this control (paper eq. 5).
     fn control_noise(&self, control: &SVector<f64, U>) -> SMatrix<f64, U, U>;
+
+    /// Covariance of the control noise over a step of `dt` seconds, what the filter uses.
+    /// Defaults to [`MotionModel::control_noise`] (the paper's per-step velocity noise);
+    /// a model whose noise is a density (variance ∝ 1/dt, so the pose variance grows with
+    /// time and not with the number of steps) overrides it.
+    fn control_noise_for(&self, control: &SVector<f64, U>, _dt: f64) -> SMatrix<f64, U, U> {
+        self.control_noise(control)
+    }
 }
 
 /// The result of [`MotionModel::linearize`].

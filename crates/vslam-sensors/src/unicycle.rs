@@ -43,6 +43,11 @@ pub struct UnicycleNoise {
     pub k_v: f64,
     /// Part of σ_ω proportional to |ω| (dimensionless).
     pub k_omega: f64,
+    /// When set, the σ's are densities at this reference step \[s\]: over a step of dt the
+    /// velocity variance is σ² · dt_ref / dt, so the pose uncertainty grows with elapsed
+    /// time whatever the odometry rate (needed for high-rate, uneven real odometry).
+    /// `None` (the default) is the paper's per-step noise.
+    pub reference_dt: Option<f64>,
 }
 
 impl Default for UnicycleNoise {
@@ -141,5 +146,15 @@ impl MotionModel<2> for Unicycle {
         let sv2 = n.sigma_v.powi(2) + (n.k_v * u[0]).powi(2);
         let sw2 = n.sigma_omega.powi(2) + (n.k_omega * u[1]).powi(2);
         Matrix2::new(sv2, 0.0, 0.0, sw2)
+    }
+
+    fn control_noise_for(&self, u: &SVector<f64, 2>, dt: f64) -> Matrix2<f64> {
+        let n = self.control_noise(u);
+        match self.noise.reference_dt {
+            // Over dt = 0 nothing moves; G_u is zero too, so any finite value does.
+            Some(r) if dt > 0.0 => n * (r / dt),
+            Some(_) => Matrix2::zeros(),
+            None => n,
+        }
     }
 }
