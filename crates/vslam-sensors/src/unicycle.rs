@@ -57,6 +57,7 @@ impl Default for UnicycleNoise {
             sigma_omega: 0.02,
             k_v: 0.0,
             k_omega: 0.0,
+            reference_dt: None,
         }
     }
 }

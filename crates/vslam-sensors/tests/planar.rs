@@ -161,3 +161,42 @@ fn unicycle_integrates_and_rejects_bad_input() {
     .control_noise(&Vector2::new(2.0, 1.0));
     assert!((n[(0, 0)] - (0.01 + 1.0)).abs() < 1e-12 && (n[(1, 1)] - 0.04).abs() < 1e-12);
 }
+
+#[test]
+fn density_noise_scales_with_dt() {
+    let per_step = Unicycle::new(UnicycleNoise {
+        sigma_v: 0.1,
+        sigma_omega: 0.2,
+        k_v: 0.0,
+        k_omega: 0.0,
+        reference_dt: None,
+    })
+    .unwrap();
+    let density = Unicycle::new(UnicycleNoise {
+        reference_dt: Some(0.1),
+        ..per_step.noise
+    })
+    .unwrap();
+    let u = Vector2::new(0.5, 0.1);
+    assert_eq!(
+        per_step.control_noise_for(&u, 0.01),
+        per_step.control_noise(&u)
+    );
+    // Ten steps of 0.01 s accumulate the same pose variance as one of 0.1 s.
+    let n = density.control_noise_for(&u, 0.01);
+    assert!((n[(0, 0)] - 0.01 * 10.0).abs() < 1e-12);
+    assert_eq!(
+        density.control_noise_for(&u, 0.0),
+        nalgebra::Matrix2::zeros()
+    );
+    assert!(matches!(
+        Unicycle::new(UnicycleNoise {
+            reference_dt: Some(0.0),
+            ..per_step.noise
+        }),
+        Err(SensorError::InvalidParameter {
+            name: "reference_dt",
+            ..
+        })
+    ));
+}
