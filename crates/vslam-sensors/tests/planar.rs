@@ -156,6 +156,7 @@ fn unicycle_integrates_and_rejects_bad_input() {
         sigma_omega: 0.2,
         k_v: 0.5,
         k_omega: 0.0,
+        reference_dt: None,
     })
     .unwrap()
     .control_noise(&Vector2::new(2.0, 1.0));
