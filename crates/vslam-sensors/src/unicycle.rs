@@ -94,6 +94,15 @@ impl Unicycle {
                 });
             }
         }
+        if let Some(r) = noise.reference_dt
+            && !(r.is_finite() && r > 0.0)
+        {
+            return Err(SensorError::InvalidParameter {
+                name: "reference_dt",
+                value: r,
+                reason: "must be finite and > 0",
+            });
+        }
         Ok(Self { noise })
     }
 
