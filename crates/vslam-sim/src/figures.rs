@@ -186,7 +186,7 @@ fn map_chart(
             .configure_mesh()
             .x_desc("x [m]")
             .y_desc("y [m]")
-            .light_line_style(WHITE)
+            .max_light_lines(0)
             .draw()?;
         draw_paths(&mut chart, records, world)?;
         if !world.is_empty() {
@@ -220,7 +220,7 @@ fn map_chart(
         }
         chart
             .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
+            .position(SeriesLabelPosition::MiddleMiddle)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font((FONT, 14))
@@ -334,7 +334,7 @@ pub fn error_svg(
             .configure_mesh()
             .x_desc("t [s]")
             .y_desc("squared error [m²]")
-            .light_line_style(WHITE)
+            .max_light_lines(0)
             .draw()?;
         draw_events(&mut chart, events, y_max)?;
         chart
@@ -408,8 +408,12 @@ pub fn nees_svg(
             .configure_mesh()
             .x_desc("t [s]")
             .y_desc("mean NEES")
-            .light_line_style(WHITE)
+            .max_light_lines(0)
             .draw()?;
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(t0, b.lower), (t1, b.upper)],
+            ODOMETRY.mix(0.08).filled(),
+        )))?;
         chart
             .draw_series(LineSeries::new(
                 pts.iter().map(|&(t, m)| (t, m.min(y_max))),

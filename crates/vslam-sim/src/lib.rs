@@ -39,7 +39,7 @@
 //! }
 //! assert_eq!(records.len(), 201);
 //! let summary = Summary::compute(&records, &[], sim.world()).unwrap();
-//! assert_eq!(summary.landmarks_true, 44);
+//! assert_eq!(summary.landmarks_true, 72);
 //! assert!(summary.ate_odometry_m > 0.0);
 //! ```
 

@@ -219,6 +219,23 @@ pub fn aim(mount: &MountOffsets, robot: &Pose2, point: &Vector3<f64>) -> Option<
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn aimed_points_land_on_the_principal_point(
+            x in -5.0f64..5.0, y in -5.0f64..5.0, th in -3.1f64..3.1,
+            r in 1.0f64..8.0, bearing in -3.1f64..3.1, z in 0.0f64..2.5,
+        ) {
+            let m = MountOffsets::default();
+            let robot = Pose2::new(x, y, th);
+            let point = Vector3::new(x + r * bearing.cos(), y + r * bearing.sin(), z);
+            let pt = aim(&m, &robot, &point).unwrap();
+            let p = m.camera_from_world(&robot, pt).transform_point(&point);
+            prop_assert!(p.z > 0.0);
+            prop_assert!((p.x / p.z).abs() < 1e-6 && (p.y / p.z).abs() < 1e-6, "{:?}", p);
+        }
+    }
 
     fn active() -> PanTiltSchedule {
         PanTiltSchedule {

@@ -212,6 +212,7 @@ impl OdometryNoiseConfig {
             sigma_omega: self.sigma_omega,
             k_v: self.k_v,
             k_omega: self.k_omega,
+            reference_dt: None,
         }
     }
 }
@@ -959,7 +960,7 @@ fn convert_toml_error(err: toml::de::Error, text: &str) -> SimError {
             .or_else(|| find_key_line(text, &key));
         return SimError::UnknownKey {
             key: offset
-                .map(|o| dotted(&table_at(text, o), &key))
+                .map(|o| dotted(&table_at(text, o, true), &key))
                 .unwrap_or(key),
             line: offset.map(|o| line_of(text, o)),
             expected,
@@ -967,7 +968,7 @@ fn convert_toml_error(err: toml::de::Error, text: &str) -> SimError {
     }
     if let Some(key) = quoted("missing field `") {
         let offset = err.span().map(|s| s.start);
-        let table = offset.map(|o| table_at(text, o)).unwrap_or_default();
+        let table = offset.map(|o| table_at(text, o, false)).unwrap_or_default();
         return SimError::MissingKey {
             key: dotted(&table, &key),
             line: offset.map(|o| line_of(text, o)),
@@ -1004,8 +1005,10 @@ fn find_key_line(text: &str, key: &str) -> Option<usize> {
 }
 
 /// The dotted table path in force at byte `offset`: the last `[table]` or `[[array]]`
-/// header at or before it, an array's element index counted, e.g. `faults[1]`.
-fn table_at(text: &str, offset: usize) -> String {
+/// header at or before it, an array's element index counted, e.g. `faults[1]`. When the
+/// offset lies on a header line itself and `header_is_key` (an unknown table's name), the
+/// result is that header's parent table.
+fn table_at(text: &str, offset: usize, header_is_key: bool) -> String {
     let mut table = String::new();
     let mut counts: std::collections::HashMap<String, usize> = Default::default();
     let mut pos = 0;
@@ -1013,15 +1016,31 @@ fn table_at(text: &str, offset: usize) -> String {
         if pos > offset {
             break;
         }
+        let on_this_line = offset < pos + line.len();
         pos += line.len();
         let l = line.trim();
-        if let Some(name) = l.strip_prefix("[[").and_then(|r| r.split("]]").next()) {
-            let name = name.trim().to_string();
+        let header = if let Some(name) = l.strip_prefix("[[").and_then(|r| r.split("]]").next()) {
+            Some((name.trim().to_string(), true))
+        } else {
+            l.strip_prefix('[')
+                .and_then(|r| r.split(']').next())
+                .map(|name| (name.trim().to_string(), false))
+        };
+        let Some((name, is_array)) = header else {
+            continue;
+        };
+        if on_this_line && header_is_key {
+            return name
+                .rsplit_once('.')
+                .map(|(p, _)| p.to_string())
+                .unwrap_or_default();
+        }
+        if is_array {
             let n = counts.entry(name.clone()).or_insert(0);
             table = format!("{name}[{n}]");
             *n += 1;
-        } else if let Some(name) = l.strip_prefix('[').and_then(|r| r.split(']').next()) {
-            table = name.trim().to_string();
+        } else {
+            table = name;
         }
     }
     table
@@ -1035,11 +1054,24 @@ mod tests {
     fn table_paths() {
         let text =
             "a = 1\n[camera]\nx = 1\n[[faults]]\nk = 1\n[[faults]]\nk = 2\n[camera.mount]\nz = 1\n";
-        assert_eq!(table_at(text, 0), "");
-        assert_eq!(table_at(text, text.find("x = 1").unwrap()), "camera");
-        assert_eq!(table_at(text, text.find("k = 1").unwrap()), "faults[0]");
-        assert_eq!(table_at(text, text.find("k = 2").unwrap()), "faults[1]");
-        assert_eq!(table_at(text, text.find("z = 1").unwrap()), "camera.mount");
+        assert_eq!(table_at(text, 0, true), "");
+        assert_eq!(table_at(text, text.find("x = 1").unwrap(), true), "camera");
+        assert_eq!(
+            table_at(text, text.find("k = 1").unwrap(), true),
+            "faults[0]"
+        );
+        assert_eq!(
+            table_at(text, text.find("k = 2").unwrap(), true),
+            "faults[1]"
+        );
+        assert_eq!(
+            table_at(text, text.find("z = 1").unwrap(), true),
+            "camera.mount"
+        );
+        // On a header line: the header's parent (an unknown table) or the table itself.
+        let mount = text.find("mount]").unwrap();
+        assert_eq!(table_at(text, mount, true), "camera");
+        assert_eq!(table_at(text, mount, false), "camera.mount");
         assert_eq!(line_of(text, text.find("z = 1").unwrap()), 9);
     }
 

@@ -145,6 +145,21 @@ pub fn chi2_quantile(p: f64, dof: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn quantile_inverts_the_cdf(p in 0.001f64..0.999, dof in 0.5f64..400.0) {
+            let x = chi2_quantile(p, dof);
+            prop_assert!(x > 0.0 && x.is_finite());
+            prop_assert!((chi2_cdf(x, dof) - p).abs() < 1e-9, "cdf({x}) vs {p}");
+        }
+
+        #[test]
+        fn cdf_is_monotone(dof in 0.5f64..100.0, a in 0.0f64..200.0, d in 0.001f64..10.0) {
+            prop_assert!(chi2_cdf(a + d, dof) >= chi2_cdf(a, dof));
+        }
+    }
 
     fn close(a: f64, b: f64, rel: f64) -> bool {
         (a - b).abs() <= rel * b.abs()

@@ -1,0 +1,288 @@
+//! Scenario parsing and validation: the default parses and round-trips; unknown keys,
+//! missing keys and out-of-range values are errors naming the dotted key.
+
+use vslam_sim::scenario::{FaultConfig, PanTiltConfig, WorldConfig};
+use vslam_sim::{Scenario, SimError};
+
+fn default_text() -> &'static str {
+    Scenario::default_toml()
+}
+
+/// The default scenario with `old` replaced by `new` (which must occur exactly once).
+fn edited(old: &str, new: &str) -> String {
+    let text = default_text();
+    assert_eq!(
+        text.matches(old).count(),
+        1,
+        "`{old}` is not unique in the default"
+    );
+    text.replacen(old, new, 1)
+}
+
+fn parse_err(text: &str) -> SimError {
+    Scenario::from_toml_str(text).expect_err("the scenario should be rejected")
+}
+
+#[test]
+fn default_scenario_is_the_papers_setting() {
+    let s = Scenario::from_toml_str(default_text()).unwrap();
+    assert_eq!(s, Scenario::default_scenario());
+    assert_eq!(s.dt, 0.1);
+    assert_eq!(s.step_count(), 1200);
+    let WorldConfig::Room(room) = &s.world else {
+        panic!("the default world is a room")
+    };
+    assert_eq!((room.width, room.depth), (10.0, 8.0));
+    assert_eq!((room.min_height, room.max_height), (0.3, 2.5));
+    assert_eq!(s.trajectory.laps, 2);
+    assert!(s.trajectory.max_v <= 0.7 && s.trajectory.max_omega_deg_s <= 100.0);
+    assert_eq!((s.camera.width, s.camera.height), (640, 480));
+    assert_eq!((s.camera.sigma_u, s.camera.sigma_v), (1.0, 1.0));
+    assert!(matches!(s.pan_tilt, PanTiltConfig::Sweep(_)));
+    assert!(matches!(s.faults[0], FaultConfig::Slip(_)));
+    assert!(matches!(s.faults[1], FaultConfig::Lift(_)));
+    assert!(s.slam.block_update);
+}
+
+#[test]
+fn round_trips_through_toml() {
+    let s = Scenario::default_scenario();
+    let text = s.to_toml_string().unwrap();
+    assert_eq!(Scenario::from_toml_str(&text).unwrap(), s);
+}
+
+#[test]
+fn unknown_keys_are_named_with_their_table() {
+    let cases = [
+        ("seed = 0\n", "seed = 0\nsed = 1\n", "sed"),
+        (
+            "[camera]\n",
+            "[camera]\nalpah_u = 500.0\n",
+            "camera.alpah_u",
+        ),
+        (
+            "[camera.mount]\n",
+            "[camera.mount]\nx_rp = 0.1\n",
+            "camera.mount.x_rp",
+        ),
+        (
+            "kind = \"room\"\n",
+            "kind = \"room\"\nwidht = 3.0\n",
+            "world.widht",
+        ),
+        (
+            "dtheta_deg = 15.0\n",
+            "dtheta_deg = 15.0\ndz = 1.0\n",
+            "faults[1].dz",
+        ),
+        (
+            "kind = \"sweep\"\n",
+            "kind = \"sweep\"\namplitude = 3.0\n",
+            "pan_tilt.amplitude",
+        ),
+        ("[slam]\n", "[slam]\ngate = 0.9\n", "slam.gate"),
+        ("[start]\n", "[start]\nz = 0.0\n", "start.z"),
+    ];
+    for (old, new, key) in cases {
+        let err = parse_err(&edited(old, new));
+        assert!(
+            matches!(&err, SimError::UnknownKey { .. }),
+            "{key}: expected UnknownKey, got {err:?}"
+        );
+        assert_eq!(err.key(), Some(key), "{err}");
+        let message = err.to_string();
+        assert!(message.contains(&format!("`{key}`")), "{message}");
+        assert!(message.contains("line "), "{message}");
+    }
+}
+
+#[test]
+fn unknown_key_message_lists_the_expected_keys() {
+    let err = parse_err(&edited("[camera]\n", "[camera]\nalpah_u = 500.0\n"));
+    let SimError::UnknownKey { line, expected, .. } = &err else {
+        panic!("{err:?}")
+    };
+    let want_line = edited("[camera]\n", "[camera]\nalpah_u = 500.0\n")
+        .lines()
+        .position(|l| l.starts_with("alpah_u"))
+        .unwrap()
+        + 1;
+    assert_eq!(*line, Some(want_line));
+    assert!(expected.contains("alpha_u"), "{expected}");
+}
+
+#[test]
+fn missing_keys_are_named() {
+    let err = parse_err(&edited("dt = 0.1\n", ""));
+    assert_eq!(err.key(), Some("dt"), "{err:?}");
+    let err = parse_err(&edited("alpha_v = 500.0\n", ""));
+    assert!(matches!(err, SimError::MissingKey { .. }), "{err:?}");
+    assert_eq!(err.key(), Some("camera.alpha_v"), "{err}");
+    let err = parse_err(&edited("duration = 120.0\n", ""));
+    assert_eq!(err.key(), Some("duration"), "{err}");
+}
+
+#[test]
+fn out_of_range_values_are_named() {
+    let cases = [
+        (
+            "alpha_u = 500.0\n",
+            "alpha_u = -1.0\n",
+            "camera.alpha_u",
+            "must be > 0",
+        ),
+        (
+            "sigma_v = 0.03\n",
+            "sigma_v = -0.1\n",
+            "odometry.sigma_v",
+            "must be ≥ 0",
+        ),
+        ("dt = 0.1\n", "dt = 0.0\n", "dt", "must be > 0"),
+        ("duration = 120.0\n", "steps = 0\n", "steps", "must be ≥ 1"),
+        (
+            "duration = 120.0\n",
+            "duration = 120.0\nsteps = 10\n",
+            "steps",
+            "not both",
+        ),
+        (
+            "max_height = 2.5\n",
+            "max_height = 3.5\n",
+            "world.max_height",
+            "world.height",
+        ),
+        (
+            "spacing = 0.5\n",
+            "spacing = 0.0\n",
+            "world.spacing",
+            "must be > 0",
+        ),
+        ("jitter = 0.3\n", "jitter = 1.0\n", "world.jitter", "[0, 1)"),
+        (
+            "max_v = 0.4\n",
+            "max_v = 5.0\n",
+            "trajectory.max_v",
+            "Pioneer",
+        ),
+        ("laps = 2\n", "laps = 0\n", "trajectory.laps", "must be ≥ 1"),
+        (
+            "period = 12.0\n",
+            "period = 0.0\n",
+            "pan_tilt.period",
+            "must be > 0",
+        ),
+        (
+            "tilt_deg = 15.0\n",
+            "tilt_deg = 95.0\n",
+            "pan_tilt.tilt_deg",
+            "[-90, 90]",
+        ),
+        (
+            "max_range = 9.0\n",
+            "max_range = 0.05\n",
+            "camera.max_range",
+            "min_depth",
+        ),
+        (
+            "gate_probability = 0.999\n",
+            "gate_probability = 1.0\n",
+            "slam.gate_probability",
+            "(0, 1)",
+        ),
+        (
+            "parallax_deg = 2.0\n",
+            "parallax_deg = -2.0\n",
+            "slam.parallax_deg",
+            "(0, 90)",
+        ),
+        (
+            "at = 75.0\n",
+            "at = 31.0\n",
+            "faults[1].at",
+            "overlaps faults[0]",
+        ),
+        ("at = 30.0\n", "at = -1.0\n", "faults[0].at", "must be ≥ 0"),
+        (
+            "v_factor = 0.1\n",
+            "v_factor = 9.0\n",
+            "faults[0].v_factor",
+            "[-2, 2]",
+        ),
+        (
+            "still_seconds = 6.0\n",
+            "still_seconds = -1.0\n",
+            "start.still_seconds",
+            "≥ 0",
+        ),
+    ];
+    for (old, new, key, reason) in cases {
+        let err = parse_err(&edited(old, new));
+        assert!(
+            matches!(&err, SimError::OutOfRange { .. }),
+            "{key}: expected OutOfRange, got {err:?}"
+        );
+        assert_eq!(err.key(), Some(key), "{err}");
+        let message = err.to_string();
+        assert!(
+            message.contains(key) && message.contains(reason),
+            "{message}"
+        );
+    }
+}
+
+#[test]
+fn wrong_types_and_unknown_kinds_are_reported() {
+    let err = parse_err(&edited("kind = \"room\"\n", "kind = \"cave\"\n"));
+    assert!(err.to_string().contains("cave"), "{err}");
+    let err = parse_err(&edited("width = 640\n", "width = \"wide\"\n"));
+    assert!(matches!(err, SimError::Toml(_)), "{err:?}");
+    let err = parse_err("this is not toml = = =");
+    assert!(matches!(err, SimError::Toml(_)), "{err:?}");
+}
+
+#[test]
+fn invalid_world_is_reported() {
+    let err = parse_err(&edited("[6.0, 4.0], [0.0, 4.0]", "[6.0, 4.0], [0.0, 14.0]"));
+    assert!(matches!(err, SimError::InvalidWorld { .. }), "{err:?}");
+    assert!(err.to_string().contains("waypoints[3]"), "{err}");
+}
+
+#[test]
+fn load_reads_a_file_and_names_a_missing_one() {
+    let dir = std::env::temp_dir().join(format!("vslam-sim-scenario-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("s.toml");
+    std::fs::write(&path, edited("seed = 0\n", "seed = 42\n")).unwrap();
+    assert_eq!(Scenario::load(&path).unwrap().seed, 42);
+    let missing = dir.join("missing.toml");
+    let err = Scenario::load(&missing).unwrap_err();
+    assert!(matches!(err, SimError::Io { .. }));
+    assert!(err.to_string().contains("missing.toml"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn other_worlds_and_schedules_parse() {
+    let random = edited(
+        "[world]\nkind = \"room\"\n",
+        "[world]\nkind = \"random\"\ncount = 50\nx = [-2.0, 8.0]\ny = [-2.0, 6.0]\nz = [0.0, 2.0]\n[unused_room]\n",
+    );
+    // The room's keys now sit in an unknown table: named as such.
+    let err = parse_err(&random);
+    assert!(err.key().is_some_and(|k| k == "unused_room"), "{err}");
+
+    let mut s = Scenario::default_scenario();
+    s.world = WorldConfig::Random(vslam_sim::scenario::RandomFieldConfig {
+        count: 50,
+        x: [-2.0, 8.0],
+        y: [-2.0, 6.0],
+        z: [0.0, 2.0],
+    });
+    s.pan_tilt = PanTiltConfig::Fixed(vslam_sim::scenario::FixedPanTiltConfig {
+        pan_deg: 0.0,
+        tilt_deg: 10.0,
+    });
+    let text = s.to_toml_string().unwrap();
+    assert_eq!(Scenario::from_toml_str(&text).unwrap(), s);
+    assert!(text.contains("kind = \"random\"") && text.contains("kind = \"fixed\""));
+}
