@@ -1,0 +1,96 @@
+//! The estimator's error type: every variant says what was wrong and with which value.
+
+use crate::LandmarkId;
+
+/// Everything that can go wrong in a call on the filter.
+///
+/// Every mutating call validates its whole input before it changes anything: when it
+/// returns one of these, the filter is exactly as it was before the call.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum EkfError {
+    /// A vector or matrix has the wrong size.
+    #[error("{what}: expected {expected}, got {got}")]
+    DimensionMismatch {
+        /// Which input (and which of its dimensions).
+        what: String,
+        /// The size the filter needs.
+        expected: usize,
+        /// The size it was given.
+        got: usize,
+    },
+    /// The landmark id is not (or no longer) in the state.
+    #[error("unknown landmark {0}")]
+    UnknownLandmark(LandmarkId),
+    /// An input (or a result computed from it) is NaN or infinite.
+    #[error("{what}: non-finite value {value} at index {index}")]
+    NonFinite {
+        /// Which input.
+        what: String,
+        /// Index of the offending entry (column-major for matrices).
+        index: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// A matrix that must be symmetric is not (beyond a relative 1e-9).
+    #[error("{what}: not symmetric at ({row}, {col}): {upper} vs {lower}")]
+    NotSymmetric {
+        /// Which input.
+        what: String,
+        /// Row of the upper-triangle entry.
+        row: usize,
+        /// Column of the upper-triangle entry.
+        col: usize,
+        /// The entry at (row, col).
+        upper: f64,
+        /// The entry at (col, row).
+        lower: f64,
+    },
+    /// A covariance has a negative variance on its diagonal.
+    #[error("{what}: negative variance {value} at diagonal index {index}")]
+    NegativeVariance {
+        /// Which input.
+        what: String,
+        /// Diagonal index.
+        index: usize,
+        /// The offending variance.
+        value: f64,
+    },
+    /// A matrix that must be positive definite (for example the innovation covariance S)
+    /// failed its Cholesky factorization.
+    #[error("{what}: not positive definite (Cholesky pivot {pivot} is not positive)")]
+    NotPositiveDefinite {
+        /// Which matrix.
+        what: String,
+        /// Index of the first non-positive pivot.
+        pivot: usize,
+    },
+    /// An index that should name an angle component is outside its block.
+    #[error("{what}: angle index {index} is outside a block of dimension {dim}")]
+    InvalidAngleIndex {
+        /// Which block.
+        what: String,
+        /// The offending index.
+        index: usize,
+        /// The block's dimension.
+        dim: usize,
+    },
+    /// A block of dimension zero was given where at least one component is needed.
+    #[error("{0}: a block needs at least one component")]
+    EmptyBlock(String),
+    /// The covariance storage would not fit in memory addressable by this machine.
+    #[error("covariance storage for state dimension {requested} overflows the address space")]
+    CapacityOverflow {
+        /// The state dimension that was asked for.
+        requested: usize,
+    },
+    /// A probability outside the open interval (0, 1).
+    #[error("probability {0} is not in (0, 1)")]
+    InvalidProbability(f64),
+    /// A χ² distribution needs at least one degree of freedom.
+    #[error("a chi-square distribution needs at least one degree of freedom")]
+    ZeroDegreesOfFreedom,
+}
+
+/// Shorthand for results of this crate.
+pub type Result<T, E = EkfError> = core::result::Result<T, E>;

@@ -1,0 +1,368 @@
+//! The O(n²) part of an update: the symmetric rank-k update P ← P − Σₖ sₖ uₖ uₖᵀ
+//! (sₖ = ±1) of the whole covariance, without any n×n temporary.
+//!
+//! Two kernels, both exactly symmetric by construction (entry (i, j) and entry (j, i) end
+//! bit-for-bit equal):
+//!
+//! - **streaming** (small k, memory-bound): one pass over every column of P. Entry (i, j)
+//!   is computed as `c ← fma(−sₖ u_jk, u_ik, c)` for k = 0, 1, … in order; entry (j, i)
+//!   computes the same exact products in the same order, so no mirroring pass is needed.
+//!   The loop is written over fixed-size register tiles (16 rows × 2 columns), with `u`
+//!   repacked row-chunk-major so every inner access is contiguous, and runs inside a
+//!   `pulp` dispatch so that it is compiled with AVX2+FMA where the CPU has them.
+//! - **tiled** (larger k, compute-bound): the lower triangle is updated tile by tile with
+//!   faer's matrix multiply (`Par::Seq`), and each finished tile is copied, through a
+//!   small contiguous scratch, to its mirror in the upper triangle while it is still in
+//!   cache. This does half the flops of the streaming kernel with faer's best
+//!   (AVX-512 where present) micro-kernels.
+
+use faer::linalg::matmul::matmul;
+use faer::linalg::matmul::triangular::{self, BlockStructure};
+use faer::{Accum, MatMut, MatRef, Par};
+
+/// Rank at and below which the streaming kernel is used.
+pub(crate) const STREAM_MAX_RANK: usize = 12;
+/// Rows per register tile of the streaming kernel.
+const R: usize = 16;
+/// Tile size of the tiled kernel.
+const TILE: usize = 256;
+
+/// Reusable buffers for the kernels (kept in the filter so updates do not allocate).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct KernelWorkspace {
+    packed: Vec<f64>,
+    coef: Vec<f64>,
+    scaled: Vec<f64>,
+    tile: Vec<f64>,
+}
+
+/// P ← P − U diag(signs) Uᵀ on the active n×n part of `p` (column-major, leading
+/// dimension `ld`). `u` is n×k; `signs` has k entries, each +1 or −1.
+pub(crate) fn sym_rank_update(
+    p: &mut [f64],
+    ld: usize,
+    n: usize,
+    u: MatRef<'_, f64>,
+    signs: &[f64],
+    ws: &mut KernelWorkspace,
+) {
+    let k = u.ncols();
+    debug_assert!(u.nrows() == n && signs.len() == k);
+    if n == 0 || k == 0 {
+        return;
+    }
+    if k <= STREAM_MAX_RANK {
+        stream_update(p, ld, n, u, signs, ws);
+    } else {
+        tiled_update(p, ld, n, u, signs, ws);
+    }
+}
+
+/// The streaming kernel (public to the crate for tests and the kernel choice).
+pub(crate) fn stream_update(
+    p: &mut [f64],
+    ld: usize,
+    n: usize,
+    u: MatRef<'_, f64>,
+    signs: &[f64],
+    ws: &mut KernelWorkspace,
+) {
+    let k = u.ncols();
+    let nchunks = n.div_ceil(R);
+    // packed[(chunk * k + kk) * R + t] = u[chunk * R + t, kk], zero padded.
+    ws.packed.clear();
+    ws.packed.resize(nchunks * k * R, 0.0);
+    for kk in 0..k {
+        let col = u.col(kk);
+        for i in 0..n {
+            let (ch, t) = (i / R, i % R);
+            ws.packed[(ch * k + kk) * R + t] = col[i];
+        }
+    }
+    // coef[j * k + kk] = −s_kk u[j, kk] (exact: s = ±1).
+    ws.coef.clear();
+    ws.coef.resize(n * k, 0.0);
+    for (kk, &s) in signs.iter().enumerate() {
+        let col = u.col(kk);
+        for j in 0..n {
+            ws.coef[j * k + kk] = -(s * col[j]);
+        }
+    }
+    // Rows per pass so that the packed slice in use stays in L2 (≈ 256 KiB).
+    let rb = ((32_768 / k) / R * R).max(R);
+    pulp::Arch::new().dispatch(Stream {
+        p,
+        ld,
+        n,
+        k,
+        packed: &ws.packed,
+        coef: &ws.coef,
+        rb,
+    });
+}
+
+struct Stream<'a> {
+    p: &'a mut [f64],
+    ld: usize,
+    n: usize,
+    k: usize,
+    packed: &'a [f64],
+    coef: &'a [f64],
+    rb: usize,
+}
+
+impl pulp::WithSimd for Stream<'_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        stream_kernel(
+            self.p,
+            self.ld,
+            self.n,
+            self.k,
+            self.packed,
+            self.coef,
+            self.rb,
+        );
+    }
+}
+
+#[inline(always)]
+fn tile1(c: &mut [f64; R], packed_chunk: &[f64], a: &[f64]) {
+    for (uk, &x) in packed_chunk.chunks_exact(R).zip(a) {
+        for t in 0..R {
+            c[t] = x.mul_add(uk[t], c[t]);
+        }
+    }
+}
+
+#[inline(always)]
+fn tile2(c0: &mut [f64; R], c1: &mut [f64; R], packed_chunk: &[f64], a0: &[f64], a1: &[f64]) {
+    for ((uk, &x0), &x1) in packed_chunk.chunks_exact(R).zip(a0).zip(a1) {
+        for t in 0..R {
+            c0[t] = x0.mul_add(uk[t], c0[t]);
+            c1[t] = x1.mul_add(uk[t], c1[t]);
+        }
+    }
+}
+
+#[inline(always)]
+fn stream_kernel(
+    p: &mut [f64],
+    ld: usize,
+    n: usize,
+    k: usize,
+    packed: &[f64],
+    coef: &[f64],
+    rb: usize,
+) {
+    let mut r0 = 0;
+    while r0 < n {
+        let r1 = (r0 + rb).min(n);
+        let block = &packed[(r0 / R) * k * R..r1.div_ceil(R) * k * R];
+        let mut j = 0;
+        while j + 2 <= n {
+            let (first, rest) = p[j * ld..].split_at_mut(ld);
+            let s0 = &mut first[r0..r1];
+            let s1 = &mut rest[r0..r1];
+            let a0 = &coef[j * k..j * k + k];
+            let a1 = &coef[(j + 1) * k..(j + 1) * k + k];
+            let mut it0 = s0.chunks_exact_mut(R);
+            let mut it1 = s1.chunks_exact_mut(R);
+            let mut itp = block.chunks_exact(k * R);
+            for ((x0, x1), pc) in (&mut it0).zip(&mut it1).zip(&mut itp) {
+                let mut c0 = [0.0; R];
+                let mut c1 = [0.0; R];
+                c0.copy_from_slice(x0);
+                c1.copy_from_slice(x1);
+                tile2(&mut c0, &mut c1, pc, a0, a1);
+                x0.copy_from_slice(&c0);
+                x1.copy_from_slice(&c1);
+            }
+            let (x0, x1) = (it0.into_remainder(), it1.into_remainder());
+            if let (false, Some(pc)) = (x0.is_empty(), itp.next()) {
+                let l = x0.len();
+                let mut c0 = [0.0; R];
+                let mut c1 = [0.0; R];
+                c0[..l].copy_from_slice(x0);
+                c1[..l].copy_from_slice(x1);
+                tile2(&mut c0, &mut c1, pc, a0, a1);
+                x0.copy_from_slice(&c0[..l]);
+                x1.copy_from_slice(&c1[..l]);
+            }
+            j += 2;
+        }
+        if j < n {
+            let s0 = &mut p[j * ld + r0..j * ld + r1];
+            let a0 = &coef[j * k..j * k + k];
+            for (x0, pc) in s0.chunks_mut(R).zip(block.chunks_exact(k * R)) {
+                let l = x0.len();
+                let mut c0 = [0.0; R];
+                c0[..l].copy_from_slice(x0);
+                tile1(&mut c0, pc, a0);
+                x0.copy_from_slice(&c0[..l]);
+            }
+        }
+        r0 = r1;
+    }
+}
+
+/// The tiled kernel: faer on the lower triangle, tile by tile, each tile mirrored while hot.
+pub(crate) fn tiled_update(
+    p: &mut [f64],
+    ld: usize,
+    n: usize,
+    u: MatRef<'_, f64>,
+    signs: &[f64],
+    ws: &mut KernelWorkspace,
+) {
+    let k = u.ncols();
+    // v = u diag(signs), so that tile(I, J) −= u_I v_Jᵀ.
+    ws.scaled.clear();
+    ws.scaled.resize(n * k, 0.0);
+    for (kk, &s) in signs.iter().enumerate() {
+        let col = u.col(kk);
+        for (i, v) in ws.scaled[kk * n..(kk + 1) * n].iter_mut().enumerate() {
+            *v = s * col[i];
+        }
+    }
+    let v = MatRef::from_column_major_slice(&ws.scaled, n, k);
+    ws.tile.clear();
+    ws.tile.resize(TILE * TILE, 0.0);
+    let scratch = &mut ws.tile;
+    let mut j0 = 0;
+    while j0 < n {
+        let bj = TILE.min(n - j0);
+        {
+            let d =
+                MatMut::from_column_major_slice_with_stride_mut(&mut p[j0 * ld + j0..], bj, bj, ld);
+            triangular::matmul(
+                d,
+                BlockStructure::TriangularLower,
+                Accum::Add,
+                u.subrows(j0, bj),
+                BlockStructure::Rectangular,
+                v.subrows(j0, bj).transpose(),
+                BlockStructure::Rectangular,
+                -1.0,
+                Par::Seq,
+            );
+            for c in 0..bj {
+                for r in c + 1..bj {
+                    p[(j0 + r) * ld + j0 + c] = p[(j0 + c) * ld + j0 + r];
+                }
+            }
+        }
+        let mut i0 = j0 + bj;
+        while i0 < n {
+            let bi = TILE.min(n - i0);
+            let (left, right) = p.split_at_mut(i0 * ld);
+            {
+                let d = MatMut::from_column_major_slice_with_stride_mut(
+                    &mut left[j0 * ld + i0..],
+                    bi,
+                    bj,
+                    ld,
+                );
+                matmul(
+                    d,
+                    Accum::Add,
+                    u.subrows(i0, bi),
+                    v.subrows(j0, bj).transpose(),
+                    -1.0,
+                    Par::Seq,
+                );
+            }
+            // Tile (rows i0.., cols j0..) → scratch (contiguous) → mirror (rows j0.., cols i0..).
+            for r in 0..bj {
+                let s = (j0 + r) * ld + i0;
+                scratch[r * bi..r * bi + bi].copy_from_slice(&left[s..s + bi]);
+            }
+            for c in 0..bi {
+                let dst = &mut right[c * ld + j0..c * ld + j0 + bj];
+                for (d, s) in dst.iter_mut().zip(scratch[c..].iter().step_by(bi)) {
+                    *d = *s;
+                }
+            }
+            i0 += bi;
+        }
+        j0 += bj;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::Mat;
+
+    fn sample(n: usize, k: usize, ld: usize) -> (Vec<f64>, Mat<f64>, Vec<f64>) {
+        let mut p = vec![0.0; ld * ld];
+        let mut seed = 12345u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for j in 0..n {
+            for i in 0..=j {
+                let x = rnd();
+                p[j * ld + i] = x;
+                p[i * ld + j] = x;
+            }
+        }
+        let u = Mat::from_fn(n, k, |_, _| rnd());
+        let signs = (0..k)
+            .map(|kk| if kk % 3 == 2 { -1.0 } else { 1.0 })
+            .collect();
+        (p, u, signs)
+    }
+
+    fn check(n: usize, k: usize, tiled: bool) {
+        let ld = n + 3;
+        let (mut p, u, signs) = sample(n, k, ld);
+        let p0 = p.clone();
+        let mut ws = KernelWorkspace::default();
+        if tiled {
+            tiled_update(&mut p, ld, n, u.as_ref(), &signs, &mut ws);
+        } else {
+            stream_update(&mut p, ld, n, u.as_ref(), &signs, &mut ws);
+        }
+        for j in 0..n {
+            for i in 0..n {
+                let mut want = p0[j * ld + i];
+                for kk in 0..k {
+                    want -= signs[kk] * u[(i, kk)] * u[(j, kk)];
+                }
+                let got = p[j * ld + i];
+                assert!(
+                    (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
+                    "({i},{j}) {got} vs {want}"
+                );
+                assert_eq!(
+                    got.to_bits(),
+                    p[i * ld + j].to_bits(),
+                    "asymmetric at ({i},{j})"
+                );
+            }
+            // padding rows untouched
+            for i in n..ld {
+                assert_eq!(p[j * ld + i], p0[j * ld + i]);
+            }
+        }
+    }
+
+    #[test]
+    fn stream_kernel_matches_definition_and_is_exactly_symmetric() {
+        for &(n, k) in &[(1, 1), (5, 2), (17, 3), (33, 2), (40, 7), (70, 12)] {
+            check(n, k, false);
+        }
+    }
+
+    #[test]
+    fn tiled_kernel_matches_definition_and_is_exactly_symmetric() {
+        for &(n, k) in &[(1, 13), (20, 16), (300, 14), (530, 40)] {
+            check(n, k, true);
+        }
+    }
+}

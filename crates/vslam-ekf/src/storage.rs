@@ -1,0 +1,160 @@
+//! Dense symmetric covariance storage with spare capacity: one column-major buffer with a
+//! leading dimension (`ld`) larger than the active size, so that landmarks can be appended
+//! without reallocation and removed by moving blocks in place.
+//!
+//! The buffer is allocated zeroed (`calloc`, so the operating system maps pages only when
+//! they are first written): the resident memory is that of the active n×n part, even when
+//! the capacity is larger. The capacity grows by a factor 1.5 (amortized O(n) per inserted
+//! component), or is set exactly with [`crate::Ekf::reserve`].
+
+use faer::{MatMut, MatRef};
+
+use crate::error::{EkfError, Result};
+
+/// Growth factor numerator/denominator for the capacity (1.5).
+const GROWTH_NUM: usize = 3;
+const GROWTH_DEN: usize = 2;
+
+/// The covariance: active dimension `n`, capacity `ld` (rows and columns).
+#[derive(Debug, Clone)]
+pub(crate) struct SymStorage {
+    data: Vec<f64>,
+    ld: usize,
+    n: usize,
+}
+
+fn alloc(cap: usize) -> Result<Vec<f64>> {
+    let len = cap
+        .checked_mul(cap)
+        .filter(|len| {
+            len.checked_mul(core::mem::size_of::<f64>())
+                .is_some_and(|b| b <= isize::MAX as usize)
+        })
+        .ok_or(EkfError::CapacityOverflow { requested: cap })?;
+    Ok(vec![0.0; len])
+}
+
+impl SymStorage {
+    /// An n×n zero matrix with room for `cap` ≥ n.
+    pub(crate) fn zeros(n: usize, cap: usize) -> Result<Self> {
+        let cap = cap.max(n);
+        Ok(Self {
+            data: alloc(cap)?,
+            ld: cap,
+            n,
+        })
+    }
+
+    pub(crate) fn capacity(&self) -> usize {
+        self.ld
+    }
+
+    /// Bytes allocated for the covariance buffer.
+    pub(crate) fn allocated_bytes(&self) -> usize {
+        self.data.len() * core::mem::size_of::<f64>()
+    }
+
+    pub(crate) fn view(&self) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice_with_stride(&self.data, self.n, self.n, self.ld.max(1))
+    }
+
+    pub(crate) fn view_mut(&mut self) -> MatMut<'_, f64> {
+        MatMut::from_column_major_slice_with_stride_mut(
+            &mut self.data,
+            self.n,
+            self.n,
+            self.ld.max(1),
+        )
+    }
+
+    /// The raw buffer with its leading dimension and active size, for the kernels.
+    pub(crate) fn raw_mut(&mut self) -> (&mut [f64], usize, usize) {
+        (&mut self.data, self.ld, self.n)
+    }
+
+    /// Makes room for an active dimension of `needed` (geometric growth when exact is false).
+    pub(crate) fn reserve(&mut self, needed: usize, exact: bool) -> Result<()> {
+        if needed <= self.ld {
+            return Ok(());
+        }
+        let new_ld = if exact {
+            needed
+        } else {
+            needed.max(self.ld * GROWTH_NUM / GROWTH_DEN).max(8)
+        };
+        let mut data = alloc(new_ld)?;
+        let n = self.n;
+        for j in 0..n {
+            data[j * new_ld..j * new_ld + n]
+                .copy_from_slice(&self.data[j * self.ld..j * self.ld + n]);
+        }
+        self.data = data;
+        self.ld = new_ld;
+        Ok(())
+    }
+
+    /// Releases spare capacity beyond the active dimension.
+    pub(crate) fn shrink_to_fit(&mut self) -> Result<()> {
+        if self.ld == self.n {
+            return Ok(());
+        }
+        let n = self.n;
+        let mut data = alloc(n)?;
+        for j in 0..n {
+            data[j * n..j * n + n].copy_from_slice(&self.data[j * self.ld..j * self.ld + n]);
+        }
+        self.data = data;
+        self.ld = n;
+        Ok(())
+    }
+
+    /// Appends a block of dimension d: `cross` (n×d) is the new columns' top part (and,
+    /// transposed, the new rows' left part), `corner` (d×d, symmetric) the diagonal block.
+    /// Capacity must have been reserved.
+    pub(crate) fn push_block(&mut self, cross: MatRef<'_, f64>, corner: MatRef<'_, f64>) {
+        let (n, d, ld) = (self.n, corner.nrows(), self.ld);
+        debug_assert!(n + d <= ld && cross.nrows() == n && cross.ncols() == d);
+        for c in 0..d {
+            let col = &mut self.data[(n + c) * ld..(n + c) * ld + n + d];
+            for (i, v) in col[..n].iter_mut().enumerate() {
+                *v = cross[(i, c)];
+            }
+            for (i, v) in col[n..].iter_mut().enumerate() {
+                *v = corner[(i, c)];
+            }
+        }
+        for j in 0..n {
+            let col = &mut self.data[j * ld + n..j * ld + n + d];
+            for (c, v) in col.iter_mut().enumerate() {
+                *v = cross[(j, c)];
+            }
+        }
+        self.n = n + d;
+    }
+
+    /// Drops rows and columns `a..a+d` (exact marginalization of that block), moving the
+    /// later blocks up and left in place.
+    pub(crate) fn remove_range(&mut self, a: usize, d: usize) {
+        let (n, ld) = (self.n, self.ld);
+        debug_assert!(a + d <= n);
+        let tail = n - a - d;
+        // Columns before the block: shift their rows below the block up by d.
+        if tail > 0 {
+            for j in 0..a {
+                let base = j * ld;
+                self.data.copy_within(base + a + d..base + n, base + a);
+            }
+        }
+        // Columns after the block: move column j to j - d, with the same row shift.
+        // Destinations never overlap sources not yet read (dst index ≤ src index).
+        for j in a + d..n {
+            let src = j * ld;
+            let dst = (j - d) * ld;
+            self.data.copy_within(src..src + a, dst);
+            if tail > 0 {
+                self.data.copy_within(src + a + d..src + n, dst + a);
+            }
+        }
+        self.n = n - d;
+    }
+}

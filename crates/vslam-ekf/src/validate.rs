@@ -1,0 +1,111 @@
+//! Input checks shared by every public call: sizes, finiteness, symmetry, variances.
+
+use faer::MatRef;
+
+use crate::error::{EkfError, Result};
+
+/// Relative tolerance for the symmetry check of input covariances.
+pub(crate) const SYMMETRY_TOL: f64 = 1e-9;
+
+pub(crate) fn check_len(what: &str, expected: usize, got: usize) -> Result<()> {
+    if expected == got {
+        Ok(())
+    } else {
+        Err(EkfError::DimensionMismatch {
+            what: what.to_owned(),
+            expected,
+            got,
+        })
+    }
+}
+
+pub(crate) fn check_finite_slice(what: &str, v: &[f64]) -> Result<()> {
+    match v.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(index) => Err(EkfError::NonFinite {
+            what: what.to_owned(),
+            index,
+            value: v[index],
+        }),
+    }
+}
+
+/// Checks the shape and finiteness of a matrix.
+pub(crate) fn check_matrix(what: &str, m: MatRef<'_, f64>, rows: usize, cols: usize) -> Result<()> {
+    check_len(&format!("{what} rows"), rows, m.nrows())?;
+    check_len(&format!("{what} columns"), cols, m.ncols())?;
+    for j in 0..cols {
+        for i in 0..rows {
+            let value = m[(i, j)];
+            if !value.is_finite() {
+                return Err(EkfError::NonFinite {
+                    what: what.to_owned(),
+                    index: j * rows + i,
+                    value,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Checks a covariance: square `dim`×`dim`, finite, symmetric to a relative 1e-9, with a
+/// non-negative diagonal (and a strictly positive one when `strict`).
+pub(crate) fn check_covariance(
+    what: &str,
+    m: MatRef<'_, f64>,
+    dim: usize,
+    strict: bool,
+) -> Result<()> {
+    check_matrix(what, m, dim, dim)?;
+    for j in 0..dim {
+        let d = m[(j, j)];
+        if d < 0.0 || (strict && d <= 0.0) {
+            return Err(EkfError::NegativeVariance {
+                what: what.to_owned(),
+                index: j,
+                value: d,
+            });
+        }
+        for i in 0..j {
+            let (upper, lower) = (m[(i, j)], m[(j, i)]);
+            let scale = upper.abs().max(lower.abs()).max(f64::MIN_POSITIVE);
+            if (upper - lower).abs() > SYMMETRY_TOL * scale {
+                return Err(EkfError::NotSymmetric {
+                    what: what.to_owned(),
+                    row: i,
+                    col: j,
+                    upper,
+                    lower,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn check_angles(what: &str, angles: &[usize], dim: usize) -> Result<()> {
+    match angles.iter().find(|&&a| a >= dim) {
+        None => Ok(()),
+        Some(&index) => Err(EkfError::InvalidAngleIndex {
+            what: what.to_owned(),
+            index,
+            dim,
+        }),
+    }
+}
+
+/// Wraps an angle to (−π, π].
+#[inline]
+pub fn wrap_angle(a: f64) -> f64 {
+    use core::f64::consts::PI;
+    if a > -PI && a <= PI {
+        return a;
+    }
+    let two_pi = 2.0 * PI;
+    let mut w = a.rem_euclid(two_pi); // [0, 2π)
+    if w > PI {
+        w -= two_pi;
+    }
+    w
+}

@@ -1,0 +1,166 @@
+//! Shared helpers of the integration tests: a tiny deterministic RNG, random well-conditioned
+//! problems (SPD covariances, Jacobians, observations) and comparisons with the reference.
+
+#![allow(dead_code, missing_docs, clippy::type_complexity)]
+
+use faer::{Mat, MatRef};
+use vslam_ekf::{Block, Ekf, LandmarkId, Observation, wrap_angle};
+
+use crate::reference::NaiveEkf;
+
+/// SplitMix64: small, deterministic, good enough for test data.
+#[derive(Debug, Clone)]
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+    pub fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+    pub fn vec(&mut self, n: usize, scale: f64) -> Vec<f64> {
+        (0..n).map(|_| self.uniform(-scale, scale)).collect()
+    }
+    pub fn mat(&mut self, r: usize, c: usize, scale: f64) -> Mat<f64> {
+        Mat::from_fn(r, c, |_, _| self.uniform(-scale, scale))
+    }
+    /// A Jacobian near the identity pattern (well conditioned).
+    pub fn jac(&mut self, r: usize, c: usize) -> Mat<f64> {
+        let m = self.mat(r, c, 0.5);
+        Mat::from_fn(r, c, |i, j| m[(i, j)] + if i == j { 1.0 } else { 0.0 })
+    }
+    /// A symmetric positive definite matrix with eigenvalues roughly in [floor, floor + d·scale²].
+    pub fn spd(&mut self, d: usize, scale: f64, floor: f64) -> Mat<f64> {
+        let a = self.mat(d, d, scale);
+        let s = &a * a.transpose();
+        Mat::from_fn(d, d, |i, j| {
+            0.5 * (s[(i, j)] + s[(j, i)]) + if i == j { floor } else { 0.0 }
+        })
+    }
+}
+
+/// A random observation of `id` for a filter with robot dimension `r` and landmark dim `d`.
+pub fn random_obs(rng: &mut Rng, id: LandmarkId, r: usize, d: usize, m: usize) -> Observation {
+    Observation::new(
+        id,
+        rng.vec(m, 0.3),
+        rng.mat(m, r, 1.0),
+        rng.jac(m, d),
+        rng.spd(m, 0.3, 0.05),
+    )
+    .unwrap()
+}
+
+/// Both filters with the same robot block: r-dimensional, last component an angle.
+pub fn pair(rng: &mut Rng, r: usize, joseph: bool) -> (Ekf, NaiveEkf) {
+    let x = rng.vec(r, 2.0);
+    let p = rng.spd(r, 0.5, 0.05);
+    let angles = [r - 1];
+    let fast = Ekf::new(&x, p.as_ref(), &angles)
+        .unwrap()
+        .with_options(vslam_ekf::UpdateOptions { joseph });
+    let naive = NaiveEkf::new(&x, p.as_ref(), &angles);
+    (fast, naive)
+}
+
+/// Random insertion arguments: sources are the robot and sometimes an existing landmark.
+pub fn random_insert(
+    rng: &mut Rng,
+    ekf: &Ekf,
+    d: usize,
+) -> (Vec<f64>, Vec<usize>, Vec<(Block, Mat<f64>)>, Mat<f64>) {
+    let mean = rng.vec(d, 5.0);
+    let angles = if rng.below(4) == 0 {
+        vec![d - 1]
+    } else {
+        vec![]
+    };
+    let mut sources = vec![(Block::Robot, rng.jac(d, ekf.robot_dim()))];
+    let ids: Vec<LandmarkId> = ekf.ids().collect();
+    if !ids.is_empty() && rng.below(2) == 0 {
+        let id = ids[rng.below(ids.len())];
+        let dl = ekf.landmark_dim(id).unwrap();
+        sources.push((Block::Landmark(id), rng.mat(d, dl, 0.5)));
+    }
+    let added = rng.spd(d, 0.4, 0.02);
+    (mean, angles, sources, added)
+}
+
+pub fn insert_both(rng: &mut Rng, fast: &mut Ekf, naive: &mut NaiveEkf, d: usize) -> LandmarkId {
+    let (mean, angles, sources, added) = random_insert(rng, fast, d);
+    let srcs: Vec<(Block, MatRef<'_, f64>)> =
+        sources.iter().map(|(b, j)| (*b, j.as_ref())).collect();
+    let id = fast
+        .insert_landmark(&mean, &angles, &srcs, added.as_ref())
+        .unwrap();
+    let id2 = naive.insert(&mean, &angles, &srcs, added.as_ref());
+    assert_eq!(id, id2);
+    id
+}
+
+/// Largest absolute entry.
+pub fn max_abs(m: MatRef<'_, f64>) -> f64 {
+    let mut s = 0.0f64;
+    for j in 0..m.ncols() {
+        for i in 0..m.nrows() {
+            s = s.max(m[(i, j)].abs());
+        }
+    }
+    s
+}
+
+/// Asserts the fast filter equals the reference to `tol` relative (angles compared wrapped).
+pub fn assert_close(fast: &Ekf, naive: &NaiveEkf, tol: f64, ctx: &str) {
+    assert_eq!(fast.dim(), naive.dim(), "{ctx}: dim");
+    let ids: Vec<LandmarkId> = fast.ids().collect();
+    let nids: Vec<LandmarkId> = naive.blocks.iter().map(|b| b.0).collect();
+    assert_eq!(ids, nids, "{ctx}: ids");
+    let p = fast.covariance();
+    let scale = max_abs(naive.p.as_ref()).max(1.0);
+    for j in 0..p.ncols() {
+        for i in 0..p.nrows() {
+            let (a, b) = (p[(i, j)], naive.p[(i, j)]);
+            assert!(
+                (a - b).abs() <= tol * scale,
+                "{ctx}: P({i},{j}) = {a} vs reference {b} (scale {scale})"
+            );
+        }
+    }
+    let xs = naive.x.iter().fold(1.0f64, |s, v| s.max(v.abs()));
+    for (i, (a, b)) in fast.mean().iter().zip(&naive.x).enumerate() {
+        let diff = wrap_angle(a - b).abs().min((a - b).abs());
+        assert!(diff <= tol * xs, "{ctx}: x[{i}] = {a} vs reference {b}");
+    }
+}
+
+/// Exact symmetry and positive semi-definiteness (min eigenvalue ≥ −tol·max|P|).
+pub fn assert_sym_psd(p: MatRef<'_, f64>, tol: f64, ctx: &str) {
+    let n = p.nrows();
+    for j in 0..n {
+        for i in 0..j {
+            assert_eq!(
+                p[(i, j)].to_bits(),
+                p[(j, i)].to_bits(),
+                "{ctx}: P not exactly symmetric at ({i},{j})"
+            );
+        }
+    }
+    if n == 0 {
+        return;
+    }
+    let eig = p.self_adjoint_eigenvalues(faer::Side::Lower).unwrap();
+    let min = eig.iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(
+        min >= -tol * max_abs(p).max(1e-300),
+        "{ctx}: min eigenvalue {min}"
+    );
+}
