@@ -202,6 +202,10 @@ pub struct OdometryNoiseConfig {
     /// Part of σ_ω proportional to |ω|.
     #[serde(default)]
     pub k_omega: f64,
+    /// When set, the σ's are densities at this reference step \[s\] (variance over a step
+    /// of dt is σ²·reference_dt/dt); absent: the paper's per-step noise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_dt: Option<f64>,
 }
 
 impl OdometryNoiseConfig {
@@ -212,7 +216,7 @@ impl OdometryNoiseConfig {
             sigma_omega: self.sigma_omega,
             k_v: self.k_v,
             k_omega: self.k_omega,
-            reference_dt: None,
+            reference_dt: self.reference_dt,
         }
     }
 }
@@ -579,6 +583,9 @@ impl Scenario {
         non_negative("odometry.sigma_omega", o.sigma_omega)?;
         non_negative("odometry.k_v", o.k_v)?;
         non_negative("odometry.k_omega", o.k_omega)?;
+        if let Some(r) = o.reference_dt {
+            positive("odometry.reference_dt", r)?;
+        }
         self.validate_faults()?;
         self.validate_camera()?;
         self.validate_pan_tilt()?;

@@ -233,14 +233,10 @@ impl Simulator {
         self.scenario.dt
     }
 
-    /// Total number of steps including the initial frame (`step_count() + 1`).
-    pub fn len(&self) -> u64 {
+    /// Total number of steps of the run including the initial frame
+    /// (`scenario.step_count() + 1`); [`ExactSizeIterator::len`] gives those left.
+    pub fn total_steps(&self) -> u64 {
         self.total_steps + 1
-    }
-
-    /// Never true: a run has at least the initial frame and one motion step.
-    pub fn is_empty(&self) -> bool {
-        false
     }
 
     /// The index of the next step.
@@ -303,7 +299,7 @@ impl Simulator {
                 self.pose.y + d.y,
                 wrap_angle(self.pose.theta + d.z),
             );
-            let odometry = self.noisy(Odometry::default());
+            let odometry = self.noisy(Odometry::default(), dt);
             return (Odometry::default(), odometry, Some(FaultKind::Lift));
         }
         let wheels = if self.schedule.in_still_phase(t0) {
@@ -311,7 +307,7 @@ impl Simulator {
         } else {
             self.controller.command(&self.pose, dt)
         };
-        let odometry = self.noisy(wheels);
+        let odometry = self.noisy(wheels, dt);
         let true_velocity = match fault {
             Some(f) => Odometry::new(f.factors.0 * wheels.v, f.factors.1 * wheels.omega),
             None => wheels,
@@ -323,9 +319,9 @@ impl Simulator {
         (true_velocity, odometry, fault.map(|f| f.kind))
     }
 
-    /// Wheel velocities plus the eq. 5 noise.
-    fn noisy(&mut self, wheels: Odometry) -> Odometry {
-        let n = self.model.control_noise(&wheels.to_vector());
+    /// Wheel velocities plus the eq. 5 noise (as the model gives it for a step of `dt`).
+    fn noisy(&mut self, wheels: Odometry, dt: f64) -> Odometry {
+        let n = self.model.control_noise_for(&wheels.to_vector(), dt);
         let ev: f64 = self.odometry_rng.sample(StandardNormal);
         let ew: f64 = self.odometry_rng.sample(StandardNormal);
         Odometry::new(

@@ -37,7 +37,8 @@ fn same_seed_same_run_other_seed_other_run() {
 #[test]
 fn steps_are_numbered_and_timed() {
     let (sim, steps) = default_steps();
-    assert_eq!(sim.len(), steps.len() as u64);
+    assert_eq!(sim.total_steps(), steps.len() as u64);
+    assert_eq!(sim.len(), 0, "none left");
     assert_eq!(
         Simulator::new(&Scenario::default_scenario()).unwrap().len(),
         1201
@@ -224,7 +225,7 @@ fn noise_statistics_match_sigma() {
     let model = sim.motion_model();
     let (mut zv, mut zv2, mut zw, mut zw2, mut m) = (0.0, 0.0, 0.0, 0.0, 0.0);
     for st in steps.iter().skip(1) {
-        let n = model.control_noise(&st.true_velocity.to_vector());
+        let n = model.control_noise_for(&st.true_velocity.to_vector(), st.dt);
         let a = (st.odometry.v - st.true_velocity.v) / n[(0, 0)].sqrt();
         let b = (st.odometry.omega - st.true_velocity.omega) / n[(1, 1)].sqrt();
         zv += a;
@@ -305,7 +306,8 @@ fn given_pan_tilt_is_used_and_other_worlds_run() {
         let l = sim.world().get(o.feature_id).unwrap().position;
         assert!(sim.camera().observe(&chosen, &b.true_pose, &l).is_ok());
     }
-    assert_eq!(sim.len(), 31);
+    assert_eq!(sim.total_steps(), 31);
+    assert_eq!(sim.len(), 29);
     assert_eq!(sim.by_ref().count(), 29);
     assert!(sim.next_step().is_none());
 }
@@ -323,4 +325,23 @@ fn dead_reckoning_drifts_by_metres_on_the_default_scenario() {
     let last = steps.last().unwrap().true_pose;
     let fin = (dr.pose().x - last.x).hypot(dr.pose().y - last.y);
     assert!(ate > 0.5 && fin > 1.0, "ATE {ate}, final {fin}");
+}
+
+#[test]
+fn noise_density_form_scales_the_odometry_variance() {
+    // σ's as densities at 0.025 s over steps of 0.1 s: a quarter of the per-step variance.
+    let mut s = Scenario::default_scenario();
+    s.faults.clear();
+    s.odometry.k_v = 0.0;
+    s.odometry.k_omega = 0.0;
+    s.odometry.reference_dt = Some(0.025);
+    let (_, steps) = run(&s);
+    let var = steps
+        .iter()
+        .skip(1)
+        .map(|st| (st.odometry.v - st.true_velocity.v).powi(2))
+        .sum::<f64>()
+        / (steps.len() - 1) as f64;
+    let want = s.odometry.sigma_v.powi(2) / 4.0;
+    assert!((var / want - 1.0).abs() < 0.1, "{var} vs {want}");
 }
