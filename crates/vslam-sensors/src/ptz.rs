@@ -457,6 +457,18 @@ impl ObservationModel<2, 3> for PtzCamera {
         self.project(*setting, robot, landmark)
     }
 
+    fn validate_setting(&self, setting: &PanTilt) -> Result<(), SensorError> {
+        finite("pan", setting.pan)?;
+        finite("tilt", setting.tilt)?;
+        Ok(())
+    }
+
+    fn validate_measurement(&self, z: &Vector2<f64>) -> Result<(), SensorError> {
+        finite("pixel u", z[0])?;
+        finite("pixel v", z[1])?;
+        Ok(())
+    }
+
     fn noise(&self) -> Matrix2<f64> {
         Matrix2::new(
             self.noise.sigma_u.powi(2),

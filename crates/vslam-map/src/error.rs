@@ -1,0 +1,31 @@
+//! The map crate's error type.
+
+use vslam_ekf::{EkfError, LandmarkId};
+use vslam_sensors::SensorError;
+
+/// What went wrong in map management or the pipeline.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MapError {
+    /// The estimator refused an operation (it is unchanged).
+    #[error("estimator: {0}")]
+    Ekf(#[from] EkfError),
+    /// A sensor or motion model refused its input.
+    #[error("model: {0}")]
+    Sensor(#[from] SensorError),
+    /// A configuration value is out of range.
+    #[error("invalid configuration {name} = {value}: {reason}")]
+    InvalidConfig {
+        /// The field.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The valid range.
+        reason: &'static str,
+    },
+    /// No landmark with this id is in the map.
+    #[error("unknown landmark {0}")]
+    UnknownLandmark(LandmarkId),
+    /// The innovation covariance of an observation is not positive definite.
+    #[error("innovation covariance is not positive definite")]
+    NotPositiveDefinite,
+}

@@ -1,0 +1,905 @@
+//! The SLAM pipeline: one [`Slam`] type, generic over the motion and observation models,
+//! whose [`Slam::step`] runs predict → associate → update → manage (paper §IV.A) and
+//! reports what happened.
+
+use std::collections::{BTreeMap, HashMap};
+
+use faer::Mat;
+use nalgebra::{Matrix3, SMatrix, SVector};
+use vslam_ekf::{Block, Ekf, LandmarkId, Observation, UpdateOptions};
+use vslam_geometry::Pose2;
+use vslam_sensors::{InverseModel, MotionModel, SensorError, View};
+
+use crate::MapError;
+use crate::association::{Candidate, JcbbConfig, jcbb, nearest_neighbour};
+use crate::buffer::{BufferConfig, BufferedObservation, FeatureBuffer};
+use crate::convert::mat_from;
+
+/// What identifies a feature across observations: a simulated feature id, a barcode, a
+/// descriptor's cluster. It pairs buffered observations for initialization and, with
+/// [`Association::Known`], matches observations to landmarks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct FeatureId(pub u64);
+
+impl std::fmt::Display for FeatureId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "feature {}", self.0)
+    }
+}
+
+/// One extracted observation of a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement<S, const Z: usize> {
+    /// What identifies the feature, if the sensor tells.
+    pub feature: Option<FeatureId>,
+    /// The sensor's articulation at capture (pan/tilt for the PTZ camera).
+    pub setting: S,
+    /// The measurement.
+    pub z: SVector<f64, Z>,
+}
+
+/// How observations are matched to mapped landmarks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Association {
+    /// By [`FeatureId`], then gated.
+    #[default]
+    Known,
+    /// Greedy nearest neighbour under the Mahalanobis gate, identities ignored.
+    NearestNeighbour,
+    /// Joint compatibility branch and bound, identities ignored.
+    Jcbb,
+}
+
+/// Where the past pose of a two-view initialization comes from (DESIGN.md §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum InitForm {
+    /// The paper's: the pose *estimate* stored with the buffered observation, treated as
+    /// uncorrelated with the present state (its covariance is added as noise).
+    Seed,
+    /// Consistent: the pose is cloned into the state at first sighting, the landmark is
+    /// triangulated from clone + current pose, then the clone is marginalized.
+    #[default]
+    Cloned,
+}
+
+/// How the matched observations of a step update the filter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum UpdateMode {
+    /// All in one stacked update.
+    #[default]
+    Block,
+    /// One at a time, relinearizing (and re-gating) between them.
+    Sequential,
+}
+
+/// Which landmark leaves a full map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum RemovalRule {
+    /// The one seen longest ago.
+    #[default]
+    LeastRecentlySeen,
+    /// The one with the largest covariance trace (the least information lost).
+    LeastInformative,
+}
+
+/// An upper bound on the number of landmarks in the state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MapLimit {
+    /// Maximum number of landmarks (≥ 1).
+    pub max_landmarks: usize,
+    /// Which one to remove when a new one enters a full map.
+    pub rule: RemovalRule,
+}
+
+/// Configuration of the pipeline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlamConfig {
+    /// Association method.
+    pub association: Association,
+    /// Probability of the χ² gate on the NIS (per observation; JCBB also jointly).
+    pub gate_probability: f64,
+    /// Block or sequential update.
+    pub update: UpdateMode,
+    /// Joseph-form covariance update.
+    pub joseph: bool,
+    /// Past-pose form of two-view initialization.
+    pub init_form: InitForm,
+    /// Minimum parallax between a buffered and a new view to triangulate \[rad\].
+    pub min_parallax_rad: f64,
+    /// Buffer limits.
+    pub buffer: BufferConfig,
+    /// Optional bound on the map size.
+    pub map_limit: Option<MapLimit>,
+    /// JCBB search limits.
+    pub jcbb: JcbbConfig,
+}
+
+impl Default for SlamConfig {
+    fn default() -> Self {
+        Self {
+            association: Association::Known,
+            gate_probability: 0.999,
+            update: UpdateMode::Block,
+            joseph: false,
+            init_form: InitForm::Cloned,
+            min_parallax_rad: 5f64.to_radians(),
+            buffer: BufferConfig::default(),
+            map_limit: None,
+            jcbb: JcbbConfig::default(),
+        }
+    }
+}
+
+impl SlamConfig {
+    /// Checks every field; errors name it.
+    pub fn validate(&self) -> Result<(), MapError> {
+        if !(self.gate_probability > 0.0 && self.gate_probability < 1.0) {
+            return Err(MapError::InvalidConfig {
+                name: "gate_probability",
+                value: self.gate_probability,
+                reason: "must be in (0, 1)",
+            });
+        }
+        if !(self.min_parallax_rad >= 0.0 && self.min_parallax_rad < std::f64::consts::PI) {
+            return Err(MapError::InvalidConfig {
+                name: "min_parallax_rad",
+                value: self.min_parallax_rad,
+                reason: "must be in [0, π)",
+            });
+        }
+        if let Some(l) = self.map_limit
+            && l.max_landmarks == 0
+        {
+            return Err(MapError::InvalidConfig {
+                name: "map_limit.max_landmarks",
+                value: 0.0,
+                reason: "must be ≥ 1",
+            });
+        }
+        self.buffer.validate()
+    }
+}
+
+/// What the map knows about one landmark besides its estimate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LandmarkInfo {
+    /// Its block in the filter.
+    pub id: LandmarkId,
+    /// The feature it was initialized from.
+    pub feature: Option<FeatureId>,
+    /// Step at which it entered the map.
+    pub created_step: u64,
+    /// Last step at which an observation updated it.
+    pub last_seen_step: u64,
+    /// How many observations updated it.
+    pub times_seen: u64,
+}
+
+/// A mapped landmark with its estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MappedLandmark<const L: usize> {
+    /// Bookkeeping.
+    pub info: LandmarkInfo,
+    /// Mean.
+    pub mean: SVector<f64, L>,
+    /// Marginal covariance.
+    pub cov: SMatrix<f64, L, L>,
+}
+
+/// Why an observation was not used.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rejection {
+    /// Index of the observation in the step's input.
+    pub index: usize,
+    /// The reason.
+    pub error: MapError,
+}
+
+/// What one step did.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct StepReport {
+    /// Step number (1-based after the first call).
+    pub step: u64,
+    /// Time after the step \[s\].
+    pub time: f64,
+    /// Observations that updated a landmark: (index, landmark).
+    pub matched: Vec<(usize, LandmarkId)>,
+    /// NIS of each matched observation (same order as `matched`).
+    pub nis: Vec<f64>,
+    /// NIS of the step's stacked innovation and its degrees of freedom.
+    pub step_nis: Option<(f64, usize)>,
+    /// Observations of a mapped landmark that failed the gate: (index, landmark, NIS).
+    pub gated_out: Vec<(usize, LandmarkId, f64)>,
+    /// Observations put into (or kept waiting in) the buffer.
+    pub buffered: Vec<usize>,
+    /// Unmatched observations of new features refused because the buffer was full.
+    pub buffer_full: Vec<usize>,
+    /// Landmarks created: (index of the observation that completed them, landmark).
+    pub initialized: Vec<(usize, LandmarkId)>,
+    /// Landmarks removed by the map limit.
+    pub removed: Vec<LandmarkId>,
+    /// Observations that could not be used at all (NaN, behind the camera, …).
+    pub rejected: Vec<Rejection>,
+    /// Two-view initializations that failed (other than for too little parallax).
+    pub init_failures: Vec<(usize, SensorError)>,
+    /// An update the filter refused (state unchanged by it).
+    pub update_error: Option<MapError>,
+}
+
+/// EKF-SLAM over a planar robot pose and point landmarks, generic over the motion model
+/// (control dimension `U`) and the observation/inverse model (measurement dimension `Z`,
+/// landmark dimension `L`).
+#[derive(Debug)]
+pub struct Slam<M, O, const U: usize, const Z: usize, const L: usize>
+where
+    O: InverseModel<Z, L>,
+{
+    motion: M,
+    sensor: O,
+    config: SlamConfig,
+    ekf: Ekf,
+    landmarks: BTreeMap<LandmarkId, LandmarkInfo>,
+    by_feature: HashMap<FeatureId, LandmarkId>,
+    buffer: FeatureBuffer<O::Setting, Z>,
+    step: u64,
+    time: f64,
+    gate_threshold: f64,
+}
+
+/// χ² gate threshold for `dof` at probability `p`.
+fn gate(dof: usize, p: f64) -> Result<f64, MapError> {
+    Ok(vslam_ekf::chi2_quantile(dof, p)?)
+}
+
+impl<M, O, const U: usize, const Z: usize, const L: usize> Slam<M, O, U, Z, L>
+where
+    M: MotionModel<U>,
+    O: InverseModel<Z, L>,
+{
+    /// A filter at `initial_pose` with covariance `initial_cov` (the paper starts at the
+    /// origin with zero covariance) and no landmarks.
+    pub fn new(
+        motion: M,
+        sensor: O,
+        config: SlamConfig,
+        initial_pose: Pose2,
+        initial_cov: Matrix3<f64>,
+    ) -> Result<Self, MapError> {
+        config.validate()?;
+        initial_pose
+            .validate()
+            .map_err(|e| MapError::Sensor(SensorError::Geometry(e)))?;
+        let mut ekf = Ekf::new(
+            initial_pose.to_vector().as_slice(),
+            mat_from(&initial_cov).as_ref(),
+            &[2],
+        )?;
+        ekf.set_options(UpdateOptions {
+            joseph: config.joseph,
+        });
+        let gate_threshold = gate(Z, config.gate_probability)?;
+        Ok(Self {
+            gate_threshold,
+            motion,
+            sensor,
+            config,
+            ekf,
+            landmarks: BTreeMap::new(),
+            by_feature: HashMap::new(),
+            buffer: FeatureBuffer::new(config.buffer)?,
+            step: 0,
+            time: 0.0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SlamConfig {
+        &self.config
+    }
+
+    /// The observation model.
+    pub fn sensor(&self) -> &O {
+        &self.sensor
+    }
+
+    /// The filter (mean, covariance, layout).
+    pub fn ekf(&self) -> &Ekf {
+        &self.ekf
+    }
+
+    /// The buffer of unmatched observations.
+    pub fn buffer(&self) -> &FeatureBuffer<O::Setting, Z> {
+        &self.buffer
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// Time \[s\] (sum of the steps' dt).
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// The robot pose estimate.
+    pub fn pose(&self) -> Pose2 {
+        let r = self.ekf.robot_mean();
+        Pose2::new(r[0], r[1], r[2])
+    }
+
+    /// The robot pose covariance.
+    pub fn pose_covariance(&self) -> Matrix3<f64> {
+        let c = self.ekf.covariance();
+        Matrix3::from_fn(|i, j| c[(i, j)])
+    }
+
+    /// Number of landmarks in the map (pose clones excluded).
+    pub fn num_landmarks(&self) -> usize {
+        self.landmarks.len()
+    }
+
+    /// Bookkeeping of every landmark, in id order.
+    pub fn landmark_infos(&self) -> impl Iterator<Item = &LandmarkInfo> {
+        self.landmarks.values()
+    }
+
+    /// The landmark of a feature, if mapped.
+    pub fn landmark_of(&self, feature: FeatureId) -> Option<LandmarkId> {
+        self.by_feature.get(&feature).copied()
+    }
+
+    /// One landmark's estimate; `UnknownLandmark` if it is not in the map.
+    pub fn landmark(&self, id: LandmarkId) -> Result<MappedLandmark<L>, MapError> {
+        let info = *self
+            .landmarks
+            .get(&id)
+            .ok_or(MapError::UnknownLandmark(id))?;
+        let mean = SVector::<f64, L>::from_column_slice(self.ekf.landmark_mean(id)?);
+        let range = self.ekf.block_range(Block::Landmark(id))?;
+        let c = self.ekf.covariance();
+        let cov = SMatrix::<f64, L, L>::from_fn(|i, j| c[(range.start + i, range.start + j)]);
+        Ok(MappedLandmark { info, mean, cov })
+    }
+
+    /// Every landmark's estimate, in id order.
+    pub fn landmarks(&self) -> Vec<MappedLandmark<L>> {
+        self.landmarks
+            .keys()
+            .filter_map(|&id| self.landmark(id).ok())
+            .collect()
+    }
+
+    /// Removes a landmark (exact marginalization); `UnknownLandmark` if it is not mapped.
+    pub fn remove_landmark(&mut self, id: LandmarkId) -> Result<(), MapError> {
+        let info = *self
+            .landmarks
+            .get(&id)
+            .ok_or(MapError::UnknownLandmark(id))?;
+        self.ekf.remove_landmark(id)?;
+        self.landmarks.remove(&id);
+        if let Some(f) = info.feature {
+            self.by_feature.remove(&f);
+        }
+        Ok(())
+    }
+
+    /// Runs one step: predict with `control` over `dt`, associate `observations` with the
+    /// map, update, then buffer the unmatched ones and initialize landmarks that have a
+    /// second view with enough parallax.
+    ///
+    /// Errors only when the control or `dt` is unusable (the filter is then unchanged);
+    /// problems with single observations are reported in [`StepReport::rejected`] and
+    /// leave everything else untouched.
+    pub fn step(
+        &mut self,
+        control: &SVector<f64, U>,
+        dt: f64,
+        observations: &[Measurement<O::Setting, Z>],
+    ) -> Result<StepReport, MapError> {
+        // 1. Predict (validated by the model; nothing changes on error).
+        let lin = self.motion.linearize(&self.pose(), control, dt)?;
+        let q =
+            lin.d_control * self.motion.control_noise_for(control, dt) * lin.d_control.transpose();
+        self.ekf.predict(
+            lin.pose.to_vector().as_slice(),
+            mat_from(&lin.d_pose).as_ref(),
+            mat_from(&q).as_ref(),
+        )?;
+        self.step += 1;
+        self.time += dt;
+        let mut report = StepReport {
+            step: self.step,
+            time: self.time,
+            ..StepReport::default()
+        };
+
+        // Expired buffer entries leave, with their clones.
+        let expired = self.buffer.expire(self.time);
+        self.release_clones(&expired);
+
+        // 2. Validate each observation.
+        let mut usable = Vec::with_capacity(observations.len());
+        for (i, m) in observations.iter().enumerate() {
+            match self
+                .sensor
+                .validate_measurement(&m.z)
+                .and_then(|_| self.sensor.validate_setting(&m.setting))
+            {
+                Ok(()) => usable.push(i),
+                Err(e) => report.rejected.push(Rejection {
+                    index: i,
+                    error: e.into(),
+                }),
+            }
+        }
+
+        // 3. Associate.
+        let pairs = self.associate(observations, &usable, &mut report);
+
+        // 4. Update.
+        self.update(observations, &pairs, &mut report);
+
+        // 5. Manage the map.
+        let paired: std::collections::HashSet<usize> = pairs.iter().map(|p| p.0).collect();
+        let gated: std::collections::HashSet<usize> =
+            report.gated_out.iter().map(|g| g.0).collect();
+        let rejected: std::collections::HashSet<usize> =
+            report.rejected.iter().map(|r| r.index).collect();
+        for &i in &usable {
+            if paired.contains(&i) || gated.contains(&i) || rejected.contains(&i) {
+                continue;
+            }
+            if let Err(error) = self.manage(i, &observations[i], &mut report) {
+                report.rejected.push(Rejection { index: i, error });
+            }
+        }
+        Ok(report)
+    }
+
+    /// Linearization of the model for one observation against one landmark, as an
+    /// [`Observation`] block for the filter.
+    fn observation_block(
+        &self,
+        m: &Measurement<O::Setting, Z>,
+        id: LandmarkId,
+    ) -> Result<Observation, MapError> {
+        let l = SVector::<f64, L>::from_column_slice(self.ekf.landmark_mean(id)?);
+        let lin = self.sensor.linearize(&m.setting, &self.pose(), &l)?;
+        let y = self.sensor.residual(&m.z, &lin.z);
+        Ok(Observation::new(
+            id,
+            y.as_slice().to_vec(),
+            mat_from(&lin.d_robot),
+            mat_from(&lin.d_landmark),
+            mat_from(&self.sensor.noise()),
+        )?)
+    }
+
+    /// Individual NIS from the small blocks of P (O(1) per pair, no pass over P).
+    fn individual_nis(&self, obs: &Observation) -> Option<f64> {
+        let c = self.ekf.covariance();
+        let rr = self.ekf.block_range(Block::Robot).ok()?;
+        let lr = self.ekf.block_range(Block::Landmark(obs.landmark)).ok()?;
+        let idx: Vec<usize> = rr.chain(lr).collect();
+        let n = idx.len();
+        let p = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(idx[i], idx[j])]);
+        let m = obs.innovation.len();
+        let h = nalgebra::DMatrix::from_fn(m, n, |i, j| {
+            if j < 3 {
+                obs.h_robot[(i, j)]
+            } else {
+                obs.h_landmark[(i, j - 3)]
+            }
+        });
+        let r = nalgebra::DMatrix::from_fn(m, m, |i, j| obs.noise[(i, j)]);
+        let s = &h * p * h.transpose() + r;
+        let y = nalgebra::DVector::from_column_slice(&obs.innovation);
+        let chol = s.cholesky()?;
+        Some(y.dot(&chol.solve(&y)))
+    }
+
+    /// Joint NIS of several observation blocks (robot + the landmarks involved).
+    fn joint_nis(&self, blocks: &[&Observation]) -> Option<f64> {
+        let c = self.ekf.covariance();
+        let mut idx: Vec<usize> = self.ekf.block_range(Block::Robot).ok()?.collect();
+        let mut offset = HashMap::new();
+        for b in blocks {
+            if let std::collections::hash_map::Entry::Vacant(e) = offset.entry(b.landmark) {
+                e.insert(idx.len());
+                idx.extend(self.ekf.block_range(Block::Landmark(b.landmark)).ok()?);
+            }
+        }
+        let n = idx.len();
+        let m: usize = blocks.iter().map(|b| b.innovation.len()).sum();
+        let p = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(idx[i], idx[j])]);
+        let mut h = nalgebra::DMatrix::zeros(m, n);
+        let mut r = nalgebra::DMatrix::zeros(m, m);
+        let mut y = nalgebra::DVector::zeros(m);
+        let mut row = 0;
+        for b in blocks {
+            let k = b.innovation.len();
+            let off = offset[&b.landmark];
+            for i in 0..k {
+                y[row + i] = b.innovation[i];
+                for j in 0..3 {
+                    h[(row + i, j)] = b.h_robot[(i, j)];
+                }
+                for j in 0..b.h_landmark.ncols() {
+                    h[(row + i, off + j)] = b.h_landmark[(i, j)];
+                }
+                for j in 0..k {
+                    r[(row + i, row + j)] = b.noise[(i, j)];
+                }
+            }
+            row += k;
+        }
+        let s = &h * p * h.transpose() + r;
+        let chol = s.cholesky()?;
+        Some(y.dot(&chol.solve(&y)))
+    }
+
+    /// Matches usable observations to landmarks; returns (observation index, block).
+    fn associate(
+        &self,
+        observations: &[Measurement<O::Setting, Z>],
+        usable: &[usize],
+        report: &mut StepReport,
+    ) -> Vec<(usize, Observation)> {
+        let g = self.gate_threshold;
+        let mut pairs = Vec::new();
+        match self.config.association {
+            Association::Known => {
+                for &i in usable {
+                    let m = &observations[i];
+                    let Some(id) = m.feature.and_then(|f| self.by_feature.get(&f).copied()) else {
+                        continue;
+                    };
+                    match self.observation_block(m, id) {
+                        Ok(block) => match self.individual_nis(&block) {
+                            Some(nis) if nis <= g => pairs.push((i, block)),
+                            Some(nis) => report.gated_out.push((i, id, nis)),
+                            None => report.rejected.push(Rejection {
+                                index: i,
+                                error: MapError::NotPositiveDefinite,
+                            }),
+                        },
+                        Err(e) => report.rejected.push(Rejection { index: i, error: e }),
+                    }
+                }
+            }
+            Association::NearestNeighbour | Association::Jcbb => {
+                let ids: Vec<LandmarkId> = self.landmarks.keys().copied().collect();
+                let mut blocks: HashMap<(usize, usize), Observation> = HashMap::new();
+                let mut candidates = Vec::with_capacity(usable.len());
+                for &i in usable {
+                    let mut cs = Vec::new();
+                    for (k, &id) in ids.iter().enumerate() {
+                        let Ok(block) = self.observation_block(&observations[i], id) else {
+                            continue;
+                        };
+                        if let Some(nis) = self.individual_nis(&block)
+                            && nis <= g
+                        {
+                            cs.push(Candidate { landmark: k, nis });
+                            blocks.insert((i, k), block);
+                        }
+                    }
+                    candidates.push(cs);
+                }
+                let chosen = if self.config.association == Association::NearestNeighbour {
+                    nearest_neighbour(&candidates)
+                } else {
+                    let p = self.config.gate_probability;
+                    jcbb(&candidates, &self.config.jcbb, |hyp| {
+                        let bs: Vec<&Observation> =
+                            hyp.iter().map(|&(j, k)| &blocks[&(usable[j], k)]).collect();
+                        let nis = self.joint_nis(&bs)?;
+                        let threshold = vslam_ekf::chi2_quantile(Z * hyp.len(), p).ok()?;
+                        (nis <= threshold).then_some(nis)
+                    })
+                };
+                for (j, choice) in chosen.into_iter().enumerate() {
+                    let i = usable[j];
+                    if let Some(k) = choice
+                        && let Some(block) = blocks.remove(&(i, k))
+                    {
+                        pairs.push((i, block));
+                    } else if let Some(id) = observations[i]
+                        .feature
+                        .and_then(|f| self.by_feature.get(&f).copied())
+                    {
+                        // Its feature is mapped but no landmark took it: do not buffer it
+                        // (that would duplicate the landmark); report it as gated out.
+                        report.gated_out.push((i, id, f64::INFINITY));
+                    }
+                }
+            }
+        }
+        pairs
+    }
+
+    /// Applies the matched observations (block or sequential).
+    fn update(
+        &mut self,
+        observations: &[Measurement<O::Setting, Z>],
+        pairs: &[(usize, Observation)],
+        report: &mut StepReport,
+    ) {
+        if pairs.is_empty() {
+            return;
+        }
+        let mut seen = Vec::new();
+        match self.config.update {
+            UpdateMode::Block => {
+                let blocks: Vec<Observation> = pairs.iter().map(|p| p.1.clone()).collect();
+                match self.ekf.update_block(&blocks) {
+                    Ok(r) => {
+                        report.nis = r.nis.clone();
+                        report.step_nis = Some((r.step_nis, Z * blocks.len()));
+                        for (i, b) in pairs {
+                            report.matched.push((*i, b.landmark));
+                            seen.push(b.landmark);
+                        }
+                    }
+                    Err(e) => report.update_error = Some(e.into()),
+                }
+            }
+            UpdateMode::Sequential => {
+                let g = self.gate_threshold;
+                let mut total = 0.0;
+                for (k, (i, first)) in pairs.iter().enumerate() {
+                    // Relinearize at the current estimate (the first uses the block as is).
+                    let block = if k == 0 {
+                        Ok(first.clone())
+                    } else {
+                        self.observation_block(&observations[*i], first.landmark)
+                    };
+                    let block = match block {
+                        Ok(b) => b,
+                        Err(e) => {
+                            report.rejected.push(Rejection {
+                                index: *i,
+                                error: e,
+                            });
+                            continue;
+                        }
+                    };
+                    match self.individual_nis(&block) {
+                        Some(nis) if nis <= g => {}
+                        Some(nis) => {
+                            report.gated_out.push((*i, block.landmark, nis));
+                            continue;
+                        }
+                        None => continue,
+                    }
+                    match self.ekf.update(&block) {
+                        Ok(r) => {
+                            total += r.step_nis;
+                            report.nis.extend(r.nis);
+                            report.matched.push((*i, block.landmark));
+                            seen.push(block.landmark);
+                        }
+                        Err(e) => report.update_error = Some(e.into()),
+                    }
+                }
+                if !report.matched.is_empty() {
+                    report.step_nis = Some((total, Z * report.matched.len()));
+                }
+            }
+        }
+        for id in seen {
+            if let Some(info) = self.landmarks.get_mut(&id) {
+                info.last_seen_step = self.step;
+                info.times_seen += 1;
+            }
+        }
+    }
+
+    /// Buffer or initialize one unmatched, usable observation.
+    fn manage(
+        &mut self,
+        i: usize,
+        m: &Measurement<O::Setting, Z>,
+        report: &mut StepReport,
+    ) -> Result<(), MapError> {
+        let pose = self.pose();
+        let current = View {
+            pose,
+            setting: m.setting,
+            z: m.z,
+        };
+        if O::MIN_VIEWS <= 1 {
+            let init = match self.sensor.initialize(&[current]) {
+                Ok(init) => init,
+                Err(e) => {
+                    report.init_failures.push((i, e));
+                    return Ok(());
+                }
+            };
+            let added =
+                init.d_measurements[0] * self.sensor.noise() * init.d_measurements[0].transpose();
+            let sources = [(Block::Robot, mat_from(&init.d_poses[0]))];
+            self.insert(i, m.feature, &init.landmark, &sources, &added, report)?;
+            return Ok(());
+        }
+        let Some(feature) = m.feature else {
+            // Without an identity there is nothing to pair a second view with.
+            return Ok(());
+        };
+        let Some(entry) = self.buffer.get(feature).cloned() else {
+            self.push_to_buffer(feature, current, report, i)?;
+            return Ok(());
+        };
+        // The past view: from the clone's current estimate (cloned form) or as stored.
+        let mut past = entry.view;
+        if let Some(c) = entry.clone {
+            let p = self.ekf.landmark_mean(c)?;
+            past.pose = Pose2::new(p[0], p[1], p[2]);
+        }
+        let views = [past, current];
+        let parallax = self.sensor.parallax(&views).unwrap_or(0.0);
+        if parallax < self.config.min_parallax_rad {
+            report.buffered.push(i);
+            return Ok(());
+        }
+        let init = match self.sensor.initialize(&views) {
+            Ok(init) => init,
+            Err(SensorError::InsufficientParallax { .. }) => {
+                report.buffered.push(i);
+                return Ok(());
+            }
+            Err(e) => {
+                // The buffered view does not pair with this one (an outlier, or a bad
+                // geometry): start over from the new view.
+                report.init_failures.push((i, e));
+                let old = self.buffer.take(feature);
+                self.release_clones(old.as_slice());
+                self.push_to_buffer(feature, current, report, i)?;
+                return Ok(());
+            }
+        };
+        let r = self.sensor.noise();
+        let mut added = init.d_measurements[0] * r * init.d_measurements[0].transpose()
+            + init.d_measurements[1] * r * init.d_measurements[1].transpose();
+        let mut sources = vec![(Block::Robot, mat_from(&init.d_poses[1]))];
+        match entry.clone {
+            Some(c) => sources.push((Block::Landmark(c), mat_from(&init.d_poses[0]))),
+            None => added += init.d_poses[0] * entry.pose_cov * init.d_poses[0].transpose(),
+        }
+        self.insert(i, Some(feature), &init.landmark, &sources, &added, report)?;
+        let used = self.buffer.take(feature);
+        self.release_clones(used.as_slice());
+        Ok(())
+    }
+
+    fn push_to_buffer(
+        &mut self,
+        feature: FeatureId,
+        view: View<O::Setting, Z>,
+        report: &mut StepReport,
+        i: usize,
+    ) -> Result<(), MapError> {
+        if self.buffer.is_full() && !self.buffer.contains(feature) {
+            report.buffer_full.push(i);
+            return Ok(());
+        }
+        let clone = match self.config.init_form {
+            InitForm::Seed => None,
+            InitForm::Cloned => Some(self.clone_for_this_step()?),
+        };
+        let entry = BufferedObservation {
+            feature,
+            step: self.step,
+            time: self.time,
+            view,
+            pose_cov: self.pose_covariance(),
+            clone,
+        };
+        let gone = self.buffer.push(entry);
+        self.release_clones(&gone);
+        report.buffered.push(i);
+        Ok(())
+    }
+
+    /// The pose clone of the current step (one per step, shared by the features first
+    /// buffered in it): a 3-dim block equal to the robot pose, fully correlated with it.
+    fn clone_for_this_step(&mut self) -> Result<LandmarkId, MapError> {
+        // The clone is shared only within one step: the robot changes between steps.
+        if let Some(c) = self
+            .buffer
+            .iter()
+            .rev()
+            .filter(|e| e.step == self.step)
+            .find_map(|e| e.clone)
+        {
+            return Ok(c);
+        }
+        let mean = self.ekf.robot_mean().to_vec();
+        let id = self.ekf.insert_landmark(
+            &mean,
+            &[2],
+            &[(Block::Robot, Mat::<f64>::identity(3, 3).as_ref())],
+            Mat::<f64>::zeros(3, 3).as_ref(),
+        )?;
+        Ok(id)
+    }
+
+    /// Marginalizes the clones of entries that left the buffer, once no entry uses them.
+    fn release_clones(&mut self, gone: &[BufferedObservation<O::Setting, Z>]) {
+        for e in gone {
+            if let Some(c) = e.clone
+                && !self.buffer.uses_clone(c)
+                && self.ekf.contains(c)
+            {
+                // A clone is never referenced elsewhere; removal cannot fail for a known id.
+                let _ = self.ekf.remove_landmark(c);
+            }
+        }
+    }
+
+    /// Inserts a landmark, first making room under the map limit.
+    fn insert(
+        &mut self,
+        i: usize,
+        feature: Option<FeatureId>,
+        landmark: &SVector<f64, L>,
+        sources: &[(Block, Mat<f64>)],
+        added: &SMatrix<f64, L, L>,
+        report: &mut StepReport,
+    ) -> Result<(), MapError> {
+        if let Some(f) = feature
+            && self.by_feature.contains_key(&f)
+        {
+            return Ok(()); // never two landmarks for one feature
+        }
+        if let Some(limit) = self.config.map_limit
+            && self.landmarks.len() >= limit.max_landmarks
+            && let Some(victim) = self.removal_candidate(limit.rule)
+        {
+            self.remove_landmark(victim)?;
+            report.removed.push(victim);
+        }
+        let src: Vec<(Block, faer::MatRef<'_, f64>)> =
+            sources.iter().map(|(b, m)| (*b, m.as_ref())).collect();
+        let id =
+            self.ekf
+                .insert_landmark(landmark.as_slice(), &[], &src, mat_from(added).as_ref())?;
+        self.landmarks.insert(
+            id,
+            LandmarkInfo {
+                id,
+                feature,
+                created_step: self.step,
+                last_seen_step: self.step,
+                times_seen: 0,
+            },
+        );
+        if let Some(f) = feature {
+            self.by_feature.insert(f, id);
+        }
+        report.initialized.push((i, id));
+        Ok(())
+    }
+
+    fn removal_candidate(&self, rule: RemovalRule) -> Option<LandmarkId> {
+        match rule {
+            RemovalRule::LeastRecentlySeen => self
+                .landmarks
+                .values()
+                .min_by_key(|l| (l.last_seen_step, l.id))
+                .map(|l| l.id),
+            RemovalRule::LeastInformative => {
+                let c = self.ekf.covariance();
+                self.landmarks
+                    .keys()
+                    .filter_map(|&id| {
+                        let r = self.ekf.block_range(Block::Landmark(id)).ok()?;
+                        Some((r.map(|k| c[(k, k)]).sum::<f64>(), id))
+                    })
+                    .max_by(|a, b| a.0.total_cmp(&b.0))
+                    .map(|x| x.1)
+            }
+        }
+    }
+}

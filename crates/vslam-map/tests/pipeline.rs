@@ -1,0 +1,518 @@
+//! The SLAM pipeline end to end on synthetic worlds: noise-free convergence for all three
+//! sensor models and both initialization forms, consistency with noise, association
+//! without identities (NN and JCBB), bounded buffer and map, and bad input.
+
+mod common;
+
+use common::*;
+use nalgebra::{Matrix3, Vector1, Vector2, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use vslam_geometry::Pose2;
+use vslam_map::{
+    Association, FeatureId, InitForm, LandmarkId, MapError, MapLimit, Measurement, RemovalRule,
+    Slam, SlamConfig,
+};
+use vslam_sensors::{
+    BearingOnly, ObservationModel, PtzCamera, RangeBearing, SensorError, Unicycle, UnicycleNoise,
+};
+
+fn filter_noise() -> UnicycleNoise {
+    UnicycleNoise {
+        sigma_v: 0.02,
+        sigma_omega: 0.02,
+        k_v: 0.0,
+        k_omega: 0.0,
+        reference_dt: None,
+    }
+}
+
+fn noise_free_ptz(form: InitForm) {
+    let cam = PtzCamera::default();
+    let world = ring3(24, 6.0);
+    let config = SlamConfig {
+        init_form: form,
+        ..SlamConfig::default()
+    };
+    let mut slam = Slam::new(
+        Unicycle::new(filter_noise()).unwrap(),
+        cam,
+        config,
+        Pose2::identity(),
+        Matrix3::zeros(),
+    )
+    .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let traj = circle(
+        400,
+        0.1,
+        0.5,
+        3.0,
+        UnicycleNoise {
+            sigma_v: 0.0,
+            sigma_omega: 0.0,
+            k_v: 0.0,
+            k_omega: 0.0,
+            reference_dt: None,
+        },
+        0,
+    );
+    let mut initialized = std::collections::HashMap::<u64, usize>::new();
+    let mut seen_with_parallax = std::collections::HashSet::new();
+    for s in &traj {
+        let obs = observe(&cam, RIGHT, &s.truth, &world, &[0.0, 0.0], &mut rng);
+        let report = slam.step(&s.control, s.dt, &obs).unwrap();
+        assert!(report.rejected.is_empty(), "{:?}", report.rejected);
+        assert!(report.gated_out.is_empty(), "{:?}", report.gated_out);
+        for &(i, _) in &report.initialized {
+            *initialized.entry(obs[i].feature.unwrap().0).or_default() += 1;
+        }
+        for o in &obs {
+            seen_with_parallax.insert(o.feature.unwrap().0);
+        }
+        let p = slam.pose();
+        assert!(
+            (p.x - s.truth.x).abs() < 1e-6 && (p.y - s.truth.y).abs() < 1e-6,
+            "pose {p:?} vs {:?}",
+            s.truth
+        );
+    }
+    assert!(
+        initialized.values().all(|&n| n == 1),
+        "a feature was initialized twice: {initialized:?}"
+    );
+    assert!(
+        initialized.len() >= 20,
+        "only {} of {} landmarks initialized",
+        initialized.len(),
+        world.len()
+    );
+    for l in slam.landmarks() {
+        let truth = world[l.info.feature.unwrap().0 as usize];
+        assert!(
+            (l.mean - truth).norm() <= 1e-6,
+            "landmark {:?}: {:?} vs {truth:?}",
+            l.info.feature,
+            l.mean
+        );
+    }
+    // Clones are all gone or still referenced by the buffer.
+    let clones = slam.ekf().num_landmarks() - slam.num_landmarks();
+    assert!(clones <= slam.buffer().len());
+}
+
+#[test]
+fn noise_free_ptz_cloned() {
+    noise_free_ptz(InitForm::Cloned);
+}
+
+#[test]
+fn noise_free_ptz_seed_form() {
+    noise_free_ptz(InitForm::Seed);
+}
+
+#[test]
+fn noise_free_planar_models() {
+    let world = ring2(16, 5.0);
+    let zero = UnicycleNoise {
+        sigma_v: 0.0,
+        sigma_omega: 0.0,
+        k_v: 0.0,
+        k_omega: 0.0,
+        reference_dt: None,
+    };
+    let traj = circle(300, 0.1, 0.5, 2.0, zero, 1);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+
+    let rb = RangeBearing::new(0.05, 0.01);
+    let mut s1 = Slam::new(
+        Unicycle::new(filter_noise()).unwrap(),
+        rb,
+        SlamConfig::default(),
+        Pose2::identity(),
+        Matrix3::zeros(),
+    )
+    .unwrap();
+    let bo = BearingOnly::new(0.01);
+    let mut s2 = Slam::new(
+        Unicycle::new(filter_noise()).unwrap(),
+        bo,
+        SlamConfig::default(),
+        Pose2::identity(),
+        Matrix3::zeros(),
+    )
+    .unwrap();
+    for s in &traj {
+        let o1 = observe(&rb, (), &s.truth, &world, &[0.0, 0.0], &mut rng);
+        let o2 = observe(&bo, (), &s.truth, &world, &[0.0], &mut rng);
+        s1.step(&s.control, s.dt, &o1).unwrap();
+        s2.step(&s.control, s.dt, &o2).unwrap();
+        for p in [s1.pose(), s2.pose()] {
+            assert!((p.x - s.truth.x).abs() < 1e-6 && (p.y - s.truth.y).abs() < 1e-6);
+        }
+    }
+    assert_eq!(s1.num_landmarks(), world.len());
+    assert!(
+        s2.num_landmarks() >= world.len() - 2,
+        "bearing-only mapped {}",
+        s2.num_landmarks()
+    );
+    for l in s1.landmarks() {
+        assert!((l.mean - world[l.info.feature.unwrap().0 as usize]).norm() <= 1e-6);
+    }
+    for l in s2.landmarks() {
+        assert!((l.mean - world[l.info.feature.unwrap().0 as usize]).norm() <= 1e-6);
+    }
+}
+
+/// With noise, landmarks seen many times are inside their 3σ ellipsoid (χ²₃ ≤ 14.16) in
+/// at least 95 % of cases over a batch of seeded runs (cloned-pose initialization, 6°
+/// parallax; odometry σ = 0.01 per step). The seed's form fails the same check badly.
+///
+/// Known limit, measured while writing this test: with σ = 0.02–0.03 per step the plain
+/// EKF's heading linearization makes landmarks over-confident (80–90 % inside) even with
+/// the cloned form — the classical EKF-SLAM inconsistency.
+#[test]
+fn noisy_landmarks_within_three_sigma() {
+    let (cloned, _) = three_sigma_fraction(InitForm::Cloned);
+    assert!(cloned >= 0.95, "cloned form: {cloned:.3} inside 3σ");
+    let (seed_form, _) = three_sigma_fraction(InitForm::Seed);
+    assert!(
+        seed_form < 0.6,
+        "the seed's form is expected to be over-confident: {seed_form:.3}"
+    );
+}
+
+fn three_sigma_fraction(form: InitForm) -> (f64, usize) {
+    let cam = PtzCamera::default();
+    let world = ring3(24, 6.0);
+    let noise = UnicycleNoise {
+        sigma_v: 0.01,
+        sigma_omega: 0.01,
+        k_v: 0.0,
+        k_omega: 0.0,
+        reference_dt: None,
+    };
+    let config = SlamConfig {
+        init_form: form,
+        min_parallax_rad: 6f64.to_radians(),
+        ..SlamConfig::default()
+    };
+    let (mut inside, mut total) = (0usize, 0usize);
+    for seed in 0..6 {
+        let mut slam = Slam::new(
+            Unicycle::new(noise).unwrap(),
+            cam,
+            config,
+            Pose2::identity(),
+            Matrix3::zeros(),
+        )
+        .unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(100 + seed);
+        for s in &circle(380, 0.1, 0.5, 3.0, noise, seed) {
+            let obs = observe(&cam, RIGHT, &s.truth, &world, &[1.0, 1.0], &mut rng);
+            slam.step(&s.control, s.dt, &obs).unwrap();
+        }
+        for l in slam.landmarks().iter().filter(|l| l.info.times_seen >= 20) {
+            let e = l.mean - world[l.info.feature.unwrap().0 as usize];
+            let d2 = e.dot(&(l.cov.try_inverse().unwrap() * e));
+            total += 1;
+            inside += usize::from(d2 <= 14.16);
+        }
+    }
+    assert!(total >= 60, "too few well-seen landmarks: {total}");
+    (inside as f64 / total as f64, total)
+}
+
+/// Nearest neighbour without identities on a map of nearby landmarks: no wrong match.
+#[test]
+fn nearest_neighbour_makes_no_wrong_match() {
+    // Landmarks 0.8 m apart on a ring; range–bearing with realistic noise.
+    let world = ring2(30, 4.0);
+    let rb = RangeBearing::new(0.03, 0.005);
+    let noise = UnicycleNoise {
+        sigma_v: 0.01,
+        sigma_omega: 0.01,
+        k_v: 0.0,
+        k_omega: 0.0,
+        reference_dt: None,
+    };
+    let config = SlamConfig {
+        association: Association::NearestNeighbour,
+        gate_probability: 0.99,
+        ..SlamConfig::default()
+    };
+    let mut slam = Slam::new(
+        Unicycle::new(noise).unwrap(),
+        rb,
+        config,
+        Pose2::identity(),
+        Matrix3::zeros(),
+    )
+    .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let (mut matched, mut wrong) = (0, 0);
+    for s in &circle(300, 0.1, 0.4, 1.5, noise, 7) {
+        let mut obs = observe(&rb, (), &s.truth, &world, &[0.03, 0.005], &mut rng);
+        obs.retain(|o| o.z[0] < 3.0 && o.z[1].abs() < 0.8);
+        let report = slam.step(&s.control, s.dt, &obs).unwrap();
+        for &(i, id) in &report.matched {
+            matched += 1;
+            let info = slam.landmark_infos().find(|l| l.id == id).unwrap();
+            wrong += usize::from(info.feature != obs[i].feature);
+        }
+    }
+    assert!(matched > 500, "only {matched} matches");
+    assert_eq!(wrong, 0, "{wrong} wrong matches out of {matched}");
+    // Never two landmarks for one feature.
+    let mut features: Vec<_> = slam.landmark_infos().map(|l| l.feature).collect();
+    let n = features.len();
+    features.dedup();
+    assert_eq!(features.len(), n);
+}
+
+/// Two landmarks at the same range, 0.2 rad apart; the robot's heading is off by 0.13 rad
+/// and uncertain. Nearest neighbour pairs greedily and gets both wrong; JCBB sees that
+/// only the hypothesis with a common heading error is jointly compatible.
+#[test]
+fn jcbb_beats_nearest_neighbour_on_an_ambiguous_case() {
+    let a = Vector2::new(5.0, 0.0);
+    let b = Vector2::new(5.0 * 0.2f64.cos(), 5.0 * 0.2f64.sin());
+    let rb = RangeBearing::new(0.01, 0.005);
+    let run = |association| {
+        let motion = Unicycle::new(UnicycleNoise {
+            sigma_v: 0.001,
+            sigma_omega: 0.2,
+            k_v: 0.0,
+            k_omega: 0.0,
+            reference_dt: None,
+        })
+        .unwrap();
+        let config = SlamConfig {
+            association,
+            ..SlamConfig::default()
+        };
+        let mut slam = Slam::new(motion, rb, config, Pose2::identity(), Matrix3::zeros()).unwrap();
+        let at = |p: &Pose2| {
+            [a, b]
+                .iter()
+                .enumerate()
+                .map(|(k, l)| Measurement {
+                    feature: Some(FeatureId(k as u64)),
+                    setting: (),
+                    z: rb.observe(&(), p, l).unwrap(),
+                })
+                .collect::<Vec<_>>()
+        };
+        let first = slam
+            .step(&Vector2::zeros(), 0.0, &at(&Pose2::identity()))
+            .unwrap();
+        assert_eq!(first.initialized.len(), 2);
+        // The robot turned by 0.13 rad without the odometry noticing (σ_θ = 0.2 after 1 s).
+        let report = slam
+            .step(&Vector2::zeros(), 1.0, &at(&Pose2::new(0.0, 0.0, 0.13)))
+            .unwrap();
+        let ids: Vec<LandmarkId> = slam.landmark_infos().map(|l| l.id).collect();
+        let mut assignment = [None, None];
+        for &(i, id) in &report.matched {
+            assignment[i] = Some(ids.iter().position(|&x| x == id).unwrap());
+        }
+        assignment
+    };
+    let nn = run(Association::NearestNeighbour);
+    let jc = run(Association::Jcbb);
+    assert_eq!(
+        jc,
+        [Some(0), Some(1)],
+        "JCBB must pair each observation with its own landmark"
+    );
+    assert_ne!(
+        nn,
+        [Some(0), Some(1)],
+        "this case is built to fool nearest neighbour: {nn:?}"
+    );
+}
+
+#[test]
+fn bad_input_is_reported_and_changes_nothing_else() {
+    let cam = PtzCamera::default();
+    let world = ring3(24, 6.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let zero = UnicycleNoise {
+        sigma_v: 0.0,
+        sigma_omega: 0.0,
+        k_v: 0.0,
+        k_omega: 0.0,
+        reference_dt: None,
+    };
+    let traj = circle(120, 0.1, 0.5, 3.0, zero, 3);
+    let mk = || {
+        Slam::new(
+            Unicycle::new(filter_noise()).unwrap(),
+            cam,
+            SlamConfig::default(),
+            Pose2::identity(),
+            Matrix3::zeros(),
+        )
+        .unwrap()
+    };
+    let (mut good, mut bad) = (mk(), mk());
+    for (k, s) in traj.iter().enumerate() {
+        let obs = observe(&cam, RIGHT, &s.truth, &world, &[0.5, 0.5], &mut rng);
+        let mut polluted = obs.clone();
+        // A NaN pixel of a fresh feature, and a NaN pan.
+        polluted.push(Measurement {
+            feature: Some(FeatureId(900)),
+            setting: RIGHT,
+            z: Vector2::new(f64::NAN, 10.0),
+        });
+        let mut nan_pan = RIGHT;
+        nan_pan.pan = f64::NAN;
+        polluted.push(Measurement {
+            feature: Some(FeatureId(901)),
+            setting: nan_pan,
+            z: Vector2::new(300.0, 200.0),
+        });
+        // An observation, claimed to be of a mapped landmark, taken with the camera turned
+        // away so that the landmark is behind it.
+        if let Some(f) = obs
+            .first()
+            .and_then(|o| o.feature)
+            .filter(|f| good.landmark_of(*f).is_some())
+        {
+            let mut away = RIGHT;
+            away.pan = -std::f64::consts::FRAC_PI_2;
+            polluted.push(Measurement {
+                feature: Some(f),
+                setting: away,
+                z: Vector2::new(320.0, 240.0),
+            });
+        }
+        let n_extra = polluted.len() - obs.len();
+        good.step(&s.control, s.dt, &obs).unwrap();
+        let report = bad.step(&s.control, s.dt, &polluted).unwrap();
+        assert_eq!(
+            report.rejected.len(),
+            n_extra,
+            "step {k}: {:?}",
+            report.rejected
+        );
+        assert!(report.rejected.iter().all(|r| r.index >= obs.len()));
+        if n_extra == 3 {
+            assert!(
+                report
+                    .rejected
+                    .iter()
+                    .any(|r| matches!(r.error, MapError::Sensor(SensorError::BehindCamera { .. })))
+            );
+        }
+        assert!(report.rejected.iter().any(|r| matches!(
+            r.error,
+            MapError::Sensor(SensorError::NonFinite {
+                what: "pixel u",
+                ..
+            })
+        )));
+        assert!(report.rejected.iter().any(|r| matches!(
+            r.error,
+            MapError::Sensor(SensorError::NonFinite { what: "pan", .. })
+        )));
+        assert_eq!(good.ekf().mean(), bad.ekf().mean(), "step {k}");
+    }
+    assert!(good.num_landmarks() > 5);
+    // Unknown landmark ids are typed errors, nothing changes.
+    let before = good.ekf().mean().to_vec();
+    assert!(matches!(
+        good.remove_landmark(LandmarkId(12345)),
+        Err(MapError::UnknownLandmark(LandmarkId(12345)))
+    ));
+    assert!(matches!(
+        good.landmark(LandmarkId(12345)),
+        Err(MapError::UnknownLandmark(_))
+    ));
+    assert_eq!(before, good.ekf().mean());
+    // A NaN control is an error and changes nothing.
+    assert!(good.step(&Vector2::new(f64::NAN, 0.0), 0.1, &[]).is_err());
+    assert_eq!(before, good.ekf().mean());
+}
+
+#[test]
+fn zero_parallax_stays_buffered() {
+    // The robot stands still: every second view has zero parallax.
+    let bo = BearingOnly::new(0.01);
+    let mut slam = Slam::new(
+        Unicycle::default(),
+        bo,
+        SlamConfig::default(),
+        Pose2::identity(),
+        Matrix3::zeros(),
+    )
+    .unwrap();
+    let l = Vector2::new(3.0, 1.0);
+    for _ in 0..10 {
+        let z = bo.observe(&(), &Pose2::identity(), &l).unwrap();
+        let r = slam
+            .step(
+                &Vector2::zeros(),
+                0.1,
+                &[Measurement {
+                    feature: Some(FeatureId(1)),
+                    setting: (),
+                    z,
+                }],
+            )
+            .unwrap();
+        assert_eq!(r.buffered, vec![0]);
+        assert!(r.initialized.is_empty());
+    }
+    assert_eq!(slam.num_landmarks(), 0);
+    assert_eq!(slam.buffer().len(), 1);
+    let _ = Vector1::new(0.0);
+    let _ = Vector3::new(0.0, 0.0, 0.0);
+}
+
+#[test]
+fn bounded_map_keeps_its_limit() {
+    for rule in [
+        RemovalRule::LeastRecentlySeen,
+        RemovalRule::LeastInformative,
+    ] {
+        let world = ring2(40, 5.0);
+        let rb = RangeBearing::new(0.05, 0.01);
+        let config = SlamConfig {
+            map_limit: Some(MapLimit {
+                max_landmarks: 8,
+                rule,
+            }),
+            ..SlamConfig::default()
+        };
+        let mut slam = Slam::new(
+            Unicycle::new(filter_noise()).unwrap(),
+            rb,
+            config,
+            Pose2::identity(),
+            Matrix3::zeros(),
+        )
+        .unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let mut removed = 0;
+        for s in &circle(400, 0.1, 0.5, 2.0, filter_noise(), 11) {
+            let mut obs = observe(&rb, (), &s.truth, &world, &[0.05, 0.01], &mut rng);
+            obs.retain(|o| o.z[1].abs() < 0.5 && o.z[0] < 5.0);
+            let r = slam.step(&s.control, s.dt, &obs).unwrap();
+            removed += r.removed.len();
+            assert!(slam.num_landmarks() <= 8);
+            assert_eq!(
+                slam.ekf().num_landmarks(),
+                slam.num_landmarks(),
+                "range–bearing needs no clones"
+            );
+        }
+        assert!(removed > 10, "{rule:?}: the limit never acted ({removed})");
+        let c = slam.ekf().covariance();
+        let n = c.nrows();
+        let m = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)]);
+        assert!((&m - m.transpose()).abs().max() < 1e-9);
+        assert!(m.symmetric_eigenvalues().min() > -1e-9);
+    }
+}
