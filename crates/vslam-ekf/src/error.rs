@@ -92,5 +92,22 @@ pub enum EkfError {
     ZeroDegreesOfFreedom,
 }
 
+impl EkfError {
+    /// The same error with `context` prefixed to the name of the offending input.
+    pub(crate) fn in_context(mut self, context: impl FnOnce() -> String) -> Self {
+        match &mut self {
+            EkfError::DimensionMismatch { what, .. }
+            | EkfError::NonFinite { what, .. }
+            | EkfError::NotSymmetric { what, .. }
+            | EkfError::NegativeVariance { what, .. }
+            | EkfError::NotPositiveDefinite { what, .. }
+            | EkfError::InvalidAngleIndex { what, .. }
+            | EkfError::EmptyBlock(what) => *what = format!("{}: {what}", context()),
+            _ => {}
+        }
+        self
+    }
+}
+
 /// Shorthand for results of this crate.
 pub type Result<T, E = EkfError> = core::result::Result<T, E>;

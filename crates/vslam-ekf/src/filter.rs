@@ -371,20 +371,14 @@ impl Ekf {
 
     /// Checks an observation against the state; returns its landmark's range.
     fn check_observation(&self, i: usize, obs: &Observation) -> Result<Range<usize>> {
-        let what = format!("observation {i}");
-        obs.check_self(&what)?;
-        let range = self.block_range(Block::Landmark(obs.landmark))?;
-        check_len(
-            &format!("{what}: h_robot columns"),
-            self.r,
-            obs.h_robot.ncols(),
-        )?;
-        check_len(
-            &format!("{what}: h_landmark columns"),
-            range.len(),
-            obs.h_landmark.ncols(),
-        )?;
-        Ok(range)
+        let checks = || -> Result<Range<usize>> {
+            obs.check_self()?;
+            let range = self.block_range(Block::Landmark(obs.landmark))?;
+            check_len("h_robot columns", self.r, obs.h_robot.ncols())?;
+            check_len("h_landmark columns", range.len(), obs.h_landmark.ncols())?;
+            Ok(range)
+        };
+        checks().map_err(|e| e.in_context(|| format!("observation {i}")))
     }
 
     /// The innovation covariance S = H P Hᵀ + R of one observation (m×m), from the four
@@ -641,7 +635,8 @@ impl Ekf {
         let mut src_ranges = Vec::with_capacity(sources.len());
         for (i, (block, jac)) in sources.iter().enumerate() {
             let range = self.block_range(*block)?;
-            check_matrix(&format!("source {i} jacobian"), *jac, d, range.len())?;
+            check_matrix("source jacobian", *jac, d, range.len())
+                .map_err(|e| e.in_context(|| format!("source {i}")))?;
             src_ranges.push(range);
         }
         let n = self.dim();

@@ -11,17 +11,19 @@
 //!   repacked row-chunk-major so every inner access is contiguous, and runs inside a
 //!   `pulp` dispatch so that it is compiled with AVX2+FMA where the CPU has them.
 //! - **tiled** (larger k, compute-bound): the lower triangle is updated tile by tile with
-//!   faer's matrix multiply (`Par::Seq`), and each finished tile is copied, through a
-//!   small contiguous scratch, to its mirror in the upper triangle while it is still in
-//!   cache. This does half the flops of the streaming kernel with faer's best
+//!   faer's matrix multiply (`Par::Seq`), and each finished tile is copied to its mirror
+//!   in the upper triangle while it is still in cache. This does half the flops of the streaming kernel with faer's best
 //!   (AVX-512 where present) micro-kernels.
 
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
 use faer::{Accum, MatMut, MatRef, Par};
 
-/// Rank at and below which the streaming kernel is used.
-pub(crate) const STREAM_MAX_RANK: usize = 12;
+/// Rank at and below which the streaming kernel is used (measured crossover: at n ≈ 3000
+/// the two kernels take the same time near k = 16; at k = 40 the tiled one is 2× faster).
+pub(crate) const STREAM_MAX_RANK: usize = 16;
+/// Below this dimension the streaming kernel is used for any rank (one tile, call overheads).
+const STREAM_MAX_DIM: usize = 64;
 /// Rows per register tile of the streaming kernel.
 const R: usize = 16;
 /// Tile size of the tiled kernel.
@@ -33,7 +35,6 @@ pub(crate) struct KernelWorkspace {
     packed: Vec<f64>,
     coef: Vec<f64>,
     scaled: Vec<f64>,
-    tile: Vec<f64>,
 }
 
 /// P ← P − U diag(signs) Uᵀ on the active n×n part of `p` (column-major, leading
@@ -51,7 +52,7 @@ pub(crate) fn sym_rank_update(
     if n == 0 || k == 0 {
         return;
     }
-    if k <= STREAM_MAX_RANK {
+    if k <= STREAM_MAX_RANK || n < STREAM_MAX_DIM {
         stream_update(p, ld, n, u, signs, ws);
     } else {
         tiled_update(p, ld, n, u, signs, ws);
@@ -227,9 +228,6 @@ pub(crate) fn tiled_update(
         }
     }
     let v = MatRef::from_column_major_slice(&ws.scaled, n, k);
-    ws.tile.clear();
-    ws.tile.resize(TILE * TILE, 0.0);
-    let scratch = &mut ws.tile;
     let mut j0 = 0;
     while j0 < n {
         let bj = TILE.min(n - j0);
@@ -273,14 +271,13 @@ pub(crate) fn tiled_update(
                     Par::Seq,
                 );
             }
-            // Tile (rows i0.., cols j0..) → scratch (contiguous) → mirror (rows j0.., cols i0..).
-            for r in 0..bj {
-                let s = (j0 + r) * ld + i0;
-                scratch[r * bi..r * bi + bi].copy_from_slice(&left[s..s + bi]);
-            }
+            // Mirror the tile (rows i0.., cols j0..), still in cache, to rows j0.., cols i0..:
+            // each destination column segment is contiguous. (A copy through a contiguous
+            // scratch tile measured slower: its power-of-two stride aliases in the cache.)
+            let src = &left[j0 * ld + i0..];
             for c in 0..bi {
                 let dst = &mut right[c * ld + j0..c * ld + j0 + bj];
-                for (d, s) in dst.iter_mut().zip(scratch[c..].iter().step_by(bi)) {
+                for (d, s) in dst.iter_mut().zip(src[c..].iter().step_by(ld)) {
                     *d = *s;
                 }
             }

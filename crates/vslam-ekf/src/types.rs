@@ -73,7 +73,8 @@ impl Observation {
             h_landmark,
             noise,
         };
-        obs.check_self("observation")?;
+        obs.check_self()
+            .map_err(|e| e.in_context(|| "observation".into()))?;
         Ok(obs)
     }
 
@@ -82,25 +83,21 @@ impl Observation {
         self.innovation.len()
     }
 
-    pub(crate) fn check_self(&self, what: &str) -> Result<()> {
+    /// Internal consistency (allocates nothing unless it fails).
+    pub(crate) fn check_self(&self) -> Result<()> {
         let m = self.dim();
         if m == 0 {
-            return Err(EkfError::EmptyBlock(format!("{what}: innovation")));
+            return Err(EkfError::EmptyBlock("innovation".into()));
         }
-        check_finite_slice(&format!("{what}: innovation"), &self.innovation)?;
+        check_finite_slice("innovation", &self.innovation)?;
+        check_matrix("h_robot", self.h_robot.as_ref(), m, self.h_robot.ncols())?;
         check_matrix(
-            &format!("{what}: h_robot"),
-            self.h_robot.as_ref(),
-            m,
-            self.h_robot.ncols(),
-        )?;
-        check_matrix(
-            &format!("{what}: h_landmark"),
+            "h_landmark",
             self.h_landmark.as_ref(),
             m,
             self.h_landmark.ncols(),
         )?;
-        check_covariance(&format!("{what}: noise"), self.noise.as_ref(), m, true)
+        check_covariance("noise", self.noise.as_ref(), m, true)
     }
 }
 

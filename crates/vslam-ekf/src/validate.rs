@@ -32,8 +32,20 @@ pub(crate) fn check_finite_slice(what: &str, v: &[f64]) -> Result<()> {
 
 /// Checks the shape and finiteness of a matrix.
 pub(crate) fn check_matrix(what: &str, m: MatRef<'_, f64>, rows: usize, cols: usize) -> Result<()> {
-    check_len(&format!("{what} rows"), rows, m.nrows())?;
-    check_len(&format!("{what} columns"), cols, m.ncols())?;
+    if m.nrows() != rows {
+        return Err(EkfError::DimensionMismatch {
+            what: format!("{what} rows"),
+            expected: rows,
+            got: m.nrows(),
+        });
+    }
+    if m.ncols() != cols {
+        return Err(EkfError::DimensionMismatch {
+            what: format!("{what} columns"),
+            expected: cols,
+            got: m.ncols(),
+        });
+    }
     for j in 0..cols {
         for i in 0..rows {
             let value = m[(i, j)];
