@@ -41,8 +41,8 @@ mod slam;
 pub use buffer::{BufferConfig, BufferedObservation, FeatureBuffer};
 pub use error::MapError;
 pub use slam::{
-    Association, FeatureId, InitForm, LandmarkInfo, MapLimit, MappedLandmark, Measurement,
-    Rejection, RemovalRule, Slam, SlamConfig, StepReport, UpdateMode,
+    Association, FaultRecovery, FeatureId, InitForm, LandmarkInfo, MapLimit, MappedLandmark,
+    Measurement, Rejection, RemovalRule, Slam, SlamConfig, StepReport, UpdateMode,
 };
 
 /// Re-export of the estimator's landmark handle.

@@ -112,6 +112,41 @@ pub struct SlamConfig {
     pub map_limit: Option<MapLimit>,
     /// JCBB search limits.
     pub jcbb: JcbbConfig,
+    /// Odometry-failure recovery (slip, lift): `None` disables it.
+    pub fault_recovery: Option<FaultRecovery>,
+}
+
+/// Recovery from odometry failures: when most observations of mapped landmarks in a step
+/// fail the gate, the odometry (not the map) is the likely culprit — the wheels slipped or
+/// the robot was lifted. The robot block's covariance is then inflated by
+/// diag(σ_xy², σ_xy², σ_θ²), which lets the camera pull the pose back, and the step's
+/// association is redone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaultRecovery {
+    /// At least this many observations of mapped landmarks must be in the step.
+    pub min_observations: usize,
+    /// Only landmarks that have updated the filter at least this often count: young
+    /// landmarks may be the wrong ones, and inflating the pose against them would let a
+    /// few bad initializations drag the robot.
+    pub min_times_seen: u64,
+    /// Fraction of them failing the gate that triggers the recovery.
+    pub gated_fraction: f64,
+    /// Position inflation σ \[m\].
+    pub sigma_xy: f64,
+    /// Heading inflation σ \[rad\].
+    pub sigma_theta: f64,
+}
+
+impl Default for FaultRecovery {
+    fn default() -> Self {
+        Self {
+            min_observations: 3,
+            min_times_seen: 10,
+            gated_fraction: 0.5,
+            sigma_xy: 0.5,
+            sigma_theta: 0.3,
+        }
+    }
 }
 
 impl Default for SlamConfig {
@@ -126,6 +161,7 @@ impl Default for SlamConfig {
             buffer: BufferConfig::default(),
             map_limit: None,
             jcbb: JcbbConfig::default(),
+            fault_recovery: Some(FaultRecovery::default()),
         }
     }
 }
@@ -133,6 +169,27 @@ impl Default for SlamConfig {
 impl SlamConfig {
     /// Checks every field; errors name it.
     pub fn validate(&self) -> Result<(), MapError> {
+        if let Some(f) = self.fault_recovery {
+            if !(f.gated_fraction > 0.0 && f.gated_fraction <= 1.0) {
+                return Err(MapError::InvalidConfig {
+                    name: "fault_recovery.gated_fraction",
+                    value: f.gated_fraction,
+                    reason: "must be in (0, 1]",
+                });
+            }
+            for (name, v) in [
+                ("fault_recovery.sigma_xy", f.sigma_xy),
+                ("fault_recovery.sigma_theta", f.sigma_theta),
+            ] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(MapError::InvalidConfig {
+                        name,
+                        value: v,
+                        reason: "must be finite and ≥ 0",
+                    });
+                }
+            }
+        }
         if !(self.gate_probability > 0.0 && self.gate_probability < 1.0) {
             return Err(MapError::InvalidConfig {
                 name: "gate_probability",
@@ -224,6 +281,8 @@ pub struct StepReport {
     pub init_failures: Vec<(usize, SensorError)>,
     /// An update the filter refused (state unchanged by it).
     pub update_error: Option<MapError>,
+    /// The step looked like an odometry failure and the pose covariance was inflated.
+    pub fault_suspected: bool,
 }
 
 /// EKF-SLAM over a planar robot pose and point landmarks, generic over the motion model
@@ -435,7 +494,43 @@ where
         }
 
         // 3. Associate.
-        let pairs = self.associate(observations, &usable, &mut report);
+        let rejected_before = report.rejected.len();
+        let mut pairs = self.associate(observations, &usable, &mut report);
+        if let Some(f) = self.config.fault_recovery {
+            let established = |id: &LandmarkId| {
+                self.landmarks
+                    .get(id)
+                    .is_some_and(|l| l.times_seen >= f.min_times_seen)
+            };
+            let gated = report
+                .gated_out
+                .iter()
+                .filter(|g| established(&g.1))
+                .count();
+            let seen = gated + pairs.iter().filter(|p| established(&p.1.landmark)).count();
+            if seen >= f.min_observations.max(1) && gated as f64 >= f.gated_fraction * seen as f64 {
+                let inflate = Matrix3::from_diagonal(&nalgebra::Vector3::new(
+                    f.sigma_xy.powi(2),
+                    f.sigma_xy.powi(2),
+                    f.sigma_theta.powi(2),
+                ));
+                let mean = self.ekf.robot_mean().to_vec();
+                if self
+                    .ekf
+                    .predict(
+                        &mean,
+                        mat_from(&Matrix3::identity()).as_ref(),
+                        mat_from(&inflate).as_ref(),
+                    )
+                    .is_ok()
+                {
+                    report.fault_suspected = true;
+                    report.gated_out.clear();
+                    report.rejected.truncate(rejected_before);
+                    pairs = self.associate(observations, &usable, &mut report);
+                }
+            }
+        }
 
         // 4. Update.
         self.update(observations, &pairs, &mut report);

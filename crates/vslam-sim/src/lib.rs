@@ -49,6 +49,7 @@ pub mod metrics;
 pub mod output;
 mod pantilt;
 mod rng;
+pub mod runner;
 pub mod scenario;
 mod simulator;
 mod stats;
@@ -64,6 +65,7 @@ pub use metrics::{
 };
 pub use output::{RunOutputs, Track, tum, write_run_outputs};
 pub use pantilt::{PanTiltMode, PanTiltSchedule, aim};
+pub use runner::{FaultRecovery, MonteCarloResult, PtzSlam, RunResult, monte_carlo, run};
 pub use scenario::{InitForm, Scenario, SlamConfig};
 pub use simulator::{DeadReckoning, FaultEvent, FaultKind, SimObservation, SimStep, Simulator};
 pub use stats::{chi2_cdf, chi2_quantile, ln_gamma, regularized_gamma_p};

@@ -481,7 +481,7 @@ pub struct SlamConfig {
 impl Default for SlamConfig {
     fn default() -> Self {
         Self {
-            parallax_deg: 2.0,
+            parallax_deg: 8.0,
             gate_probability: 0.999,
             init_form: InitForm::Cloned,
             max_landmarks: None,

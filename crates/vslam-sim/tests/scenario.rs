@@ -190,7 +190,7 @@ fn out_of_range_values_are_named() {
             "(0, 1)",
         ),
         (
-            "parallax_deg = 2.0\n",
+            "parallax_deg = 8.0\n",
             "parallax_deg = -2.0\n",
             "slam.parallax_deg",
             "(0, 90)",
