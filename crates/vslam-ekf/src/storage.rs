@@ -2,10 +2,14 @@
 //! leading dimension (`ld`) larger than the active size, so that landmarks can be appended
 //! without reallocation and removed by moving blocks in place.
 //!
-//! The buffer is allocated zeroed (`calloc`, so the operating system maps pages only when
-//! they are first written): the resident memory is that of the active n×n part, even when
-//! the capacity is larger. The capacity grows by a factor 1.5 (amortized O(n) per inserted
-//! component), or is set exactly with [`crate::Ekf::reserve`].
+//! The buffer is allocated zeroed and lazily (an anonymous memory map for large buffers,
+//! `calloc` for small ones), so the operating system maps pages only when they are first
+//! written: the resident memory is that of the active n×n part, even when the capacity is
+//! larger. On Linux, large buffers are advised to use transparent huge pages: the robot
+//! rows touched by a prediction and the mirrored tiles of an update touch one page per
+//! column, and with 4 KiB pages those accesses are bound by TLB misses. The capacity grows
+//! by a factor 1.5 (amortized O(n) per inserted component), or is set exactly with
+//! [`crate::Ekf::reserve`].
 
 use faer::{MatMut, MatRef};
 
@@ -14,16 +18,82 @@ use crate::error::{EkfError, Result};
 /// Growth factor numerator/denominator for the capacity (1.5).
 const GROWTH_NUM: usize = 3;
 const GROWTH_DEN: usize = 2;
+/// Buffers of at least this many bytes are memory-mapped (and advised to use huge pages).
+const MAP_THRESHOLD: usize = 4 << 20;
+
+/// A zero-initialized, lazily committed buffer of f64.
+enum Buffer {
+    Heap(Vec<f64>),
+    Mapped(memmap2::MmapMut),
+}
+
+impl Buffer {
+    fn zeroed(len: usize) -> Self {
+        let bytes = len * core::mem::size_of::<f64>();
+        if bytes >= MAP_THRESHOLD
+            && let Ok(map) = memmap2::MmapMut::map_anon(bytes)
+        {
+            #[cfg(target_os = "linux")]
+            {
+                // Advice only: without huge pages everything works, with more TLB misses.
+                let _ = map.advise(memmap2::Advice::HugePage);
+            }
+            return Buffer::Mapped(map);
+        }
+        Buffer::Heap(vec![0.0; len])
+    }
+}
+
+impl core::ops::Deref for Buffer {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        match self {
+            Buffer::Heap(v) => v,
+            // A page-aligned map whose length is a multiple of 8: the cast cannot fail.
+            Buffer::Mapped(m) => bytemuck::cast_slice(&m[..]),
+        }
+    }
+}
+
+impl core::ops::DerefMut for Buffer {
+    fn deref_mut(&mut self) -> &mut [f64] {
+        match self {
+            Buffer::Heap(v) => v,
+            Buffer::Mapped(m) => bytemuck::cast_slice_mut(&mut m[..]),
+        }
+    }
+}
+
+impl core::fmt::Debug for Buffer {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Buffer::Heap(v) => write!(f, "Heap({} f64)", v.len()),
+            Buffer::Mapped(m) => write!(f, "Mapped({} bytes)", m.len()),
+        }
+    }
+}
 
 /// The covariance: active dimension `n`, capacity `ld` (rows and columns).
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub(crate) struct SymStorage {
-    data: Vec<f64>,
+    data: Buffer,
     ld: usize,
     n: usize,
 }
 
-fn alloc(cap: usize) -> Result<Vec<f64>> {
+impl Clone for SymStorage {
+    /// Copies the active part only (the spare capacity stays uncommitted).
+    fn clone(&self) -> Self {
+        let (ld, n) = (self.ld, self.n);
+        let mut data = Buffer::zeroed(ld * ld);
+        for j in 0..n {
+            data[j * ld..j * ld + n].copy_from_slice(&self.data[j * ld..j * ld + n]);
+        }
+        Self { data, ld, n }
+    }
+}
+
+fn alloc(cap: usize) -> Result<Buffer> {
     let len = cap
         .checked_mul(cap)
         .filter(|len| {
@@ -31,7 +101,7 @@ fn alloc(cap: usize) -> Result<Vec<f64>> {
                 .is_some_and(|b| b <= isize::MAX as usize)
         })
         .ok_or(EkfError::CapacityOverflow { requested: cap })?;
-    Ok(vec![0.0; len])
+    Ok(Buffer::zeroed(len))
 }
 
 impl SymStorage {
@@ -156,5 +226,53 @@ impl SymStorage {
             }
         }
         self.n = n - d;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::Mat;
+
+    /// Push, remove, grow and clone against a plain dense model, for a heap buffer and a
+    /// memory-mapped one (capacity 800: 5 MB ≥ the mapping threshold).
+    #[test]
+    fn storage_matches_dense_model() {
+        for cap in [0usize, 800] {
+            let mut st = SymStorage::zeros(2, cap).unwrap();
+            let mut model = Mat::<f64>::from_fn(2, 2, |i, j| if i == j { 1.0 } else { 0.5 });
+            st.view_mut().copy_from(&model);
+            let mut seed = 1.0f64;
+            for step in 0..60 {
+                let n = model.nrows();
+                if step % 4 == 3 && n > 6 {
+                    let (a, d) = ((step * 7) % (n - 3), 1 + step % 3);
+                    st.remove_range(a, d);
+                    let keep: Vec<usize> = (0..n).filter(|&i| i < a || i >= a + d).collect();
+                    model = Mat::from_fn(keep.len(), keep.len(), |i, j| model[(keep[i], keep[j])]);
+                } else {
+                    let d = 1 + step % 3;
+                    seed += 1.0;
+                    let cross =
+                        Mat::<f64>::from_fn(n, d, |i, j| (seed * (i + 2 * j + 1) as f64).sin());
+                    let corner = Mat::<f64>::from_fn(d, d, |i, j| if i == j { 2.0 } else { 0.1 });
+                    st.reserve(n + d, false).unwrap();
+                    st.push_block(cross.as_ref(), corner.as_ref());
+                    model = Mat::from_fn(n + d, n + d, |i, j| match (i < n, j < n) {
+                        (true, true) => model[(i, j)],
+                        (true, false) => cross[(i, j - n)],
+                        (false, true) => cross[(j, i - n)],
+                        (false, false) => corner[(i - n, j - n)],
+                    });
+                }
+                assert_eq!(st.view(), model.as_ref(), "cap {cap} step {step}");
+            }
+            let cl = st.clone();
+            assert_eq!(cl.view(), model.as_ref());
+            assert_eq!(cl.capacity(), st.capacity());
+            st.shrink_to_fit().unwrap();
+            assert_eq!(st.capacity(), model.nrows());
+            assert_eq!(st.view(), model.as_ref());
+        }
     }
 }
