@@ -20,6 +20,8 @@
 //! assert!((z[0] - 320.0).abs() < 1e-9);
 //! ```
 
+pub mod mrclam;
+
 pub use vslam_datasets as datasets;
 pub use vslam_ekf as ekf;
 pub use vslam_geometry as geometry;

@@ -87,6 +87,6 @@ pub fn main() -> Result<()> {
             out,
         }) => sim::run_montecarlo(scenario.as_deref(), runs, &out),
         Some(Command::Scenario { default }) => sim::print_scenario(default),
-        Some(Command::Mrclam(args)) => mrclam::run(&args),
+        Some(Command::Mrclam(args)) => mrclam::run_cli(&args),
     }
 }

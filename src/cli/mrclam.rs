@@ -1,16 +1,22 @@
-//! `vslam mrclam`: SLAM on the UTIAS MRCLAM dataset (written in the real-data issue).
+//! `vslam mrclam`: SLAM on the UTIAS MRCLAM dataset.
 
 use std::path::PathBuf;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result};
 use clap::Args;
+use vslam::mrclam::{MrclamOptions, PlanarModel, run};
+use vslam_datasets::Mrclam;
+use vslam_map::Association;
+use vslam_sim::output::write_run_outputs;
 
+use super::sim::write_json;
 use super::{AssociationKind, ModelKind};
 
-/// Arguments of `vslam mrclam`.
+/// Arguments of `vslam mrclam`. Noise defaults are chosen from the data (see
+/// `vslam::mrclam`).
 #[derive(Debug, Args)]
 pub struct MrclamArgs {
-    /// The dataset directory (holding RobotK_*.dat).
+    /// The dataset directory (holding RobotK_Odometry.dat etc.).
     pub dir: PathBuf,
     /// Robot number 1–5.
     #[arg(long, default_value_t = 1)]
@@ -21,12 +27,77 @@ pub struct MrclamArgs {
     /// Data association.
     #[arg(long, value_enum, default_value_t = AssociationKind::Known)]
     pub association: AssociationKind,
+    /// Only the first SECONDS of the run.
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Range noise σ \[m\].
+    #[arg(long, default_value_t = MrclamOptions::default().sigma_range)]
+    pub sigma_range: f64,
+    /// Bearing noise σ \[rad\].
+    #[arg(long, default_value_t = MrclamOptions::default().sigma_bearing)]
+    pub sigma_bearing: f64,
+    /// Odometry time-stamp delay \[s\].
+    #[arg(long, default_value_t = MrclamOptions::default().odometry_delay_s)]
+    pub odometry_delay: f64,
+    /// χ² gate probability.
+    #[arg(long, default_value_t = MrclamOptions::default().gate_probability)]
+    pub gate: f64,
+    /// Minimum parallax of a bearing-only initialization \[deg\].
+    #[arg(long, default_value_t = MrclamOptions::default().parallax_deg)]
+    pub parallax: f64,
     /// Output directory.
     #[arg(long, default_value = "out/mrclam")]
     pub out: PathBuf,
 }
 
 /// Runs the command.
-pub fn run(_args: &MrclamArgs) -> Result<()> {
-    bail!("mrclam: not implemented yet")
+pub fn run_cli(args: &MrclamArgs) -> Result<()> {
+    let robot = Mrclam::load(&args.dir, args.robot)
+        .with_context(|| format!("loading robot {} from {}", args.robot, args.dir.display()))?;
+    let options = MrclamOptions {
+        model: match args.model {
+            ModelKind::RangeBearing => PlanarModel::RangeBearing,
+            ModelKind::Bearing => PlanarModel::Bearing,
+        },
+        association: match args.association {
+            AssociationKind::Known => Association::Known,
+            AssociationKind::Nearest => Association::NearestNeighbour,
+        },
+        sigma_range: args.sigma_range,
+        sigma_bearing: args.sigma_bearing,
+        odometry_delay_s: args.odometry_delay,
+        gate_probability: args.gate,
+        parallax_deg: args.parallax,
+        duration_s: args.duration,
+        ..MrclamOptions::default()
+    };
+    let result = run(&robot, &options)?;
+    write_run_outputs(
+        &args.out,
+        &result.records,
+        &result.landmarks,
+        &result.world,
+        &[],
+    )?;
+    write_json(&args.out.join("summary.json"), &result.summary)?;
+    let s = &result.summary;
+    let f = |k: &str| s[k].as_f64().map_or("-".to_owned(), |v| format!("{v:.3}"));
+    print!(
+        "vslam mrclam: robot {}, {} model, {} association, {} steps, outputs in {}\n  ATE odometry {} m, estimate {} m, aligned estimate {} m; final error {} / {} m\n  landmarks {} / {} mapped, RMSE {} m; {} ms/step\n",
+        args.robot,
+        s["model"].as_str().unwrap_or("?"),
+        s["association"].as_str().unwrap_or("?"),
+        result.steps,
+        args.out.display(),
+        f("ate_odometry_m"),
+        f("ate_estimate_m"),
+        f("ate_aligned_estimate_m"),
+        f("final_error_odometry_m"),
+        f("final_error_estimate_m"),
+        s["landmarks_mapped"],
+        s["landmarks_true"],
+        f("landmark_rmse_m"),
+        f("ms_per_step"),
+    );
+    Ok(())
 }

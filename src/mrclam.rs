@@ -1,0 +1,370 @@
+//! SLAM on the UTIAS MRCLAM dataset (Leung et al., IJRR 2011) with the planar
+//! range–bearing or bearing-only models: the loader of `vslam-datasets`, the pipeline of
+//! `vslam-map`, and the metrics, files and figures of `vslam-sim`.
+//!
+//! The run starts from the ground-truth pose at the first odometry time (so no alignment
+//! is needed) and is evaluated, every `record_every_s`, wherever ground truth exists.
+//!
+//! Default noise parameters, chosen from the data (see the data README's measured
+//! properties): bearing σ 0.02 rad (robust σ 0.006–0.018 rad plus a per-robot bias;
+//! heavy tails are left to the 0.999 gate), range σ 0.15 m (robust σ 0.07–0.18 m); odometry as a
+//! noise density at 1 s with σ_v = 0.01 m/s + 10 % of |v| and σ_ω = 0.05 rad/s + 10 % of
+//! |ω| (it over-reports motion by 4–11 %), and its time stamps delayed by 0.2 s (its turn
+//! rates lead the truth by 0.20–0.25 s), and scaled by 0.93 (v) and 0.94 (ω), the middle of
+//! the measured true/reported ratios. The odometry baseline (`ate_odometry_m`) is dead
+//! reckoning of the *raw* odometry, as in the data README.
+
+use std::time::Instant;
+
+use nalgebra::{Matrix3, SVector, Vector1, Vector2, Vector3};
+use vslam_datasets::{MeasurementRow, MrclamRobot, aligned_ate_rmse, ate_rmse};
+use vslam_geometry::Pose2;
+use vslam_map::{Association, BufferConfig, FeatureId, Measurement, Slam, SlamConfig};
+use vslam_sensors::{BearingOnly, InverseModel, PlanarFov, RangeBearing, Unicycle, UnicycleNoise};
+use vslam_sim::{DeadReckoning, EstimatedLandmark, StepRecord, World, WorldLandmark};
+
+/// Which planar sensor model to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanarModel {
+    /// Range and bearing; a landmark is initialized from its first sighting.
+    RangeBearing,
+    /// Bearing only; a landmark is triangulated from two sightings with enough parallax.
+    Bearing,
+}
+
+/// Options of a MRCLAM run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MrclamOptions {
+    /// Sensor model.
+    pub model: PlanarModel,
+    /// Association: known (barcode) or nearest neighbour.
+    pub association: Association,
+    /// Range σ \[m\].
+    pub sigma_range: f64,
+    /// Bearing σ \[rad\].
+    pub sigma_bearing: f64,
+    /// Odometry noise (a density at `reference_dt`).
+    pub odometry: UnicycleNoise,
+    /// Odometry time-stamp delay \[s\] added to every odometry row.
+    pub odometry_delay_s: f64,
+    /// Scale applied to the reported forward velocity (true / reported).
+    pub scale_v: f64,
+    /// Scale applied to the reported turn rate (true / reported).
+    pub scale_omega: f64,
+    /// χ² gate probability.
+    pub gate_probability: f64,
+    /// Minimum parallax of a bearing-only initialization \[deg\].
+    pub parallax_deg: f64,
+    /// Only the first `duration_s` seconds (None: the whole run).
+    pub duration_s: Option<f64>,
+    /// Interval between evaluated records \[s\].
+    pub record_every_s: f64,
+    /// Odometry-failure recovery of the pipeline (see `vslam_map::FaultRecovery`).
+    pub fault_recovery: Option<vslam_map::FaultRecovery>,
+}
+
+impl Default for MrclamOptions {
+    fn default() -> Self {
+        Self {
+            model: PlanarModel::RangeBearing,
+            association: Association::Known,
+            sigma_range: 0.15,
+            sigma_bearing: 0.02,
+            odometry: UnicycleNoise {
+                sigma_v: 0.01,
+                sigma_omega: 0.05,
+                k_v: 0.1,
+                k_omega: 0.1,
+                reference_dt: Some(1.0),
+            },
+            odometry_delay_s: 0.2,
+            scale_v: 0.93,
+            scale_omega: 0.94,
+            gate_probability: 0.999,
+            parallax_deg: 10.0,
+            duration_s: None,
+            record_every_s: 0.1,
+            fault_recovery: None,
+        }
+    }
+}
+
+/// What a MRCLAM run produced.
+#[derive(Debug, Clone)]
+pub struct MrclamRun {
+    /// Evaluated records (where ground truth exists).
+    pub records: Vec<StepRecord>,
+    /// The final map (z = 0).
+    pub landmarks: Vec<EstimatedLandmark>,
+    /// The landmark truth as a world (ids = subjects).
+    pub world: World,
+    /// Steps run.
+    pub steps: usize,
+    /// Observations used in updates, gated out, and rejected.
+    pub matched: usize,
+    /// Observations that failed the gate.
+    pub gated_out: usize,
+    /// Observations rejected as unusable.
+    pub rejected: usize,
+    /// Summary values (the keys of `summary.json`).
+    pub summary: serde_json::Value,
+}
+
+/// Errors of a MRCLAM run.
+#[derive(Debug, thiserror::Error)]
+pub enum MrclamError {
+    /// The pipeline refused something.
+    #[error("SLAM: {0}")]
+    Map(#[from] vslam_map::MapError),
+    /// The model refused its parameters.
+    #[error("model: {0}")]
+    Sensor(#[from] vslam_sensors::SensorError),
+    /// Ground truth does not cover the first odometry time.
+    #[error("no ground truth at the first odometry time: cannot start from the true pose")]
+    NoStartPose,
+    /// Nothing to evaluate.
+    #[error("no step has ground truth to evaluate against")]
+    NothingEvaluated,
+}
+
+fn map_config(o: &MrclamOptions) -> SlamConfig {
+    SlamConfig {
+        association: o.association,
+        gate_probability: o.gate_probability,
+        min_parallax_rad: o.parallax_deg.to_radians(),
+        buffer: BufferConfig {
+            max_age_s: 120.0,
+            max_entries: 64,
+        },
+        fault_recovery: o.fault_recovery,
+        ..SlamConfig::default()
+    }
+}
+
+/// Runs SLAM on one robot's data.
+pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, MrclamError> {
+    let start = robot.start_pose().ok_or(MrclamError::NoStartPose)?;
+    let mut shifted = robot.clone();
+    for r in &mut shifted.odometry {
+        r.t += options.odometry_delay_s;
+        r.v *= options.scale_v;
+        r.omega *= options.scale_omega;
+    }
+    // The estimate starts at the first (undelayed) odometry time, from the true pose.
+    let t0 = robot
+        .first_odometry_time()
+        .ok_or(MrclamError::NoStartPose)?;
+    let steps = match options.duration_s {
+        Some(d) => shifted.steps_until(t0 + d),
+        None => shifted.steps(),
+    };
+    let motion = Unicycle::new(options.odometry)?;
+    let fov = PlanarFov::default();
+    match options.model {
+        PlanarModel::RangeBearing => {
+            let sensor = RangeBearing {
+                sigma_range: options.sigma_range,
+                sigma_bearing: options.sigma_bearing,
+                fov,
+            };
+            let slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
+            drive(robot, &steps, slam, options, |m| {
+                Vector2::new(m.range, m.bearing)
+            })
+        }
+        PlanarModel::Bearing => {
+            let sensor = BearingOnly {
+                sigma_bearing: options.sigma_bearing,
+                fov,
+                ..BearingOnly::new(options.sigma_bearing)
+            };
+            let slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
+            drive(robot, &steps, slam, options, |m| Vector1::new(m.bearing))
+        }
+    }
+}
+
+fn drive<O, const Z: usize>(
+    robot: &MrclamRobot,
+    steps: &[vslam_datasets::Step],
+    mut slam: Slam<Unicycle, O, 2, Z, 2>,
+    options: &MrclamOptions,
+    z_of: impl Fn(&MeasurementRow) -> SVector<f64, Z>,
+) -> Result<MrclamRun, MrclamError>
+where
+    O: InverseModel<Z, 2, Setting = ()>,
+{
+    let start = slam.pose();
+    // The baseline: dead reckoning of the raw (unshifted, unscaled) odometry, sampled at
+    // the record times.
+    let raw: Vec<(f64, Pose2)> = {
+        let mut dr = DeadReckoning::new(start);
+        let t_end = steps.last().map_or(f64::NEG_INFINITY, |s| s.t);
+        robot
+            .steps()
+            .iter()
+            .take_while(|s| s.t <= t_end + 1.0)
+            .map(|s| {
+                (
+                    s.t,
+                    dr.update(
+                        &vslam_sensors::Odometry::new(s.control.v, s.control.omega),
+                        s.dt,
+                    ),
+                )
+            })
+            .collect()
+    };
+    let raw_at = |t: f64| {
+        let i = raw.partition_point(|(rt, _)| *rt <= t);
+        raw[i.saturating_sub(1).min(raw.len().saturating_sub(1))].1
+    };
+    let mut records = Vec::new();
+    let (mut matched, mut gated_out, mut rejected) = (0, 0, 0);
+    let mut last_record = f64::NEG_INFINITY;
+    let mut step_seconds = 0.0;
+    let mut steps_since_record = 0usize;
+    let mut total_seconds = 0.0;
+    for step in steps {
+        let u = Vector2::new(step.control.v, step.control.omega);
+        let obs: Vec<Measurement<(), Z>> = step
+            .measurements
+            .iter()
+            .map(|m| Measurement {
+                feature: Some(FeatureId(u64::from(m.subject))),
+                setting: (),
+                z: z_of(m),
+            })
+            .collect();
+        let clock = Instant::now();
+        let report = slam.step(&u, step.dt, &obs)?;
+        let seconds = clock.elapsed().as_secs_f64();
+        step_seconds += seconds;
+        total_seconds += seconds;
+        steps_since_record += 1;
+        matched += report.matched.len();
+        gated_out += report.gated_out.len();
+        rejected += report.rejected.len();
+        if step.t - last_record >= options.record_every_s
+            && let Some(truth) = robot.groundtruth.interpolate(step.t)
+        {
+            records.push(StepRecord {
+                t: step.t,
+                truth,
+                odometry: raw_at(step.t),
+                estimate: slam.pose(),
+                estimate_cov: slam.pose_covariance(),
+                nis: report.step_nis.map(|n| n.0),
+                nis_dof: report.step_nis.map_or(0, |n| n.1),
+                landmarks_mapped: slam.num_landmarks(),
+                step_seconds: step_seconds / steps_since_record as f64,
+            });
+            last_record = step.t;
+            step_seconds = 0.0;
+            steps_since_record = 0;
+        }
+    }
+    if records.is_empty() {
+        return Err(MrclamError::NothingEvaluated);
+    }
+    let world = World {
+        landmarks: robot
+            .landmarks
+            .iter()
+            .map(|l| WorldLandmark {
+                id: u64::from(l.subject),
+                position: Vector3::new(l.x, l.y, 0.0),
+            })
+            .collect(),
+        room: None,
+    };
+    let landmarks: Vec<EstimatedLandmark> = slam
+        .landmarks()
+        .into_iter()
+        .filter_map(|l| {
+            let mut cov = Matrix3::zeros();
+            cov.fixed_view_mut::<2, 2>(0, 0).copy_from(&l.cov);
+            Some(EstimatedLandmark {
+                feature_id: l.info.feature?.0,
+                mean: Vector3::new(l.mean.x, l.mean.y, 0.0),
+                cov,
+            })
+        })
+        .collect();
+    let xy = |p: &Pose2| (p.x, p.y);
+    let truth: Vec<_> = records.iter().map(|r| xy(&r.truth)).collect();
+    let est: Vec<_> = records.iter().map(|r| xy(&r.estimate)).collect();
+    let odo: Vec<_> = records.iter().map(|r| xy(&r.odometry)).collect();
+    let dist = |a: (f64, f64), b: (f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
+    let last = records.len() - 1;
+    let lm_errors: Vec<f64> = landmarks
+        .iter()
+        .filter_map(|l| {
+            let t = world.landmarks.iter().find(|w| w.id == l.feature_id)?;
+            Some(dist((l.mean.x, l.mean.y), (t.position.x, t.position.y)))
+        })
+        .collect();
+    let landmark_rmse = (!lm_errors.is_empty())
+        .then(|| (lm_errors.iter().map(|e| e * e).sum::<f64>() / lm_errors.len() as f64).sqrt());
+    let d = &robot.dropped;
+    let summary = serde_json::json!({
+        "robot": robot.robot,
+        "model": options_model_name(options),
+        "association": match options.association { Association::Known => "known", Association::NearestNeighbour => "nearest", Association::Jcbb => "jcbb" },
+        "steps": steps.len(),
+        "evaluated_records": records.len(),
+        "duration_s": records[last].t - steps.first().map_or(records[0].t, |s| s.t),
+        "landmarks_true": world.landmarks.len(),
+        "landmarks_mapped": landmarks.len(),
+        "ate_odometry_m": ate_rmse(&odo, &truth),
+        "ate_estimate_m": ate_rmse(&est, &truth),
+        "ate_aligned_estimate_m": aligned_ate_rmse(&est, &truth),
+        "ate_aligned_odometry_m": aligned_ate_rmse(&odo, &truth),
+        "final_error_odometry_m": dist(odo[last], truth[last]),
+        "final_error_estimate_m": dist(est[last], truth[last]),
+        "landmark_rmse_m": landmark_rmse,
+        "ms_per_step": 1e3 * total_seconds / steps.len().max(1) as f64,
+        "total_seconds": total_seconds,
+        "observations_matched": matched,
+        "observations_gated_out": gated_out,
+        "observations_rejected": rejected,
+        "dropped": {
+            "robot_sightings": d.robot_sightings,
+            "unknown_barcodes": d.unknown_barcodes,
+            "before_first_odometry": d.before_first_odometry,
+            "superseded_odometry_rows": d.superseded_odometry,
+            "why": "robot_sightings: barcodes of the other robots (subjects 1–5), not landmarks; unknown_barcodes: misread barcodes that are in no row of Barcodes.dat; before_first_odometry: sightings with no pose yet; superseded_odometry_rows: odometry rows followed by one with the same time stamp (0 s interval)",
+        },
+        "options": {
+            "sigma_range_m": options.sigma_range,
+            "sigma_bearing_rad": options.sigma_bearing,
+            "odometry_sigma_v": options.odometry.sigma_v,
+            "odometry_sigma_omega": options.odometry.sigma_omega,
+            "odometry_k_v": options.odometry.k_v,
+            "odometry_k_omega": options.odometry.k_omega,
+            "odometry_reference_dt_s": options.odometry.reference_dt,
+            "odometry_delay_s": options.odometry_delay_s,
+            "odometry_scale_v": options.scale_v,
+            "odometry_scale_omega": options.scale_omega,
+            "gate_probability": options.gate_probability,
+            "parallax_deg": options.parallax_deg,
+        },
+    });
+    Ok(MrclamRun {
+        records,
+        landmarks,
+        world,
+        steps: steps.len(),
+        matched,
+        gated_out,
+        rejected,
+        summary,
+    })
+}
+
+fn options_model_name(o: &MrclamOptions) -> &'static str {
+    match o.model {
+        PlanarModel::RangeBearing => "range-bearing",
+        PlanarModel::Bearing => "bearing",
+    }
+}

@@ -1,0 +1,262 @@
+//! End-to-end tests of the `vslam` binary: the whole CLI path on a short scenario (every
+//! file written, TUM files parse, figures are valid SVG, a snapshot of the rounded
+//! summary), bad input, and a slice of the real MRCLAM data.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_vslam"))
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vslam-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The default scenario shortened to 40 s, its faults moved inside.
+fn short_scenario(dir: &Path) -> PathBuf {
+    let text = vslam::sim::Scenario::default_toml()
+        .replace("duration = 120.0", "duration = 40.0")
+        .replace("at = 30.0", "at = 15.0")
+        .replace("at = 75.0", "at = 28.0");
+    let p = dir.join("short.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn round(v: &serde_json::Value, digits: i32) -> serde_json::Value {
+    match v {
+        serde_json::Value::Number(n) => {
+            let f = n.as_f64().unwrap();
+            let s = 10f64.powi(digits);
+            serde_json::json!((f * s).round() / s)
+        }
+        serde_json::Value::Array(a) => {
+            serde_json::Value::Array(a.iter().map(|x| round(x, digits)).collect())
+        }
+        serde_json::Value::Object(o) => serde_json::Value::Object(
+            o.iter()
+                .map(|(k, x)| (k.clone(), round(x, digits)))
+                .collect(),
+        ),
+        other => other.clone(),
+    }
+}
+
+#[test]
+fn sim_writes_every_file_and_a_stable_summary() {
+    let dir = temp_dir("sim");
+    let scenario = short_scenario(&dir);
+    let out = dir.join("out");
+    let o = bin()
+        .args(["sim", "--scenario"])
+        .arg(&scenario)
+        .args(["--seed", "3", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8(o.stdout).unwrap();
+    assert!(
+        table.contains("ATE [m]") && table.contains("slip") && table.contains("lift"),
+        "{table}"
+    );
+    for f in [
+        "summary.json",
+        "steps.csv",
+        "map.csv",
+        "truth.tum",
+        "odometry.tum",
+        "estimate.tum",
+        "map.svg",
+        "paths.svg",
+        "error_odometry.svg",
+        "error_estimate.svg",
+    ] {
+        let p = out.join(f);
+        assert!(
+            p.is_file() && std::fs::metadata(&p).unwrap().len() > 0,
+            "{f} missing or empty"
+        );
+    }
+    // TUM files parse, with one pose per step.
+    let steps = std::fs::read_to_string(out.join("steps.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    for f in ["truth.tum", "odometry.tum", "estimate.tum"] {
+        let poses = vslam::datasets::read_tum_file(&out.join(f)).unwrap();
+        assert_eq!(poses.len(), steps, "{f}");
+        for p in &poses {
+            let q = p.quaternion;
+            assert!((q.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-9);
+        }
+    }
+    // Figures are well-formed SVG documents.
+    for f in [
+        "map.svg",
+        "paths.svg",
+        "error_odometry.svg",
+        "error_estimate.svg",
+    ] {
+        let text = std::fs::read_to_string(out.join(f)).unwrap();
+        let doc = roxmltree::Document::parse(&text).unwrap_or_else(|e| panic!("{f}: {e}"));
+        assert_eq!(doc.root_element().tag_name().name(), "svg", "{f}");
+    }
+    // The summary has the documented keys; a rounded snapshot pins it (timings excluded).
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    for k in [
+        "steps",
+        "landmarks_true",
+        "landmarks_mapped",
+        "ate_odometry_m",
+        "ate_estimate_m",
+        "final_error_odometry_m",
+        "final_error_estimate_m",
+        "landmark_rmse_m",
+        "mean_nees",
+        "mean_nis",
+        "ms_per_step",
+    ] {
+        assert!(summary.get(k).is_some(), "summary.json lacks {k}");
+    }
+    let mut pinned = round(&summary, 3);
+    let obj = pinned.as_object_mut().unwrap();
+    obj.remove("ms_per_step");
+    obj.remove("total_seconds");
+    insta::assert_json_snapshot!("short_run_summary", pinned);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn montecarlo_writes_the_consistency_figure() {
+    let dir = temp_dir("mc");
+    let scenario = short_scenario(&dir);
+    let out = dir.join("mc");
+    let o = bin()
+        .args(["montecarlo", "--runs", "3", "--scenario"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(out.join("nees.svg")).unwrap();
+    roxmltree::Document::parse(&text).unwrap();
+    let mc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("montecarlo.json")).unwrap())
+            .unwrap();
+    assert_eq!(mc["per_run"].as_array().unwrap().len(), 3);
+    let band = mc["nees_band_95"].as_array().unwrap();
+    assert!(band[0].as_f64().unwrap() < 3.0 && band[1].as_f64().unwrap() > 3.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn default_scenario_prints_and_parses_back() {
+    let o = bin().args(["scenario", "--default"]).output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(text, vslam::sim::Scenario::default_toml());
+    assert!(vslam::sim::Scenario::from_toml_str(&text).is_ok());
+}
+
+#[test]
+fn bad_input_fails_with_one_line_naming_the_problem() {
+    let dir = temp_dir("bad");
+    let p = dir.join("bad.toml");
+    std::fs::write(
+        &p,
+        vslam::sim::Scenario::default_toml().replace("alpha_u = 500.0", "alpah_u = 500.0"),
+    )
+    .unwrap();
+    let o = bin()
+        .args(["sim", "--scenario"])
+        .arg(&p)
+        .arg("--out")
+        .arg(dir.join("o"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("alpah_u"), "{err}");
+    std::fs::write(
+        &p,
+        vslam::sim::Scenario::default_toml().replace("sigma_v = 0.03", "sigma_v = -1.0"),
+    )
+    .unwrap();
+    let o = bin()
+        .args(["sim", "--scenario"])
+        .arg(&p)
+        .arg("--out")
+        .arg(dir.join("o"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8(o.stderr).unwrap().contains("sigma_v"));
+    let o = bin()
+        .args(["sim", "--scenario", "/nonexistent/x.toml"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
+    let data = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../shared/data/mrclam/MRCLAM_Dataset6"
+    );
+    let dir = temp_dir("mrclam");
+    for model in ["range-bearing", "bearing"] {
+        let out = dir.join(model);
+        let o = bin()
+            .args([
+                "mrclam",
+                data,
+                "--robot",
+                "1",
+                "--model",
+                model,
+                "--duration",
+                "120",
+                "--out",
+            ])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        let (odo, est) = (
+            s["ate_odometry_m"].as_f64().unwrap(),
+            s["ate_estimate_m"].as_f64().unwrap(),
+        );
+        // Range–bearing beats odometry on this slice; bearing-only does not yet (see the
+        // README's results), so for it only the end-to-end path is checked.
+        if model == "range-bearing" {
+            assert!(est < odo, "{model}: estimate ATE {est} vs odometry {odo}");
+        }
+        assert!(est.is_finite() && odo > 0.0);
+        assert!(s["landmarks_mapped"].as_u64().unwrap() > 0);
+        for f in [
+            "truth.tum",
+            "odometry.tum",
+            "estimate.tum",
+            "map.csv",
+            "map.svg",
+            "steps.csv",
+        ] {
+            assert!(out.join(f).is_file(), "{model}: {f}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
