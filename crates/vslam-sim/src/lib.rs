@@ -52,7 +52,7 @@ mod rng;
 pub mod runner;
 pub mod scenario;
 mod simulator;
-mod stats;
+
 mod trajectory;
 mod world;
 
@@ -68,6 +68,6 @@ pub use pantilt::{PanTiltMode, PanTiltSchedule, aim};
 pub use runner::{FaultRecovery, MonteCarloResult, PtzSlam, RunResult, monte_carlo, run};
 pub use scenario::{InitForm, Scenario, SlamConfig};
 pub use simulator::{DeadReckoning, FaultEvent, FaultKind, SimObservation, SimStep, Simulator};
-pub use stats::{chi2_cdf, chi2_quantile, ln_gamma, regularized_gamma_p};
+
 pub use trajectory::{MotionLimits, WaypointController};
 pub use world::{World, WorldLandmark};

@@ -9,8 +9,8 @@ use serde::Serialize;
 use vslam_geometry::{Pose2, angle_diff};
 
 use crate::SimError;
-use crate::stats::chi2_quantile;
 use crate::world::World;
+use vslam_ekf::chi2_quantile;
 
 /// What a run records at each step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -209,11 +209,16 @@ impl NeesBand {
                 reason: format!("confidence {confidence} is not in (0, 1)"),
             });
         }
-        let k = (runs * dof) as f64;
+        let k = runs * dof;
+        let quantile = |p: f64| {
+            chi2_quantile(k, p).map_err(|e| SimError::InvalidInput {
+                reason: format!("χ² quantile: {e}"),
+            })
+        };
         let tail = (1.0 - confidence) / 2.0;
         Ok(Self {
-            lower: chi2_quantile(tail, k) / runs as f64,
-            upper: chi2_quantile(1.0 - tail, k) / runs as f64,
+            lower: quantile(tail)? / runs as f64,
+            upper: quantile(1.0 - tail)? / runs as f64,
             runs,
             dof,
             confidence,
