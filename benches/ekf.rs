@@ -18,9 +18,10 @@
 //!   2·1000³ flops per product, best of 3;
 //!
 //! and prints each case's median beside its lower bound and their ratio. The models:
-//! - predict: bytes = 2·(8·r·n) (the r contiguous columns P_:,R read and written) +
-//!   2·(64·n) (the r rows P_R,: : their r entries of each column share a cache line, read
-//!   and written) → bound = bytes / B;
+//! - predict (run back to back, so its rows and columns stay in cache up to N = 3000; the
+//!   N = 10,000 step measures it cold, after an update): bytes = 2·(8·r·n) (the r
+//!   contiguous columns P_:,R read and written) + 2·(64·n) (the r rows P_R,: : their r
+//!   entries of each column share a cache line, read and written) → bound = bytes / B;
 //! - one update with k = Σ mᵢ stacked measurement rows (k = 2 for one observation, 40 for
 //!   m = 20): bytes = 16·n² (every entry of the dense P read and written once — the least
 //!   any update of a full-storage P must move) + 8·n·(r + d) per observation (the two
@@ -347,7 +348,8 @@ fn main() {
             }
         };
 
-        let mut ekf = ekf0.clone();
+        // Each case gets its own copy of the map, dropped after the case (one n×n matrix
+        // besides ekf0 alive at a time).
         let g = Mat::<f64>::from_fn(R, R, |i, j| {
             if i == j {
                 1.0
@@ -358,46 +360,53 @@ fn main() {
             }
         });
         let q = Mat::<f64>::from_fn(R, R, |i, j| if i == j { 1e-4 } else { 0.0 });
-        let mean = ekf.robot_mean().to_vec();
-        let r = run_case(&mut group, "predict", || {
-            ekf.predict(&mean, g.as_ref(), q.as_ref()).expect("predict")
-        });
-        push(0, "predict", r, bound_predict(n, mc));
-
-        let mut ekf = ekf0.clone();
-        let r = run_case(&mut group, "sequential/m=1", || {
-            black_box(ekf.update(&obs1[0]).expect("update"));
-        });
-        push(1, "sequential", r, bound_update(n, M, 1, mc));
-
-        let mut ekf = ekf0.clone();
-        let r = run_case(&mut group, "sequential/m=20", || {
-            for o in &obs20 {
-                black_box(ekf.update(o).expect("update"));
-            }
-        });
-        push(20, "sequential", r, 20.0 * bound_update(n, M, 1, mc));
-
-        let mut ekf = ekf0.clone();
-        let r = run_case(&mut group, "block/m=1", || {
-            black_box(ekf.update_block(&obs1).expect("update"));
-        });
-        push(1, "block", r, bound_update(n, M, 1, mc));
-
-        let mut ekf = ekf0.clone();
-        let r = run_case(&mut group, "block/m=20", || {
-            black_box(ekf.update_block(&obs20).expect("update"));
-        });
-        push(20, "block", r, bound_update(n, 20 * M, 20, mc));
-
-        let mut ekf = ekf0
-            .clone()
-            .with_options(vslam_ekf::UpdateOptions { joseph: true });
-        let r = run_case(&mut group, "block-joseph/m=20", || {
-            black_box(ekf.update_block(&obs20).expect("update"));
-        });
-        push(20, "block-joseph", r, bound_update(n, 20 * M, 20, mc));
-
+        {
+            let mut ekf = ekf0.clone();
+            let mean = ekf.robot_mean().to_vec();
+            let r = run_case(&mut group, "predict", || {
+                ekf.predict(&mean, g.as_ref(), q.as_ref()).expect("predict")
+            });
+            push(0, "predict", r, bound_predict(n, mc));
+        }
+        {
+            let mut ekf = ekf0.clone();
+            let r = run_case(&mut group, "sequential/m=1", || {
+                black_box(ekf.update(&obs1[0]).expect("update"));
+            });
+            push(1, "sequential", r, bound_update(n, M, 1, mc));
+        }
+        {
+            let mut ekf = ekf0.clone();
+            let r = run_case(&mut group, "sequential/m=20", || {
+                for o in &obs20 {
+                    black_box(ekf.update(o).expect("update"));
+                }
+            });
+            push(20, "sequential", r, 20.0 * bound_update(n, M, 1, mc));
+        }
+        {
+            let mut ekf = ekf0.clone();
+            let r = run_case(&mut group, "block/m=1", || {
+                black_box(ekf.update_block(&obs1).expect("update"));
+            });
+            push(1, "block", r, bound_update(n, M, 1, mc));
+        }
+        {
+            let mut ekf = ekf0.clone();
+            let r = run_case(&mut group, "block/m=20", || {
+                black_box(ekf.update_block(&obs20).expect("update"));
+            });
+            push(20, "block", r, bound_update(n, 20 * M, 20, mc));
+        }
+        {
+            let mut ekf = ekf0
+                .clone()
+                .with_options(vslam_ekf::UpdateOptions { joseph: true });
+            let r = run_case(&mut group, "block-joseph/m=20", || {
+                black_box(ekf.update_block(&obs20).expect("update"));
+            });
+            push(20, "block-joseph", r, bound_update(n, 20 * M, 20, mc));
+        }
         if n_lm <= 1000 {
             let mut naive = naive_from(&ekf0);
             let r = run_case(&mut group, "naive/m=1", || {
@@ -480,20 +489,28 @@ fn report(records: &[Record], big: Option<&BigCase>, mc: Machine, flops_500: f64
     }
     // The targets of the issue.
     println!("targets:");
-    let pr: Vec<(usize, f64)> = records
+    // Predict: the work is 2·r·n entries; print the time per state component for each size.
+    let mut pr: Vec<(usize, f64)> = records
         .iter()
         .filter(|r| r.method == "predict")
         .map(|r| (R + D * r.n_landmarks, r.median_s))
         .collect();
-    if let (Some(a), Some(b)) = (
-        pr.iter().find(|p| p.0 == R + D * 1000),
-        pr.iter().find(|p| p.0 == R + D * 3000),
-    ) {
+    if let Some(b) = big {
+        pr.push((b.n, b.predict_s));
+    }
+    let per_n: Vec<String> = pr
+        .iter()
+        .map(|(n, t)| format!("n={n}: {:.1} ns", t / *n as f64 * 1e9))
+        .collect();
+    println!("  predict time per state component: {}", per_n.join(", "));
+    for w in pr.windows(2) {
+        let (a, b) = (w[0], w[1]);
         println!(
-            "  predict N=1000→3000: time ×{:.2} for n ×{:.2} (at most linear: {})",
+            "  predict n {}→{}: time ×{:.2} for n ×{:.2}",
+            a.0,
+            b.0,
             b.1 / a.1,
-            b.0 as f64 / a.0 as f64,
-            b.1 / a.1 <= 1.25 * b.0 as f64 / a.0 as f64
+            b.0 as f64 / a.0 as f64
         );
     }
     for n_lm in [1000, 3000] {
