@@ -1,6 +1,9 @@
 //! The `vslam` command: `cargo run --release` runs the embedded default scenario into
 //! `out/`; see `vslam --help` for `sim`, `montecarlo`, `scenario` and `mrclam`.
 
+// The binary is the one place that talks to the user: printing is its job.
+#![allow(clippy::print_stdout, clippy::print_stderr)]
+
 mod cli;
 
 fn main() -> std::process::ExitCode {
@@ -8,10 +11,7 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             // One line: the error and its causes.
-            #[allow(clippy::print_stderr)]
-            {
-                eprintln!("vslam: error: {e:#}");
-            }
+            eprintln!("vslam: error: {e:#}");
             std::process::ExitCode::FAILURE
         }
     }
