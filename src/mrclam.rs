@@ -11,7 +11,9 @@
 //! noise density at 1 s with σ_v = 0.01 m/s + 10 % of |v| and σ_ω = 0.05 rad/s + 10 % of
 //! |ω| (it over-reports motion by 4–11 %), and its time stamps delayed by 0.2 s (its turn
 //! rates lead the truth by 0.20–0.25 s), and scaled by 0.93 (v) and 0.94 (ω), the middle of
-//! the measured true/reported ratios. The odometry baseline (`ate_odometry_m`) is dead
+//! the measured true/reported ratios. Updates are iterated (3 linearizations per step):
+//! after a long stretch without landmarks the plain EKF linearizes at a heading that is
+//! tens of degrees off and folds the error into the map. The odometry baseline (`ate_odometry_m`) is dead
 //! reckoning of the *raw* odometry, as in the data README.
 
 use std::time::Instant;
@@ -61,6 +63,8 @@ pub struct MrclamOptions {
     pub record_every_s: f64,
     /// Odometry-failure recovery of the pipeline (see `vslam_map::FaultRecovery`).
     pub fault_recovery: Option<vslam_map::FaultRecovery>,
+    /// Iterations of each update (1: plain EKF; more: iterated EKF).
+    pub iterations: usize,
 }
 
 impl Default for MrclamOptions {
@@ -85,6 +89,7 @@ impl Default for MrclamOptions {
             duration_s: None,
             record_every_s: 0.1,
             fault_recovery: None,
+            iterations: 3,
         }
     }
 }
@@ -137,6 +142,7 @@ fn map_config(o: &MrclamOptions) -> SlamConfig {
             max_entries: 64,
         },
         fault_recovery: o.fault_recovery,
+        iterations: o.iterations,
         ..SlamConfig::default()
     }
 }
@@ -348,6 +354,7 @@ where
             "odometry_scale_omega": options.scale_omega,
             "gate_probability": options.gate_probability,
             "parallax_deg": options.parallax_deg,
+            "iterations": options.iterations,
         },
     });
     Ok(MrclamRun {

@@ -45,6 +45,9 @@ pub struct MrclamArgs {
     /// Minimum parallax of a bearing-only initialization \[deg\].
     #[arg(long, default_value_t = MrclamOptions::default().parallax_deg)]
     pub parallax: f64,
+    /// Linearizations per update (1: plain EKF; more: iterated EKF).
+    #[arg(long, default_value_t = MrclamOptions::default().iterations)]
+    pub iterations: usize,
     /// Output directory.
     #[arg(long, default_value = "out/mrclam")]
     pub out: PathBuf,
@@ -69,6 +72,7 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
         gate_probability: args.gate,
         parallax_deg: args.parallax,
         duration_s: args.duration,
+        iterations: args.iterations,
         ..MrclamOptions::default()
     };
     let result = run(&robot, &options)?;

@@ -114,6 +114,10 @@ pub struct SlamConfig {
     pub jcbb: JcbbConfig,
     /// Odometry-failure recovery (slip, lift): `None` disables it.
     pub fault_recovery: Option<FaultRecovery>,
+    /// Iterations of the block update: 1 is the plain EKF; more relinearize at the
+    /// updated estimate (iterated EKF), which helps when the prior is far off (a long
+    /// stretch without observations).
+    pub iterations: usize,
 }
 
 /// Recovery from odometry failures: when most observations of mapped landmarks in a step
@@ -162,6 +166,7 @@ impl Default for SlamConfig {
             map_limit: None,
             jcbb: JcbbConfig::default(),
             fault_recovery: Some(FaultRecovery::default()),
+            iterations: 1,
         }
     }
 }
@@ -169,6 +174,13 @@ impl Default for SlamConfig {
 impl SlamConfig {
     /// Checks every field; errors name it.
     pub fn validate(&self) -> Result<(), MapError> {
+        if self.iterations == 0 {
+            return Err(MapError::InvalidConfig {
+                name: "iterations",
+                value: 0.0,
+                reason: "must be ≥ 1",
+            });
+        }
         if let Some(f) = self.fault_recovery {
             if !(f.gated_fraction > 0.0 && f.gated_fraction <= 1.0) {
                 return Err(MapError::InvalidConfig {
@@ -559,9 +571,34 @@ where
         m: &Measurement<O::Setting, Z>,
         id: LandmarkId,
     ) -> Result<Observation, MapError> {
-        let l = SVector::<f64, L>::from_column_slice(self.ekf.landmark_mean(id)?);
-        let lin = self.sensor.linearize(&m.setting, &self.pose(), &l)?;
-        let y = self.sensor.residual(&m.z, &lin.z);
+        self.observation_block_at(&self.ekf, m, id, None)
+    }
+
+    /// The observation block linearized at the state of `at`. With `prior` (the mean the
+    /// update starts from), the innovation is the iterated EKF's
+    /// z − h(xᵢ) − Hᵢ (x₀ − xᵢ), so that an update from x₀ lands on the next iterate.
+    fn observation_block_at(
+        &self,
+        at: &Ekf,
+        m: &Measurement<O::Setting, Z>,
+        id: LandmarkId,
+        prior: Option<&Ekf>,
+    ) -> Result<Observation, MapError> {
+        let l = SVector::<f64, L>::from_column_slice(at.landmark_mean(id)?);
+        let r = at.robot_mean();
+        let pose = Pose2::new(r[0], r[1], r[2]);
+        let lin = self.sensor.linearize(&m.setting, &pose, &l)?;
+        let mut y = self.sensor.residual(&m.z, &lin.z);
+        if let Some(x0) = prior {
+            let r0 = x0.robot_mean();
+            let dr = nalgebra::Vector3::new(
+                r0[0] - r[0],
+                r0[1] - r[1],
+                vslam_geometry::angle_diff(r0[2], r[2]),
+            );
+            let dl = SVector::<f64, L>::from_column_slice(x0.landmark_mean(id)?) - l;
+            y -= lin.d_robot * dr + lin.d_landmark * dl;
+        }
         Ok(Observation::new(
             id,
             y.as_slice().to_vec(),
@@ -727,7 +764,30 @@ where
         let mut seen = Vec::new();
         match self.config.update {
             UpdateMode::Block => {
-                let blocks: Vec<Observation> = pairs.iter().map(|p| p.1.clone()).collect();
+                let mut blocks: Vec<Observation> = pairs.iter().map(|p| p.1.clone()).collect();
+                // Iterated EKF: relinearize at the updated estimate and redo the update
+                // from the prior, `iterations − 1` times.
+                for _ in 1..self.config.iterations {
+                    let mut trial = self.ekf.clone();
+                    if trial.update_block(&blocks).is_err() {
+                        break;
+                    }
+                    let next: Result<Vec<Observation>, MapError> = pairs
+                        .iter()
+                        .map(|(i, b)| {
+                            self.observation_block_at(
+                                &trial,
+                                &observations[*i],
+                                b.landmark,
+                                Some(&self.ekf),
+                            )
+                        })
+                        .collect();
+                    match next {
+                        Ok(n) => blocks = n,
+                        Err(_) => break,
+                    }
+                }
                 match self.ekf.update_block(&blocks) {
                     Ok(r) => {
                         report.nis = r.nis.clone();

@@ -516,3 +516,63 @@ fn bounded_map_keeps_its_limit() {
         assert!(m.symmetric_eigenvalues().min() > -1e-9);
     }
 }
+
+/// After a stretch without observations the heading is far off; the iterated update
+/// (relinearizing at the updated estimate) lands nearer the truth than one linearization,
+/// and `iterations = 1` is the plain EKF.
+#[test]
+fn iterated_update_corrects_a_large_heading_error_better() {
+    let world = ring2(12, 4.0);
+    let rb = RangeBearing::new(0.02, 0.005);
+    let run = |iterations: usize| {
+        let config = SlamConfig {
+            iterations,
+            fault_recovery: None,
+            ..SlamConfig::default()
+        };
+        let motion = Unicycle::new(UnicycleNoise {
+            sigma_v: 1.0,
+            sigma_omega: 0.4,
+            k_v: 0.0,
+            k_omega: 0.0,
+            reference_dt: None,
+        })
+        .unwrap();
+        let mut slam = Slam::new(motion, rb, config, Pose2::identity(), Matrix3::zeros()).unwrap();
+        let at = |p: &Pose2| {
+            world
+                .iter()
+                .enumerate()
+                .map(|(k, l)| Measurement {
+                    feature: Some(FeatureId(k as u64)),
+                    setting: (),
+                    z: rb.observe(&(), p, l).unwrap(),
+                })
+                .collect::<Vec<_>>()
+        };
+        slam.step(&Vector2::zeros(), 0.0, &at(&Pose2::identity()))
+            .unwrap();
+        // The robot moved 0.8 m and turned 0.5 rad unseen by odometry (σ = 1 m, 0.4 rad).
+        let truth = Pose2::new(0.8, 0.0, 0.5);
+        let r = slam.step(&Vector2::zeros(), 1.0, &at(&truth)).unwrap();
+        assert!(r.matched.len() >= 6, "{} matched", r.matched.len());
+        let p = slam.pose();
+        (p.theta - truth.theta).abs() + ((p.x - truth.x).powi(2) + (p.y - truth.y).powi(2)).sqrt()
+    };
+    let (plain, iterated) = (run(1), run(4));
+    assert!(
+        iterated < 0.5 * plain,
+        "iterated error {iterated} vs plain {plain}"
+    );
+    assert!(matches!(
+        SlamConfig {
+            iterations: 0,
+            ..SlamConfig::default()
+        }
+        .validate(),
+        Err(MapError::InvalidConfig {
+            name: "iterations",
+            ..
+        })
+    ));
+}
