@@ -65,7 +65,7 @@ pub use metrics::{
 };
 pub use output::{RunOutputs, Track, tum, write_run_outputs};
 pub use pantilt::{PanTiltMode, PanTiltSchedule, aim};
-pub use runner::{FaultRecovery, MonteCarloResult, PtzSlam, RunResult, monte_carlo, run};
+pub use runner::{FaultOutcome, MonteCarloResult, PtzSlam, RunResult, monte_carlo, run};
 pub use scenario::{InitForm, Scenario, SlamConfig};
 pub use simulator::{DeadReckoning, FaultEvent, FaultKind, SimObservation, SimStep, Simulator};
 

@@ -25,7 +25,7 @@ pub type PtzSlam = Slam<Unicycle, PtzCamera, 2, 2, 3>;
 
 /// How the estimate recovered from one fault event.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct FaultRecovery {
+pub struct FaultOutcome {
     /// `slip` or `lift`.
     pub kind: String,
     /// Start and end of the event \[s\].
@@ -51,7 +51,7 @@ pub struct RunResult {
     /// Fault intervals, for the figures.
     pub events: Vec<TimeSpan>,
     /// Recovery from each fault.
-    pub recoveries: Vec<FaultRecovery>,
+    pub recoveries: Vec<FaultOutcome>,
     /// Times \[s\] of the steps where the filter suspected an odometry failure and inflated
     /// its pose covariance.
     pub fault_detections: Vec<f64>,
@@ -202,7 +202,7 @@ fn within_two_sigma(r: &StepRecord) -> bool {
         && ey.abs() <= 2.0 * r.estimate_cov[(1, 1)].max(0.0).sqrt()
 }
 
-fn recovery(records: &[StepRecord], event: &TimeSpan) -> FaultRecovery {
+fn recovery(records: &[StepRecord], event: &TimeSpan) -> FaultOutcome {
     let after: Vec<&StepRecord> = records.iter().filter(|r| r.t >= event.end).collect();
     let dt = records.get(1).map_or(0.1, |r| r.t - records[0].t).max(1e-9);
     let hold = (1.0 / dt).round() as usize;
@@ -212,7 +212,6 @@ fn recovery(records: &[StepRecord], event: &TimeSpan) -> FaultRecovery {
             .iter()
             .take(hold.max(1))
             .all(|x| within_two_sigma(x))
-            && after.len() - i >= hold.min(after.len())
         {
             recovered_after_s = Some(r.t - event.end);
             break;
@@ -224,7 +223,7 @@ fn recovery(records: &[StepRecord], event: &TimeSpan) -> FaultRecovery {
         .filter(|r| r.t >= event.start && r.t <= until)
         .map(|r| crate::metrics::position_error(&r.truth, &r.estimate))
         .fold(0.0, f64::max);
-    FaultRecovery {
+    FaultOutcome {
         kind: event.label.clone(),
         start_s: event.start,
         end_s: event.end,
@@ -241,7 +240,7 @@ pub struct MonteCarloResult {
     /// Each run's summary.
     pub summaries: Vec<Summary>,
     /// Each run's fault recoveries.
-    pub recoveries: Vec<Vec<FaultRecovery>>,
+    pub recoveries: Vec<Vec<FaultOutcome>>,
     /// Step times (identical across runs).
     pub times: Vec<f64>,
     /// Mean robot NEES per step and its band.
