@@ -169,35 +169,24 @@ fn default_scenario_prints_and_parses_back() {
 #[test]
 fn bad_input_fails_with_one_line_naming_the_problem() {
     let dir = temp_dir("bad");
-    let p = dir.join("bad.toml");
-    std::fs::write(
-        &p,
-        vslam::sim::Scenario::default_toml().replace("alpha_u = 500.0", "alpah_u = 500.0"),
-    )
-    .unwrap();
-    let o = bin()
-        .args(["sim", "--scenario"])
-        .arg(&p)
-        .arg("--out")
-        .arg(dir.join("o"))
-        .output()
-        .unwrap();
+    // Runs `vslam sim` on the default scenario with one text replacement.
+    let run_edited = |from: &str, to: &str| {
+        let p = dir.join("bad.toml");
+        std::fs::write(&p, vslam::sim::Scenario::default_toml().replace(from, to)).unwrap();
+        bin()
+            .args(["sim", "--scenario"])
+            .arg(&p)
+            .arg("--out")
+            .arg(dir.join("o"))
+            .output()
+            .unwrap()
+    };
+    let o = run_edited("alpha_u = 500.0", "alpah_u = 500.0");
     assert!(!o.status.success());
     let err = String::from_utf8(o.stderr).unwrap();
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     assert!(err.contains("alpah_u"), "{err}");
-    std::fs::write(
-        &p,
-        vslam::sim::Scenario::default_toml().replace("sigma_v = 0.03", "sigma_v = -1.0"),
-    )
-    .unwrap();
-    let o = bin()
-        .args(["sim", "--scenario"])
-        .arg(&p)
-        .arg("--out")
-        .arg(dir.join("o"))
-        .output()
-        .unwrap();
+    let o = run_edited("sigma_v = 0.03", "sigma_v = -1.0");
     assert!(!o.status.success());
     assert!(String::from_utf8(o.stderr).unwrap().contains("sigma_v"));
     let o = bin()

@@ -293,17 +293,8 @@ fn jcbb_beats_nearest_neighbour_on_an_ambiguous_case() {
             ..SlamConfig::default()
         };
         let mut slam = Slam::new(motion, rb, config, Pose2::identity(), Matrix3::zeros()).unwrap();
-        let at = |p: &Pose2| {
-            [a, b]
-                .iter()
-                .enumerate()
-                .map(|(k, l)| Measurement {
-                    feature: Some(FeatureId(k as u64)),
-                    setting: (),
-                    z: rb.observe(&(), p, l).unwrap(),
-                })
-                .collect::<Vec<_>>()
-        };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut at = |p: &Pose2| observe(&rb, (), p, &[a, b], &[0.0, 0.0], &mut rng);
         let first = slam
             .step(&Vector2::zeros(), 0.0, &at(&Pose2::identity()))
             .unwrap();
@@ -539,17 +530,8 @@ fn iterated_update_corrects_a_large_heading_error_better() {
         })
         .unwrap();
         let mut slam = Slam::new(motion, rb, config, Pose2::identity(), Matrix3::zeros()).unwrap();
-        let at = |p: &Pose2| {
-            world
-                .iter()
-                .enumerate()
-                .map(|(k, l)| Measurement {
-                    feature: Some(FeatureId(k as u64)),
-                    setting: (),
-                    z: rb.observe(&(), p, l).unwrap(),
-                })
-                .collect::<Vec<_>>()
-        };
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mut at = |p: &Pose2| observe(&rb, (), p, &world, &[0.0, 0.0], &mut rng);
         slam.step(&Vector2::zeros(), 0.0, &at(&Pose2::identity()))
             .unwrap();
         // The robot moved 0.8 m and turned 0.5 rad unseen by odometry (σ = 1 m, 0.4 rad).
