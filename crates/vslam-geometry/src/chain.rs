@@ -38,8 +38,12 @@ impl PanTilt {
     }
 }
 
-/// Mount offsets of the pan–tilt unit and camera \[m\] (paper eq. 7–8).
+/// Mount offsets of the pan–tilt unit and camera \[m\] (paper eq. 7–8). With the `serde`
+/// feature it reads from a config table whose missing keys take the defaults and whose
+/// unknown keys are errors.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct MountOffsets {
     /// Pan axis ahead of the robot centre.
     pub x_pr: f64,

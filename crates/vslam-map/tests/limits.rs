@@ -4,13 +4,11 @@
 mod common;
 
 use common::*;
-use nalgebra::{Matrix3, Vector2};
 use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use vslam_geometry::Pose2;
-use vslam_map::{BufferConfig, InitForm, MapLimit, RemovalRule, Slam, SlamConfig};
-use vslam_sensors::{BearingOnly, Unicycle, UnicycleNoise};
+use vslam_map::{BufferConfig, InitForm, MapLimit, RemovalRule, SlamConfig};
+use vslam_sensors::{BearingOnly, UnicycleNoise};
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
@@ -27,7 +25,7 @@ proptest! {
             init_form: if cloned { InitForm::Cloned } else { InitForm::Seed },
             ..SlamConfig::default()
         };
-        let mut slam = Slam::new(Unicycle::new(noise).unwrap(), bo, config, Pose2::identity(), Matrix3::zeros()).unwrap();
+        let mut slam = slam_at_origin(noise, bo, config);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let (mut initialized, mut max_buffer) = (0, 0);
         for s in &circle(250, 0.1, 0.5, 2.0, noise, seed) {
@@ -51,6 +49,5 @@ proptest! {
         let m = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)]);
         prop_assert!((&m - m.transpose()).abs().max() < 1e-9);
         prop_assert!(m.symmetric_eigenvalues().min() > -1e-9);
-        let _ = Vector2::new(0.0, 0.0);
     }
 }

@@ -5,7 +5,7 @@
 mod common;
 
 use common::*;
-use nalgebra::{Matrix3, Vector1, Vector2, Vector3};
+use nalgebra::{Matrix3, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use vslam_geometry::Pose2;
@@ -34,14 +34,7 @@ fn noise_free_ptz(form: InitForm) {
         init_form: form,
         ..SlamConfig::default()
     };
-    let mut slam = Slam::new(
-        Unicycle::new(filter_noise()).unwrap(),
-        cam,
-        config,
-        Pose2::identity(),
-        Matrix3::zeros(),
-    )
-    .unwrap();
+    let mut slam = slam_at_origin(filter_noise(), cam, config);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
     let traj = circle(
         400,
@@ -125,23 +118,9 @@ fn noise_free_planar_models() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
 
     let rb = RangeBearing::new(0.05, 0.01);
-    let mut s1 = Slam::new(
-        Unicycle::new(filter_noise()).unwrap(),
-        rb,
-        SlamConfig::default(),
-        Pose2::identity(),
-        Matrix3::zeros(),
-    )
-    .unwrap();
+    let mut s1 = slam_at_origin(filter_noise(), rb, SlamConfig::default());
     let bo = BearingOnly::new(0.01);
-    let mut s2 = Slam::new(
-        Unicycle::new(filter_noise()).unwrap(),
-        bo,
-        SlamConfig::default(),
-        Pose2::identity(),
-        Matrix3::zeros(),
-    )
-    .unwrap();
+    let mut s2 = slam_at_origin(filter_noise(), bo, SlamConfig::default());
     for s in &traj {
         let o1 = observe(&rb, (), &s.truth, &world, &[0.0, 0.0], &mut rng);
         let o2 = observe(&bo, (), &s.truth, &world, &[0.0], &mut rng);
@@ -200,14 +179,7 @@ fn three_sigma_fraction(form: InitForm) -> (f64, usize) {
     };
     let (mut inside, mut total) = (0usize, 0usize);
     for seed in 0..6 {
-        let mut slam = Slam::new(
-            Unicycle::new(noise).unwrap(),
-            cam,
-            config,
-            Pose2::identity(),
-            Matrix3::zeros(),
-        )
-        .unwrap();
+        let mut slam = slam_at_origin(noise, cam, config);
         let mut rng = ChaCha8Rng::seed_from_u64(100 + seed);
         for s in &circle(380, 0.1, 0.5, 3.0, noise, seed) {
             let obs = observe(&cam, RIGHT, &s.truth, &world, &[1.0, 1.0], &mut rng);
@@ -242,14 +214,7 @@ fn nearest_neighbour_makes_no_wrong_match() {
         gate_probability: 0.99,
         ..SlamConfig::default()
     };
-    let mut slam = Slam::new(
-        Unicycle::new(noise).unwrap(),
-        rb,
-        config,
-        Pose2::identity(),
-        Matrix3::zeros(),
-    )
-    .unwrap();
+    let mut slam = slam_at_origin(noise, rb, config);
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let (mut matched, mut wrong) = (0, 0);
     for s in &circle(300, 0.1, 0.4, 1.5, noise, 7) {
@@ -337,16 +302,7 @@ fn bad_input_is_reported_and_changes_nothing_else() {
         reference_dt: None,
     };
     let traj = circle(120, 0.1, 0.5, 3.0, zero, 3);
-    let mk = || {
-        Slam::new(
-            Unicycle::new(filter_noise()).unwrap(),
-            cam,
-            SlamConfig::default(),
-            Pose2::identity(),
-            Matrix3::zeros(),
-        )
-        .unwrap()
-    };
+    let mk = || slam_at_origin(filter_noise(), cam, SlamConfig::default());
     let (mut good, mut bad) = (mk(), mk());
     for (k, s) in traj.iter().enumerate() {
         let obs = observe(&cam, RIGHT, &s.truth, &world, &[0.5, 0.5], &mut rng);
@@ -458,8 +414,6 @@ fn zero_parallax_stays_buffered() {
     }
     assert_eq!(slam.num_landmarks(), 0);
     assert_eq!(slam.buffer().len(), 1);
-    let _ = Vector1::new(0.0);
-    let _ = Vector3::new(0.0, 0.0, 0.0);
 }
 
 #[test]
@@ -477,14 +431,7 @@ fn bounded_map_keeps_its_limit() {
             }),
             ..SlamConfig::default()
         };
-        let mut slam = Slam::new(
-            Unicycle::new(filter_noise()).unwrap(),
-            rb,
-            config,
-            Pose2::identity(),
-            Matrix3::zeros(),
-        )
-        .unwrap();
+        let mut slam = slam_at_origin(filter_noise(), rb, config);
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let mut removed = 0;
         for s in &circle(400, 0.1, 0.5, 2.0, filter_noise(), 11) {

@@ -48,6 +48,16 @@ fn relative(robot: &Pose2, landmark: &Vector2<f64>) -> Result<(f64, f64, f64, f6
     Ok((dx, dy, q, r))
 }
 
+/// bearing = wrap(atan2(dy, dx) − θ) with its Jacobians, from the landmark's offset
+/// (dx, dy) and squared range q: the row both planar models share.
+fn bearing(robot: &Pose2, dx: f64, dy: f64, q: f64) -> ObservationLinearization<1, 2> {
+    ObservationLinearization {
+        z: Vector1::new(wrap_angle(dy.atan2(dx) - robot.theta)),
+        d_robot: SMatrix::<f64, 1, 3>::new(dy / q, -dx / q, -1.0),
+        d_landmark: SMatrix::<f64, 1, 2>::new(-dy / q, dx / q),
+    }
+}
+
 fn in_fov(fov: &PlanarFov, range: f64, bearing: f64) -> Result<(), SensorError> {
     if bearing.abs() > fov.max_bearing {
         return Err(SensorError::InvalidParameter {
@@ -109,13 +119,18 @@ impl ObservationModel<2, 2> for RangeBearing {
         landmark: &Vector2<f64>,
     ) -> Result<ObservationLinearization<2, 2>, SensorError> {
         let (dx, dy, q, r) = relative(robot, landmark)?;
-        let z = Vector2::new(r, wrap_angle(dy.atan2(dx) - robot.theta));
-        let d_landmark = Matrix2::new(dx / r, dy / r, -dy / q, dx / q);
-        let d_robot = SMatrix::<f64, 2, 3>::new(-dx / r, -dy / r, 0.0, dy / q, -dx / q, -1.0);
+        // The range row, then the bearing row shared with the bearing-only model.
+        let b = bearing(robot, dx, dy, q);
         Ok(ObservationLinearization {
-            z,
-            d_robot,
-            d_landmark,
+            z: Vector2::new(r, b.z[0]),
+            d_robot: SMatrix::<f64, 2, 3>::from_rows(&[
+                nalgebra::RowVector3::new(-dx / r, -dy / r, 0.0),
+                b.d_robot.row(0).into_owned(),
+            ]),
+            d_landmark: Matrix2::from_rows(&[
+                nalgebra::RowVector2::new(dx / r, dy / r),
+                b.d_landmark.row(0).into_owned(),
+            ]),
         })
     }
 
@@ -241,11 +256,7 @@ impl ObservationModel<1, 2> for BearingOnly {
         landmark: &Vector2<f64>,
     ) -> Result<ObservationLinearization<1, 2>, SensorError> {
         let (dx, dy, q, _) = relative(robot, landmark)?;
-        Ok(ObservationLinearization {
-            z: Vector1::new(wrap_angle(dy.atan2(dx) - robot.theta)),
-            d_robot: SMatrix::<f64, 1, 3>::new(dy / q, -dx / q, -1.0),
-            d_landmark: SMatrix::<f64, 1, 2>::new(-dy / q, dx / q),
-        })
+        Ok(bearing(robot, dx, dy, q))
     }
 
     fn observe(

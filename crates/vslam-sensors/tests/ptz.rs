@@ -137,8 +137,8 @@ fn tilt_to_camera_is_a_rotation_and_the_axis_projects_to_the_principal_point() {
         "det {}",
         r.determinant()
     );
-    // The seed's printed matrix (rows (0,-1,0), (0,0,-1), (1,0,0) read as columns swapped)
-    // is a reflection; ours is not, and every link of the chain is proper.
+    // The seed's printed tilt→camera matrix is a reflection (DESIGN.md §3); ours is a
+    // proper rotation, and so is every other link of the chain.
     for pt in [
         PanTilt::new(0.0, 0.0),
         PanTilt::new(0.4, -0.2),

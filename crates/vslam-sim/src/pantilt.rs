@@ -95,7 +95,7 @@ impl PanTiltSchedule {
             still_seconds: s.start.still_seconds,
             still_amplitude: s.start.sweep_pan_deg.to_radians(),
             mode,
-            mount: s.camera.mount.to_offsets(),
+            mount: s.camera.mount,
         }
     }
 

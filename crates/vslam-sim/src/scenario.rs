@@ -319,14 +319,14 @@ pub struct CameraConfig {
     pub min_depth: f64,
     /// Mount offsets (defaults: the reference rig's).
     #[serde(default)]
-    pub mount: MountConfig,
+    pub mount: MountOffsets,
 }
 
 impl CameraConfig {
     /// The sensor crate's camera model with these parameters.
     pub fn to_camera(&self) -> PtzCamera {
         PtzCamera {
-            mount: self.mount.to_offsets(),
+            mount: self.mount,
             intrinsics: Intrinsics {
                 alpha_u: self.alpha_u,
                 alpha_v: self.alpha_v,
@@ -343,56 +343,6 @@ impl CameraConfig {
             },
             min_depth: self.min_depth,
             ..PtzCamera::default()
-        }
-    }
-}
-
-/// Pan–tilt mount offsets \[m\] (paper eq. 7–8); see [`MountOffsets`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct MountConfig {
-    /// Pan axis ahead of the robot centre.
-    pub x_pr: f64,
-    /// Pan frame above the robot frame.
-    pub z_pr: f64,
-    /// Tilt axis ahead of the pan frame.
-    pub x_tp: f64,
-    /// Tilt frame above the pan frame.
-    pub z_tp: f64,
-    /// Camera centre ahead of the tilt frame.
-    pub x_ct: f64,
-    /// Camera centre left of the tilt frame.
-    pub y_ct: f64,
-    /// Camera centre above the tilt frame.
-    pub z_ct: f64,
-}
-
-impl Default for MountConfig {
-    fn default() -> Self {
-        let m = MountOffsets::default();
-        Self {
-            x_pr: m.x_pr,
-            z_pr: m.z_pr,
-            x_tp: m.x_tp,
-            z_tp: m.z_tp,
-            x_ct: m.x_ct,
-            y_ct: m.y_ct,
-            z_ct: m.z_ct,
-        }
-    }
-}
-
-impl MountConfig {
-    /// As the geometry crate's type.
-    pub fn to_offsets(&self) -> MountOffsets {
-        MountOffsets {
-            x_pr: self.x_pr,
-            z_pr: self.z_pr,
-            x_tp: self.x_tp,
-            z_tp: self.z_tp,
-            x_ct: self.x_ct,
-            y_ct: self.y_ct,
-            z_ct: self.z_ct,
         }
     }
 }

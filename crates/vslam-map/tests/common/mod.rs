@@ -112,3 +112,23 @@ pub const RIGHT: PanTilt = PanTilt {
     pan: std::f64::consts::FRAC_PI_2,
     tilt: 0.1,
 };
+
+/// A pipeline at the origin with zero pose covariance (the paper's start) and unicycle
+/// odometry with this noise.
+pub fn slam_at_origin<O, const Z: usize, const L: usize>(
+    noise: UnicycleNoise,
+    sensor: O,
+    config: vslam_map::SlamConfig,
+) -> vslam_map::Slam<Unicycle, O, 2, Z, L>
+where
+    O: vslam_sensors::InverseModel<Z, L>,
+{
+    vslam_map::Slam::new(
+        Unicycle::new(noise).unwrap(),
+        sensor,
+        config,
+        Pose2::identity(),
+        nalgebra::Matrix3::zeros(),
+    )
+    .unwrap()
+}
