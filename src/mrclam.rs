@@ -5,16 +5,28 @@
 //! The run starts from the ground-truth pose at the first odometry time (so no alignment
 //! is needed) and is evaluated, every `record_every_s`, wherever ground truth exists.
 //!
-//! Default noise parameters, chosen from the data (see the data README's measured
-//! properties): bearing σ 0.02 rad (robust σ 0.006–0.018 rad plus a per-robot bias;
-//! heavy tails are left to the 0.999 gate), range σ 0.15 m (robust σ 0.07–0.18 m); odometry as a
-//! noise density at 1 s with σ_v = 0.01 m/s + 10 % of |v| and σ_ω = 0.05 rad/s + 10 % of
-//! |ω| (it over-reports motion by 4–11 %), and its time stamps delayed by 0.2 s (its turn
-//! rates lead the truth by 0.20–0.25 s), and scaled by 0.93 (v) and 0.94 (ω), the middle of
-//! the measured true/reported ratios. Updates are iterated (3 linearizations per step):
-//! after a long stretch without landmarks the plain EKF linearizes at a heading that is
-//! tens of degrees off and folds the error into the map. The odometry baseline (`ate_odometry_m`) is dead
-//! reckoning of the *raw* odometry, as in the data README.
+//! Default noise parameters, chosen from the data (the data README's measured properties,
+//! and residuals of the odometry and the measurements against the motion-capture truth,
+//! pooled over the five robots; the derivation is in the README):
+//! - bearing σ 0.02 rad (robust σ 0.006–0.018 rad plus a small per-robot bias);
+//! - range σ 0.15 m (robust σ 0.05 m at 1–2 m growing to ≈ 0.2 m beyond 4 m; the
+//!   optional `range_fraction` models that growth, and is off by default because it did
+//!   not help here);
+//! - odometry as a noise density at 1 s: σ_v = 0.005 m/s + 10 % of |v| and
+//!   σ_ω = 0.015 rad/s + 10 % of |ω| (the 1 s heading residual has an RMS of 0.012 rad
+//!   while driving straight and 0.03–0.04 rad while turning at 0.2–0.4 rad/s); its time
+//!   stamps delayed by 0.2 s (its turn rates lead the truth by 0.20–0.25 s) and scaled by
+//!   0.93 (v) and 0.94 (ω), the middle of the measured true/reported ratios;
+//! - a χ² gate at 0.99999: with barcodes the gate only guards against outliers, and the
+//!   bearing tails (up to 0.09 rad, 4.5 σ) are real measurements, not misreads;
+//! - observability-constrained Jacobians (`vslam_map::SlamConfig::observability_constrained`).
+//!   Without them the filter gains heading information that no relative measurement holds
+//!   while the robot sees only landmarks it has just mapped after a blind stretch. It then
+//!   holds a heading tens of degrees off with a σ of a few degrees and rejects or
+//!   under-weights the loop closure that would correct it (robots 4 and 5 lose most).
+//!
+//! The odometry baseline (`ate_odometry_m`) is dead reckoning of the *raw* odometry, as in
+//! the data README.
 
 use std::time::Instant;
 
@@ -43,6 +55,8 @@ pub struct MrclamOptions {
     pub association: Association,
     /// Range σ \[m\].
     pub sigma_range: f64,
+    /// The part of the range σ that grows with range (σ_r² = σ_range² + (fraction·r)²).
+    pub range_fraction: f64,
     /// Bearing σ \[rad\].
     pub sigma_bearing: f64,
     /// Odometry noise (a density at `reference_dt`).
@@ -65,6 +79,9 @@ pub struct MrclamOptions {
     pub fault_recovery: Option<vslam_map::FaultRecovery>,
     /// Iterations of each update (1: plain EKF; more: iterated EKF).
     pub iterations: usize,
+    /// Observability-constrained Jacobians (see
+    /// `vslam_map::SlamConfig::observability_constrained`).
+    pub observability_constrained: bool,
 }
 
 impl Default for MrclamOptions {
@@ -73,10 +90,11 @@ impl Default for MrclamOptions {
             model: PlanarModel::RangeBearing,
             association: Association::Known,
             sigma_range: 0.15,
+            range_fraction: 0.0,
             sigma_bearing: 0.02,
             odometry: UnicycleNoise {
-                sigma_v: 0.01,
-                sigma_omega: 0.05,
+                sigma_v: 0.005,
+                sigma_omega: 0.015,
                 k_v: 0.1,
                 k_omega: 0.1,
                 reference_dt: Some(1.0),
@@ -84,12 +102,13 @@ impl Default for MrclamOptions {
             odometry_delay_s: 0.2,
             scale_v: 0.93,
             scale_omega: 0.94,
-            gate_probability: 0.999,
+            gate_probability: 0.99999,
             parallax_deg: 10.0,
             duration_s: None,
             record_every_s: 0.1,
             fault_recovery: None,
-            iterations: 3,
+            iterations: 1,
+            observability_constrained: true,
         }
     }
 }
@@ -143,6 +162,7 @@ fn map_config(o: &MrclamOptions) -> SlamConfig {
         },
         fault_recovery: o.fault_recovery,
         iterations: o.iterations,
+        observability_constrained: o.observability_constrained,
         ..SlamConfig::default()
     }
 }
@@ -170,6 +190,7 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
         PlanarModel::RangeBearing => {
             let sensor = RangeBearing {
                 sigma_range: options.sigma_range,
+                range_fraction: options.range_fraction,
                 sigma_bearing: options.sigma_bearing,
                 fov,
             };
@@ -226,7 +247,7 @@ where
         raw[i.saturating_sub(1).min(raw.len().saturating_sub(1))].1
     };
     let mut records = Vec::new();
-    let (mut matched, mut gated_out, mut rejected) = (0, 0, 0);
+    let (mut matched, mut gated_out, mut rejected, mut wrong_matches) = (0, 0, 0, 0);
     let mut last_record = f64::NEG_INFINITY;
     let mut step_seconds = 0.0;
     let mut steps_since_record = 0usize;
@@ -249,6 +270,20 @@ where
         total_seconds += seconds;
         steps_since_record += 1;
         matched += report.matched.len();
+        // A match is wrong when the landmark was mapped from another barcode's sightings
+        // (only possible when barcodes are not used for matching; the landmarks stand in
+        // pairs and triples 0.18–0.25 m apart, closer than the measurement noise).
+        wrong_matches += report
+            .matched
+            .iter()
+            .filter(|(i, id)| {
+                let subject = step.measurements[*i].subject;
+                slam.landmark_infos()
+                    .find(|l| l.id == *id)
+                    .and_then(|l| l.feature)
+                    .is_some_and(|f| f.0 != u64::from(subject))
+            })
+            .count();
         gated_out += report.gated_out.len();
         rejected += report.rejected.len();
         if step.t - last_record >= options.record_every_s
@@ -332,6 +367,7 @@ where
         "ms_per_step": 1e3 * total_seconds / steps.len().max(1) as f64,
         "total_seconds": total_seconds,
         "observations_matched": matched,
+        "wrong_matches": wrong_matches,
         "observations_gated_out": gated_out,
         "observations_rejected": rejected,
         "dropped": {
@@ -355,6 +391,8 @@ where
             "gate_probability": options.gate_probability,
             "parallax_deg": options.parallax_deg,
             "iterations": options.iterations,
+            "range_fraction": options.range_fraction,
+            "observability_constrained": options.observability_constrained,
         },
     });
     Ok(MrclamRun {

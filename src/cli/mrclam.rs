@@ -33,6 +33,9 @@ pub struct MrclamArgs {
     /// Range noise σ \[m\].
     #[arg(long, default_value_t = MrclamOptions::default().sigma_range)]
     pub sigma_range: f64,
+    /// The part of the range σ that grows with range: σ_r² = σ_range² + (FRACTION·r)².
+    #[arg(long, value_name = "FRACTION", default_value_t = MrclamOptions::default().range_fraction)]
+    pub range_fraction: f64,
     /// Bearing noise σ \[rad\].
     #[arg(long, default_value_t = MrclamOptions::default().sigma_bearing)]
     pub sigma_bearing: f64,
@@ -48,9 +51,22 @@ pub struct MrclamArgs {
     /// Linearizations per update (1: plain EKF; more: iterated EKF).
     #[arg(long, default_value_t = MrclamOptions::default().iterations)]
     pub iterations: usize,
+    /// Observation Jacobians: observability-constrained (default) or the standard EKF's.
+    #[arg(long, value_enum, default_value_t = JacobianKind::ObservabilityConstrained)]
+    pub jacobians: JacobianKind,
     /// Output directory.
     #[arg(long, default_value = "out/mrclam")]
     pub out: PathBuf,
+}
+
+/// Which observation Jacobians the filter uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum JacobianKind {
+    /// Projected so that they are blind to the unobservable world translation and rotation
+    /// (OC-EKF, Huang et al. 2010).
+    ObservabilityConstrained,
+    /// The plain EKF's, at the current estimate.
+    Standard,
 }
 
 /// Runs the command.
@@ -73,6 +89,8 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
         parallax_deg: args.parallax,
         duration_s: args.duration,
         iterations: args.iterations,
+        range_fraction: args.range_fraction,
+        observability_constrained: args.jacobians == JacobianKind::ObservabilityConstrained,
         ..MrclamOptions::default()
     };
     let result = run(&robot, &options)?;

@@ -118,6 +118,16 @@ pub struct SlamConfig {
     /// updated estimate (iterated EKF), which helps when the prior is far off (a long
     /// stretch without observations).
     pub iterations: usize,
+    /// Observability-constrained Jacobians (the OC-EKF of Huang, Mourikis & Roumeliotis,
+    /// IJRR 2010). Relative measurements cannot tell where the whole map sits: a planar
+    /// translation or rotation of the world (robot and landmarks together) leaves every
+    /// measurement unchanged. A standard EKF loses that: its Jacobians are evaluated at
+    /// estimates that move between steps, and it gains information about the global
+    /// heading that no measurement holds, becomes overconfident and then refuses the
+    /// loop closures that would correct it. With this on, the pipeline carries the three
+    /// unobservable directions through every prediction and initialization and projects
+    /// each observation Jacobian so that it is blind to them.
+    pub observability_constrained: bool,
 }
 
 /// Recovery from odometry failures: when most observations of mapped landmarks in a step
@@ -167,6 +177,7 @@ impl Default for SlamConfig {
             jcbb: JcbbConfig::default(),
             fault_recovery: Some(FaultRecovery::default()),
             iterations: 1,
+            observability_constrained: false,
         }
     }
 }
@@ -314,6 +325,9 @@ where
     buffer: FeatureBuffer<O::Setting, Z>,
     step: u64,
     time: f64,
+    /// The unobservable directions (columns: world x, world y, world rotation) of the
+    /// robot block and of every landmark and clone block (rows = the block's dimension).
+    gauge: Gauge,
     gate_threshold: f64,
 }
 
@@ -360,6 +374,7 @@ where
             buffer: FeatureBuffer::new(config.buffer)?,
             step: 0,
             time: 0.0,
+            gauge: Gauge::new(&initial_pose),
         })
     }
 
@@ -449,6 +464,7 @@ where
             .ok_or(MapError::UnknownLandmark(id))?;
         self.ekf.remove_landmark(id)?;
         self.landmarks.remove(&id);
+        self.gauge.blocks.remove(&id);
         if let Some(f) = info.feature {
             self.by_feature.remove(&f);
         }
@@ -477,6 +493,7 @@ where
             mat_from(&lin.d_pose).as_ref(),
             mat_from(&q).as_ref(),
         )?;
+        self.gauge.robot = lin.d_pose * self.gauge.robot;
         self.step += 1;
         self.time += dt;
         let mut report = StepReport {
@@ -587,8 +604,11 @@ where
         let l = SVector::<f64, L>::from_column_slice(at.landmark_mean(id)?);
         let r = at.robot_mean();
         let pose = Pose2::new(r[0], r[1], r[2]);
-        let lin = self.sensor.linearize(&m.setting, &pose, &l)?;
+        let mut lin = self.sensor.linearize(&m.setting, &pose, &l)?;
         let mut y = self.sensor.residual(&m.z, &lin.z);
+        if self.config.observability_constrained {
+            (lin.d_robot, lin.d_landmark) = self.gauge.constrain(id, &lin.d_robot, &lin.d_landmark);
+        }
         if let Some(x0) = prior {
             let r0 = x0.robot_mean();
             let dr = nalgebra::Vector3::new(
@@ -604,7 +624,7 @@ where
             y.as_slice().to_vec(),
             mat_from(&lin.d_robot),
             mat_from(&lin.d_landmark),
-            mat_from(&self.sensor.noise()),
+            mat_from(&self.sensor.noise_for(&m.z)),
         )?)
     }
 
@@ -872,8 +892,9 @@ where
                     return Ok(());
                 }
             };
-            let added =
-                init.d_measurements[0] * self.sensor.noise() * init.d_measurements[0].transpose();
+            let added = init.d_measurements[0]
+                * self.sensor.noise_for(&m.z)
+                * init.d_measurements[0].transpose();
             let sources = [(Block::Robot, mat_from(&init.d_poses[0]))];
             self.insert(i, m.feature, &init.landmark, &sources, &added, report)?;
             return Ok(());
@@ -914,15 +935,29 @@ where
                 return Ok(());
             }
         };
-        let r = self.sensor.noise();
-        let mut added = init.d_measurements[0] * r * init.d_measurements[0].transpose()
-            + init.d_measurements[1] * r * init.d_measurements[1].transpose();
+        let (r0, r1) = (self.sensor.noise_for(&past.z), self.sensor.noise_for(&m.z));
+        let mut added = init.d_measurements[0] * r0 * init.d_measurements[0].transpose()
+            + init.d_measurements[1] * r1 * init.d_measurements[1].transpose();
         let mut sources = vec![(Block::Robot, mat_from(&init.d_poses[1]))];
+        let mut past_gauge = None;
         match entry.clone {
             Some(c) => sources.push((Block::Landmark(c), mat_from(&init.d_poses[0]))),
-            None => added += init.d_poses[0] * entry.pose_cov * init.d_poses[0].transpose(),
+            None => {
+                added += init.d_poses[0] * entry.pose_cov * init.d_poses[0].transpose();
+                // Seed form: the past pose is not in the state; its unobservable directions
+                // are taken at its stored estimate.
+                let n_past = Gauge::new(&past.pose).robot;
+                past_gauge = Some(nalgebra::DMatrix::from_fn(L, 3, |r, c| {
+                    (init.d_poses[0] * n_past)[(r, c)]
+                }));
+            }
         }
-        self.insert(i, Some(feature), &init.landmark, &sources, &added, report)?;
+        let id = self.insert(i, Some(feature), &init.landmark, &sources, &added, report)?;
+        if let (Some(extra), Some(n)) =
+            (past_gauge, id.and_then(|id| self.gauge.blocks.get_mut(&id)))
+        {
+            *n += extra;
+        }
         let used = self.buffer.take(feature);
         self.release_clones(used.as_slice());
         Ok(())
@@ -977,6 +1012,8 @@ where
             &[(Block::Robot, Mat::<f64>::identity(3, 3).as_ref())],
             Mat::<f64>::zeros(3, 3).as_ref(),
         )?;
+        self.gauge
+            .insert(id, &[(Block::Robot, Mat::<f64>::identity(3, 3))]);
         Ok(id)
     }
 
@@ -993,7 +1030,8 @@ where
         }
     }
 
-    /// Inserts a landmark, first making room under the map limit.
+    /// Inserts a landmark, first making room under the map limit; its id, or `None` when
+    /// the feature is already mapped.
     fn insert(
         &mut self,
         i: usize,
@@ -1002,11 +1040,11 @@ where
         sources: &[(Block, Mat<f64>)],
         added: &SMatrix<f64, L, L>,
         report: &mut StepReport,
-    ) -> Result<(), MapError> {
+    ) -> Result<Option<LandmarkId>, MapError> {
         if let Some(f) = feature
             && self.by_feature.contains_key(&f)
         {
-            return Ok(()); // never two landmarks for one feature
+            return Ok(None); // never two landmarks for one feature
         }
         if let Some(limit) = self.config.map_limit
             && self.landmarks.len() >= limit.max_landmarks
@@ -1020,6 +1058,7 @@ where
         let id =
             self.ekf
                 .insert_landmark(landmark.as_slice(), &[], &src, mat_from(added).as_ref())?;
+        self.gauge.insert(id, sources);
         self.landmarks.insert(
             id,
             LandmarkInfo {
@@ -1034,7 +1073,7 @@ where
             self.by_feature.insert(f, id);
         }
         report.initialized.push((i, id));
-        Ok(())
+        Ok(Some(id))
     }
 
     fn removal_candidate(&self, rule: RemovalRule) -> Option<LandmarkId> {
@@ -1056,5 +1095,164 @@ where
                     .map(|x| x.1)
             }
         }
+    }
+}
+
+/// The unobservable directions of the state (see
+/// [`SlamConfig::observability_constrained`]): for every block, how it moves under a
+/// world translation along x, along y, and a world rotation about the origin. They start
+/// at the robot's first pose, follow the motion model's Jacobian through every
+/// prediction and each new block's initialization Jacobians, and are never re-evaluated
+/// at later estimates — that is what keeps them the filter's own unobservable
+/// directions.
+#[derive(Debug, Clone, PartialEq)]
+struct Gauge {
+    /// Robot block (3×3).
+    robot: Matrix3<f64>,
+    /// Landmark and clone blocks (dim×3).
+    blocks: HashMap<LandmarkId, nalgebra::DMatrix<f64>>,
+}
+
+impl Gauge {
+    fn new(pose: &Pose2) -> Self {
+        Self {
+            robot: Matrix3::new(1.0, 0.0, -pose.y, 0.0, 1.0, pose.x, 0.0, 0.0, 1.0),
+            blocks: HashMap::new(),
+        }
+    }
+
+    /// A new block that is `Σ J_s · source_s` to first order.
+    fn insert(&mut self, id: LandmarkId, sources: &[(Block, Mat<f64>)]) {
+        let Some(rows) = sources.first().map(|(_, j)| j.nrows()) else {
+            return;
+        };
+        let mut n = nalgebra::DMatrix::zeros(rows, 3);
+        for (block, j) in sources {
+            let j = nalgebra::DMatrix::from_fn(j.nrows(), j.ncols(), |r, c| j[(r, c)]);
+            match block {
+                Block::Robot => n += &j * self.robot,
+                Block::Landmark(src) => {
+                    if let Some(s) = self.blocks.get(src) {
+                        n += &j * s;
+                    }
+                }
+            }
+        }
+        self.blocks.insert(id, n);
+    }
+
+    /// The Jacobian closest (Frobenius) to `[h_r h_l]` that is blind to the unobservable
+    /// directions of the robot and landmark `id`: H − H N (NᵀN)⁻¹ Nᵀ. Unchanged when the
+    /// landmark's directions are unknown.
+    fn constrain<const Z: usize, const L: usize>(
+        &self,
+        id: LandmarkId,
+        h_r: &SMatrix<f64, Z, 3>,
+        h_l: &SMatrix<f64, Z, L>,
+    ) -> (SMatrix<f64, Z, 3>, SMatrix<f64, Z, L>) {
+        let Some(nl) = self.blocks.get(&id).filter(|n| n.nrows() == L) else {
+            return (*h_r, *h_l);
+        };
+        let n = nalgebra::DMatrix::from_fn(3 + L, 3, |r, c| {
+            if r < 3 {
+                self.robot[(r, c)]
+            } else {
+                nl[(r - 3, c)]
+            }
+        });
+        let h =
+            nalgebra::DMatrix::from_fn(
+                Z,
+                3 + L,
+                |r, c| {
+                    if c < 3 { h_r[(r, c)] } else { h_l[(r, c - 3)] }
+                },
+            );
+        let Some(ntn_inv) = (n.transpose() * &n).try_inverse() else {
+            return (*h_r, *h_l);
+        };
+        let hs = &h - &h * &n * ntn_inv * n.transpose();
+        (
+            SMatrix::<f64, Z, 3>::from_fn(|r, c| hs[(r, c)]),
+            SMatrix::<f64, Z, L>::from_fn(|r, c| hs[(r, c + 3)]),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+    use vslam_sensors::{ObservationModel, RangeBearing};
+
+    /// The projected Jacobian is blind to the three unobservable directions, leaves a
+    /// Jacobian that already is blind unchanged, and is a projection (applying it twice
+    /// changes nothing).
+    #[test]
+    fn constrained_jacobian_annihilates_the_gauge() {
+        let start = Pose2::new(0.7, -1.2, 0.4);
+        let mut g = Gauge::new(&start);
+        // The robot's directions after a drive with a turn, propagated like the filter does.
+        let motion = vslam_sensors::Unicycle::default();
+        let mut pose = start;
+        for _ in 0..30 {
+            let lin = motion
+                .linearize(&pose, &Vector2::new(0.4, 0.3), 0.1)
+                .unwrap();
+            g.robot = lin.d_pose * g.robot;
+            pose = lin.pose;
+        }
+        // A landmark initialized from the robot, one from a clone, through the sources.
+        let rb = RangeBearing::new(0.1, 0.01);
+        let z = Vector2::new(2.5, 0.3);
+        let init = rb
+            .initialize(&[View {
+                pose,
+                setting: (),
+                z,
+            }])
+            .unwrap();
+        let (lm, clone) = (LandmarkId(1), LandmarkId(0));
+        g.insert(clone, &[(Block::Robot, Mat::<f64>::identity(3, 3))]);
+        g.insert(lm, &[(Block::Landmark(clone), mat_from(&init.d_poses[0]))]);
+        // Drift the estimate away from where the directions were evaluated, as updates do.
+        let est = Pose2::new(pose.x + 0.3, pose.y - 0.2, pose.theta + 0.25);
+        let lin = rb
+            .linearize(&(), &est, &(init.landmark + Vector2::new(0.2, 0.1)))
+            .unwrap();
+        let (hr, hl) = g.constrain(lm, &lin.d_robot, &lin.d_landmark);
+        let n = nalgebra::DMatrix::from_fn(5, 3, |r, c| {
+            if r < 3 {
+                g.robot[(r, c)]
+            } else {
+                g.blocks[&lm][(r - 3, c)]
+            }
+        });
+        let hs = nalgebra::DMatrix::from_fn(
+            2,
+            5,
+            |r, c| if c < 3 { hr[(r, c)] } else { hl[(r, c - 3)] },
+        );
+        let h0 = nalgebra::DMatrix::from_fn(2, 5, |r, c| {
+            if c < 3 {
+                lin.d_robot[(r, c)]
+            } else {
+                lin.d_landmark[(r, c - 3)]
+            }
+        });
+        assert!((&hs * &n).amax() < 1e-12, "H* N = {}", &hs * &n);
+        assert!(
+            (&h0 * &n).amax() > 1e-3,
+            "the drifted Jacobian should see the gauge"
+        );
+        assert!(
+            (&hs - &h0).amax() < 0.5,
+            "the projection is a small correction"
+        );
+        let (hr2, hl2) = g.constrain(lm, &hr, &hl);
+        assert!((hr2 - hr).amax() < 1e-12 && (hl2 - hl).amax() < 1e-12);
+        // Unknown landmark: unchanged.
+        let (hr3, hl3) = g.constrain(LandmarkId(9), &lin.d_robot, &lin.d_landmark);
+        assert_eq!((hr3, hl3), (lin.d_robot, lin.d_landmark));
     }
 }

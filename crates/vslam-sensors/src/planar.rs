@@ -90,8 +90,12 @@ fn in_fov(fov: &PlanarFov, range: f64, bearing: f64) -> Result<(), SensorError> 
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RangeBearing {
-    /// σ_r \[m\].
+    /// σ_r \[m\] (the range-independent part).
     pub sigma_range: f64,
+    /// The part of σ_r that grows with range: σ_r(r)² = `sigma_range`² + (`range_fraction`·r)²
+    /// for a measured range r (0: constant σ_r). A camera that measures range from an
+    /// object's apparent size is less precise far away.
+    pub range_fraction: f64,
     /// σ_b \[rad\].
     pub sigma_bearing: f64,
     /// Field of view.
@@ -103,6 +107,7 @@ impl RangeBearing {
     pub fn new(sigma_range: f64, sigma_bearing: f64) -> Self {
         Self {
             sigma_range,
+            range_fraction: 0.0,
             sigma_bearing,
             fov: PlanarFov::default(),
         }
@@ -152,6 +157,13 @@ impl ObservationModel<2, 2> for RangeBearing {
             0.0,
             self.sigma_bearing.powi(2),
         )
+    }
+
+    /// σ_r grows with the measured range: σ_r² = `sigma_range`² + (`range_fraction`·r)².
+    fn noise_for(&self, z: &Vector2<f64>) -> Matrix2<f64> {
+        let mut r = self.noise();
+        r[(0, 0)] += (self.range_fraction * z[0]).powi(2);
+        r
     }
 
     fn residual(&self, a: &Vector2<f64>, b: &Vector2<f64>) -> Vector2<f64> {

@@ -83,6 +83,13 @@ pub trait ObservationModel<const Z: usize, const L: usize> {
     /// Measurement noise covariance R (Z×Z).
     fn noise(&self) -> SMatrix<f64, Z, Z>;
 
+    /// The noise covariance of one particular measurement `z`, for sensors whose noise
+    /// grows with what they measure (e.g. a range that is less precise far away). The
+    /// pipeline uses this for every update and initialization. Default: [`Self::noise`].
+    fn noise_for(&self, _z: &SVector<f64, Z>) -> SMatrix<f64, Z, Z> {
+        self.noise()
+    }
+
     /// The residual `a ⊖ b` of two measurements (angles wrapped). Default: `a − b`.
     fn residual(&self, a: &SVector<f64, Z>, b: &SVector<f64, Z>) -> SVector<f64, Z> {
         a - b

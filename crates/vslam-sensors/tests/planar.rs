@@ -201,3 +201,23 @@ fn density_noise_scales_with_dt() {
         })
     ));
 }
+
+/// The range σ grows with the measured range when `range_fraction` is set; the bearing
+/// part and the default (`noise_for` = `noise`) are untouched.
+#[test]
+fn range_noise_grows_with_range() {
+    let flat = RangeBearing::new(0.05, 0.01);
+    let z = Vector2::new(4.0, 0.2);
+    assert_eq!(flat.noise_for(&z), flat.noise());
+    let growing = RangeBearing {
+        range_fraction: 0.05,
+        ..flat
+    };
+    let r = growing.noise_for(&z);
+    assert!((r[(0, 0)] - (0.05f64.powi(2) + 0.2f64.powi(2))).abs() < 1e-15);
+    assert_eq!(r[(1, 1)], 0.01f64.powi(2));
+    assert_eq!((r[(0, 1)], r[(1, 0)]), (0.0, 0.0));
+    assert!(growing.noise_for(&Vector2::new(1.0, 0.0))[(0, 0)] < r[(0, 0)]);
+    let bo = BearingOnly::new(0.01);
+    assert_eq!(bo.noise_for(&nalgebra::Vector1::new(0.3)), bo.noise());
+}

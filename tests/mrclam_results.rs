@@ -1,0 +1,69 @@
+//! The README's MRCLAM Dataset 6 results, re-measured: full runs of all five robots with the
+//! default options (about 0.5 s per robot in release mode). These pin the issue's
+//! targets for range–bearing with known association, and the nearest-neighbour run's
+//! "no duplicate landmarks".
+
+use vslam::mrclam::{MrclamOptions, PlanarModel, run};
+use vslam_datasets::Mrclam;
+use vslam_map::Association;
+
+const DATA: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/data/mrclam/MRCLAM_Dataset6"
+);
+
+fn summary(robot: u8, options: &MrclamOptions) -> serde_json::Value {
+    let data = Mrclam::load(std::path::Path::new(DATA), robot).unwrap();
+    run(&data, options).unwrap().summary
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn range_bearing_meets_the_dataset_targets_on_all_five_robots() {
+    let options = MrclamOptions::default();
+    assert_eq!(options.model, PlanarModel::RangeBearing);
+    let (mut ate, mut aligned) = (Vec::new(), Vec::new());
+    for robot in 1..=5 {
+        let s = summary(robot, &options);
+        let odo = s["ate_odometry_m"].as_f64().unwrap();
+        let est = s["ate_estimate_m"].as_f64().unwrap();
+        assert!(
+            est <= 0.5 * odo,
+            "robot {robot}: estimate ATE {est:.3} m vs odometry {odo:.3} m"
+        );
+        assert_eq!(s["landmarks_mapped"], 15, "robot {robot}");
+        ate.push(est);
+        aligned.push(s["ate_aligned_estimate_m"].as_f64().unwrap());
+    }
+    let (m, ma) = (median(ate.clone()), median(aligned.clone()));
+    assert!(m <= 0.35, "median ATE {m:.3} m over {ate:?}");
+    assert!(ma <= 0.25, "median aligned ATE {ma:.3} m over {aligned:?}");
+}
+
+#[test]
+fn nearest_neighbour_maps_each_landmark_once() {
+    // Barcodes are ignored for matching (they still pair the two views of a new landmark);
+    // a duplicate would show as more mapped landmarks than the 15 there are.
+    let options = MrclamOptions {
+        association: Association::NearestNeighbour,
+        ..MrclamOptions::default()
+    };
+    let s = summary(1, &options);
+    // At most one landmark per barcode: no duplicates. (Robot 1 maps 14: the landmarks stand
+    // in pairs 0.18 m apart, and every sighting of one of them matched its twin.)
+    let mapped = s["landmarks_mapped"].as_u64().unwrap();
+    assert!((14..=15).contains(&mapped), "{s}");
+    assert!(
+        s["wrong_matches"].as_u64().unwrap() > 0,
+        "the twins cannot be told apart"
+    );
+    let (odo, est) = (
+        s["ate_odometry_m"].as_f64().unwrap(),
+        s["ate_estimate_m"].as_f64().unwrap(),
+    );
+    assert!(est < 0.5 * odo, "nearest: {est} vs odometry {odo}");
+}
