@@ -247,5 +247,23 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
             assert!(out.join(f).is_file(), "{model}: {f}");
         }
     }
+    // The standard-EKF switch reaches the filter and is recorded in the summary.
+    let out = dir.join("standard");
+    let o = bin()
+        .args(["mrclam", data, "--robot", "1", "--duration", "30"])
+        .args(["--jacobians", "standard", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["options"]["observability_constrained"], false);
+    let o = bin()
+        .args(["mrclam", data, "--jacobians", "fancy"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("fancy"));
     let _ = std::fs::remove_dir_all(&dir);
 }

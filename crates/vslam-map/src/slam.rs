@@ -326,7 +326,8 @@ where
     step: u64,
     time: f64,
     /// The unobservable directions (columns: world x, world y, world rotation) of the
-    /// robot block and of every landmark and clone block (rows = the block's dimension).
+    /// robot block and of every landmark and clone block (rows = the block's dimension);
+    /// maintained only with `observability_constrained`.
     gauge: Gauge,
     gate_threshold: f64,
 }
@@ -493,7 +494,9 @@ where
             mat_from(&lin.d_pose).as_ref(),
             mat_from(&q).as_ref(),
         )?;
-        self.gauge.robot = lin.d_pose * self.gauge.robot;
+        if self.config.observability_constrained {
+            self.gauge.robot = lin.d_pose * self.gauge.robot;
+        }
         self.step += 1;
         self.time += dt;
         let mut report = StepReport {
@@ -1012,8 +1015,10 @@ where
             &[(Block::Robot, Mat::<f64>::identity(3, 3).as_ref())],
             Mat::<f64>::zeros(3, 3).as_ref(),
         )?;
-        self.gauge
-            .insert(id, &[(Block::Robot, Mat::<f64>::identity(3, 3))]);
+        if self.config.observability_constrained {
+            self.gauge
+                .insert(id, &[(Block::Robot, Mat::<f64>::identity(3, 3))]);
+        }
         Ok(id)
     }
 
@@ -1026,6 +1031,7 @@ where
             {
                 // A clone is never referenced elsewhere; removal cannot fail for a known id.
                 let _ = self.ekf.remove_landmark(c);
+                self.gauge.blocks.remove(&c);
             }
         }
     }
@@ -1058,7 +1064,9 @@ where
         let id =
             self.ekf
                 .insert_landmark(landmark.as_slice(), &[], &src, mat_from(added).as_ref())?;
-        self.gauge.insert(id, sources);
+        if self.config.observability_constrained {
+            self.gauge.insert(id, sources);
+        }
         self.landmarks.insert(
             id,
             LandmarkInfo {
@@ -1254,5 +1262,52 @@ mod tests {
         // Unknown landmark: unchanged.
         let (hr3, hl3) = g.constrain(LandmarkId(9), &lin.d_robot, &lin.d_landmark);
         assert_eq!((hr3, hl3), (lin.d_robot, lin.d_landmark));
+    }
+
+    /// The unobservable directions follow the filter's blocks exactly: one entry per
+    /// landmark and live clone, none left behind when clones are marginalized.
+    #[test]
+    fn gauge_tracks_every_block_through_a_bearing_only_run() {
+        use vslam_sensors::{BearingOnly, Unicycle, UnicycleNoise};
+        let config = SlamConfig {
+            observability_constrained: true,
+            ..SlamConfig::default()
+        };
+        let sensor = BearingOnly::new(0.005);
+        let mut slam: Slam<Unicycle, BearingOnly, 2, 1, 2> = Slam::new(
+            Unicycle::new(UnicycleNoise::default()).unwrap(),
+            sensor,
+            config,
+            Pose2::identity(),
+            Matrix3::zeros(),
+        )
+        .unwrap();
+        let world: Vec<Vector2<f64>> = (0..12)
+            .map(|k| {
+                let a = k as f64 * std::f64::consts::TAU / 12.0;
+                Vector2::new(4.0 * a.cos(), 2.0 + 4.0 * a.sin())
+            })
+            .collect();
+        let motion = Unicycle::default();
+        let mut truth = Pose2::identity();
+        let u = Vector2::new(0.5, 0.25);
+        for _ in 0..300 {
+            truth = motion.propagate(&truth, &u, 0.1).unwrap();
+            let obs: Vec<Measurement<(), 1>> = world
+                .iter()
+                .enumerate()
+                .filter_map(|(k, l)| {
+                    let z = sensor.observe(&(), &truth, l).ok()?;
+                    Some(Measurement {
+                        feature: Some(FeatureId(k as u64)),
+                        setting: (),
+                        z,
+                    })
+                })
+                .collect();
+            slam.step(&u, 0.1, &obs).unwrap();
+            assert_eq!(slam.gauge.blocks.len(), slam.ekf.num_landmarks());
+        }
+        assert_eq!(slam.num_landmarks(), 12);
     }
 }

@@ -78,6 +78,7 @@ pub fn map_config(scenario: &Scenario) -> MapConfig {
             max_landmarks,
             rule: RemovalRule::LeastRecentlySeen,
         }),
+        observability_constrained: s.observability_constrained,
         ..MapConfig::default()
     }
 }

@@ -426,6 +426,9 @@ pub struct SlamConfig {
     pub max_landmarks: Option<usize>,
     /// One stacked update per step (true) or one per observation (false).
     pub block_update: bool,
+    /// Observability-constrained Jacobians (see
+    /// `vslam_map::SlamConfig::observability_constrained`).
+    pub observability_constrained: bool,
 }
 
 impl Default for SlamConfig {
@@ -436,6 +439,7 @@ impl Default for SlamConfig {
             init_form: InitForm::Cloned,
             max_landmarks: None,
             block_update: true,
+            observability_constrained: false,
         }
     }
 }
