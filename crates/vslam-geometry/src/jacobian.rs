@@ -7,21 +7,31 @@ use nalgebra::{SMatrix, SVector};
 
 use crate::GeometryError;
 
-/// Default relative step of the central differences: h_i = step · max(1, |x_i|).
-/// 1e-5 balances truncation (∝ h²) against round-off (∝ ε/h) for smooth f64 functions.
-pub const DEFAULT_STEP: f64 = 1e-5;
+/// Default initial relative step of the numeric Jacobian: h_i = step · max(1, |x_i|),
+/// shrunk from there by Ridders' method (see [`numeric_jacobian`]).
+pub const DEFAULT_STEP: f64 = 1e-3;
 
-/// The central-difference Jacobian ∂f/∂x at `x`, with `residual(a, b)` as the difference of
-/// two outputs (use plain subtraction, or a wrapped angle difference for bearings).
+/// Ridders' method: shrink factor per tableau column and tableau size.
+const RIDDERS_SHRINK: f64 = 1.4;
+const RIDDERS_STEPS: usize = 10;
+
+/// The numeric Jacobian ∂f/∂x at `x`, with `residual(a, b)` as the difference of two
+/// outputs (use plain subtraction, or a wrapped angle difference for bearings).
 ///
-/// Column i is (f(x + h_i e_i) ⊖ f(x − h_i e_i)) / (2 h_i), h_i = step · max(1, |x_i|).
+/// Each column comes from Ridders' method (Numerical Recipes §5.7): central differences
+/// D(h) = (f(x + h e_i) ⊖ f(x − h e_i)) / (2h) at steps h = step · max(1, |x_i|) / 1.4ᵏ,
+/// extrapolated to h → 0 in a Richardson tableau. The entry with the smallest error
+/// estimate is returned. The method adapts to both failure modes of a single fixed
+/// step: truncation, for ill-conditioned models such as a far point triangulated from a
+/// short baseline, and round-off, for tiny derivatives of large outputs. Steps whose
+/// differences are not finite (a step that crosses a singularity) are skipped.
 ///
 /// ```
 /// use vslam_geometry::{numeric_jacobian, DEFAULT_STEP};
 /// use nalgebra::{SVector, Vector2};
 /// let f = |x: &SVector<f64, 2>| SVector::<f64, 1>::new(x[0] * x[0] * x[1]);
 /// let j = numeric_jacobian(f, &Vector2::new(2.0, 3.0), DEFAULT_STEP, |a, b| a - b);
-/// assert!((j[(0, 0)] - 12.0).abs() < 1e-8 && (j[(0, 1)] - 4.0).abs() < 1e-8);
+/// assert!((j[(0, 0)] - 12.0).abs() < 1e-10 && (j[(0, 1)] - 4.0).abs() < 1e-10);
 /// ```
 pub fn numeric_jacobian<const N: usize, const M: usize>(
     f: impl Fn(&SVector<f64, N>) -> SVector<f64, M>,
@@ -29,16 +39,56 @@ pub fn numeric_jacobian<const N: usize, const M: usize>(
     step: f64,
     residual: impl Fn(&SVector<f64, M>, &SVector<f64, M>) -> SVector<f64, M>,
 ) -> SMatrix<f64, M, N> {
-    let mut j = SMatrix::<f64, M, N>::zeros();
-    for i in 0..N {
-        let h = step * x[i].abs().max(1.0);
+    let central = |i: usize, h: f64| {
         let mut xp = *x;
         let mut xm = *x;
         xp[i] += h;
         xm[i] -= h;
         // The actual step after rounding of x ± h.
         let dx = xp[i] - xm[i];
-        let col = residual(&f(&xp), &f(&xm)) / dx;
+        residual(&f(&xp), &f(&xm)) / dx
+    };
+    let finite = |v: &SVector<f64, M>| v.iter().all(|e| e.is_finite());
+    let gap = |a: &SVector<f64, M>, b: &SVector<f64, M>| (a - b).amax();
+    let mut j = SMatrix::<f64, M, N>::zeros();
+    for i in 0..N {
+        let mut h = step * x[i].abs().max(1.0);
+        // tableau[k]: the previous row of extrapolations (k = order).
+        let mut prev: Vec<SVector<f64, M>> = Vec::new();
+        let mut best: Option<SVector<f64, M>> = None;
+        let mut best_err = f64::INFINITY;
+        for _ in 0..RIDDERS_STEPS {
+            let d = central(i, h);
+            h /= RIDDERS_SHRINK;
+            if !finite(&d) {
+                prev.clear();
+                continue;
+            }
+            let mut row = vec![d];
+            let mut fac = RIDDERS_SHRINK * RIDDERS_SHRINK;
+            for k in 1..=prev.len() {
+                let next = (row[k - 1] * fac - prev[k - 1]) / (fac - 1.0);
+                fac *= RIDDERS_SHRINK * RIDDERS_SHRINK;
+                let err = gap(&next, &row[k - 1]).max(gap(&next, &prev[k - 1]));
+                if err <= best_err {
+                    best_err = err;
+                    best = Some(next);
+                }
+                row.push(next);
+            }
+            if best.is_none() {
+                best = Some(d);
+            }
+            // Stop once the highest order got worse by a good margin.
+            let diverging = prev.len() + 1 == row.len()
+                && !prev.is_empty()
+                && gap(&row[row.len() - 1], &prev[prev.len() - 1]) >= 2.0 * best_err;
+            prev = row;
+            if diverging {
+                break;
+            }
+        }
+        let col = best.unwrap_or_else(|| SVector::<f64, M>::from_element(f64::NAN));
         j.set_column(i, &col);
     }
     j
