@@ -25,6 +25,13 @@
 //!   holds a heading tens of degrees off with a σ of a few degrees and rejects or
 //!   under-weights the loop closure that would correct it (robots 4 and 5 lose most).
 //!
+//! - bearing-only only ([`MrclamOptions::for_model`]): a landmark whose observations fail
+//!   the gate 5 times in a row is dropped and mapped again
+//!   (`vslam_map::SlamConfig::drop_after_gated`). Landmarks triangulated from a poor pair
+//!   of views otherwise stay wrong and are gated thousands of times. Range–bearing
+//!   landmarks do not need it (it changes nothing there with known association), and with
+//!   nearest-neighbour association it drops good landmarks.
+//!
 //! The odometry baseline (`ate_odometry_m`) is dead reckoning of the *raw* odometry, as in
 //! the data README.
 
@@ -82,6 +89,9 @@ pub struct MrclamOptions {
     /// Observability-constrained Jacobians (see
     /// `vslam_map::SlamConfig::observability_constrained`).
     pub observability_constrained: bool,
+    /// Remove a landmark after this many consecutive gated observations (see
+    /// `vslam_map::SlamConfig::drop_after_gated`).
+    pub drop_after_gated: Option<u32>,
 }
 
 impl Default for MrclamOptions {
@@ -109,6 +119,22 @@ impl Default for MrclamOptions {
             fault_recovery: None,
             iterations: 1,
             observability_constrained: true,
+            drop_after_gated: None,
+        }
+    }
+}
+
+impl MrclamOptions {
+    /// The defaults for one model: [`MrclamOptions::default`] with `model` set, and for
+    /// bearing-only `drop_after_gated = Some(5)`.
+    pub fn for_model(model: PlanarModel) -> Self {
+        Self {
+            model,
+            drop_after_gated: match model {
+                PlanarModel::RangeBearing => None,
+                PlanarModel::Bearing => Some(5),
+            },
+            ..Self::default()
         }
     }
 }
@@ -163,6 +189,7 @@ fn map_config(o: &MrclamOptions) -> SlamConfig {
         fault_recovery: o.fault_recovery,
         iterations: o.iterations,
         observability_constrained: o.observability_constrained,
+        drop_after_gated: o.drop_after_gated,
         ..SlamConfig::default()
     }
 }
@@ -393,6 +420,7 @@ where
             "iterations": options.iterations,
             "range_fraction": options.range_fraction,
             "observability_constrained": options.observability_constrained,
+            "drop_after_gated": options.drop_after_gated,
         },
     });
     Ok(MrclamRun {

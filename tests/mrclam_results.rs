@@ -1,7 +1,7 @@
 //! The README's MRCLAM Dataset 6 results, re-measured: full runs of all five robots with the
-//! default options (about 0.5 s per robot in release mode). These pin the issue's
-//! targets for range–bearing with known association, and the nearest-neighbour run's
-//! "no duplicate landmarks".
+//! default options (0.2–0.3 s per robot in release mode). These pin the targets
+//! for range–bearing with known association, bearing-only's per-robot target, and the
+//! nearest-neighbour run's "no duplicate landmarks".
 
 use vslam::mrclam::{MrclamOptions, PlanarModel, run};
 use vslam_datasets::Mrclam;
@@ -42,6 +42,23 @@ fn range_bearing_meets_the_dataset_targets_on_all_five_robots() {
     let (m, ma) = (median(ate.clone()), median(aligned.clone()));
     assert!(m <= 0.35, "median ATE {m:.3} m over {ate:?}");
     assert!(ma <= 0.25, "median aligned ATE {ma:.3} m over {aligned:?}");
+}
+
+/// Bearing-only meets only its per-robot target (≤ 0.75 × odometry); its median targets are
+/// missed (see the README), so they are not asserted.
+#[test]
+fn bearing_only_beats_three_quarters_of_odometry_on_all_five_robots() {
+    let options = MrclamOptions::for_model(PlanarModel::Bearing);
+    for robot in 1..=5 {
+        let s = summary(robot, &options);
+        let odo = s["ate_odometry_m"].as_f64().unwrap();
+        let est = s["ate_estimate_m"].as_f64().unwrap();
+        assert!(
+            est <= 0.75 * odo,
+            "robot {robot}: estimate ATE {est:.3} m vs odometry {odo:.3} m"
+        );
+        assert!(s["landmarks_mapped"].as_u64().unwrap() > 0, "robot {robot}");
+    }
 }
 
 #[test]

@@ -54,6 +54,10 @@ pub struct MrclamArgs {
     /// Observation Jacobians: observability-constrained (default) or the standard EKF's.
     #[arg(long, value_enum, default_value_t = JacobianKind::ObservabilityConstrained)]
     pub jacobians: JacobianKind,
+    /// Drop a landmark after N consecutive gated observations, to map it again (0: never;
+    /// default: 5 for bearing-only, never for range–bearing).
+    #[arg(long, value_name = "N")]
+    pub drop_after_gated: Option<u32>,
     /// Output directory.
     #[arg(long, default_value = "out/mrclam")]
     pub out: PathBuf,
@@ -73,11 +77,12 @@ pub enum JacobianKind {
 pub fn run_cli(args: &MrclamArgs) -> Result<()> {
     let robot = Mrclam::load(&args.dir, args.robot)
         .with_context(|| format!("loading robot {} from {}", args.robot, args.dir.display()))?;
+    let model = match args.model {
+        ModelKind::RangeBearing => PlanarModel::RangeBearing,
+        ModelKind::Bearing => PlanarModel::Bearing,
+    };
     let options = MrclamOptions {
-        model: match args.model {
-            ModelKind::RangeBearing => PlanarModel::RangeBearing,
-            ModelKind::Bearing => PlanarModel::Bearing,
-        },
+        model,
         association: match args.association {
             AssociationKind::Known => Association::Known,
             AssociationKind::Nearest => Association::NearestNeighbour,
@@ -90,6 +95,11 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
         duration_s: args.duration,
         iterations: args.iterations,
         range_fraction: args.range_fraction,
+        drop_after_gated: match args.drop_after_gated {
+            Some(0) => None,
+            Some(n) => Some(n),
+            None => MrclamOptions::for_model(model).drop_after_gated,
+        },
         observability_constrained: args.jacobians == JacobianKind::ObservabilityConstrained,
         ..MrclamOptions::default()
     };

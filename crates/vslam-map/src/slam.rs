@@ -128,6 +128,12 @@ pub struct SlamConfig {
     /// unobservable directions through every prediction and initialization and projects
     /// each observation Jacobian so that it is blind to them.
     pub observability_constrained: bool,
+    /// Remove a landmark after this many consecutive steps in which it was observed and
+    /// failed the gate, so that its feature is mapped again from fresh views (`None`:
+    /// keep every landmark). Bearing-only landmarks triangulated from a poor pair of
+    /// views otherwise stay wrong for good. Removals are listed in
+    /// [`StepReport::removed`].
+    pub drop_after_gated: Option<u32>,
 }
 
 /// Recovery from odometry failures: when most observations of mapped landmarks in a step
@@ -178,6 +184,7 @@ impl Default for SlamConfig {
             fault_recovery: Some(FaultRecovery::default()),
             iterations: 1,
             observability_constrained: false,
+            drop_after_gated: None,
         }
     }
 }
@@ -190,6 +197,13 @@ impl SlamConfig {
                 name: "iterations",
                 value: 0.0,
                 reason: "must be ≥ 1",
+            });
+        }
+        if self.drop_after_gated == Some(0) {
+            return Err(MapError::InvalidConfig {
+                name: "drop_after_gated",
+                value: 0.0,
+                reason: "must be ≥ 1 (or None)",
             });
         }
         if let Some(f) = self.fault_recovery {
@@ -329,6 +343,8 @@ where
     /// robot block and of every landmark and clone block (rows = the block's dimension);
     /// maintained only with `observability_constrained`.
     gauge: Gauge,
+    /// Consecutive steps in which each landmark's observations failed the gate.
+    strikes: HashMap<LandmarkId, u32>,
     gate_threshold: f64,
 }
 
@@ -376,6 +392,7 @@ where
             step: 0,
             time: 0.0,
             gauge: Gauge::new(&initial_pose),
+            strikes: HashMap::new(),
         })
     }
 
@@ -466,6 +483,7 @@ where
         self.ekf.remove_landmark(id)?;
         self.landmarks.remove(&id);
         self.gauge.blocks.remove(&id);
+        self.strikes.remove(&id);
         if let Some(f) = info.feature {
             self.by_feature.remove(&f);
         }
@@ -567,6 +585,22 @@ where
         // 4. Update.
         self.update(observations, &pairs, &mut report);
 
+        // A landmark that keeps failing the gate is more likely mis-initialized than
+        // the robot lost (that case is the fault recovery's): drop it, and let its
+        // feature be mapped again from fresh views.
+        if let Some(max) = self.config.drop_after_gated {
+            for (_, id) in &report.matched {
+                self.strikes.remove(id);
+            }
+            let gated: Vec<LandmarkId> = report.gated_out.iter().map(|g| g.1).collect();
+            for id in gated {
+                let n = self.strikes.entry(id).or_insert(0);
+                *n += 1;
+                if *n >= max && self.remove_landmark(id).is_ok() {
+                    report.removed.push(id);
+                }
+            }
+        }
         // 5. Manage the map.
         let paired: std::collections::HashSet<usize> = pairs.iter().map(|p| p.0).collect();
         let gated: std::collections::HashSet<usize> =

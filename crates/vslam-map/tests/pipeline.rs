@@ -505,3 +505,76 @@ fn iterated_update_corrects_a_large_heading_error_better() {
         })
     ));
 }
+
+/// A landmark that moves after it was mapped fails the gate at every sighting. With
+/// `drop_after_gated = K` it is removed after exactly K such steps, then mapped again near its
+/// new place; without the option it stays wrong for good.
+#[test]
+fn landmark_failing_the_gate_is_dropped_and_remapped() {
+    let world0 = ring2(12, 4.0);
+    let rb = RangeBearing::new(0.02, 0.005);
+    let moved = Vector2::new(world0[3].x + 1.0, world0[3].y - 0.8);
+    let run = |drop_after_gated: Option<u32>| {
+        let mut world = world0.clone();
+        let config = SlamConfig {
+            drop_after_gated,
+            fault_recovery: None,
+            ..SlamConfig::default()
+        };
+        let mut slam = slam_at_origin(filter_noise(), rb, config);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let original = world[3];
+        let (mut gated_steps, mut removed_at) = (0, None);
+        for (k, s) in circle(600, 0.1, 0.5, 2.0, filter_noise(), 5)
+            .iter()
+            .enumerate()
+        {
+            world[3] = if k < 200 { original } else { moved };
+            let obs = observe(&rb, (), &s.truth, &world, &[0.02, 0.005], &mut rng);
+            let r = slam.step(&s.control, s.dt, &obs).unwrap();
+            if removed_at.is_none() && r.gated_out.iter().any(|g| g.0 == 3) {
+                gated_steps += 1;
+            }
+            if !r.removed.is_empty() {
+                assert_eq!(r.removed.len(), 1);
+                assert!(removed_at.is_none(), "removed twice");
+                removed_at = Some(gated_steps);
+            }
+        }
+        let id = slam.landmark_of(FeatureId(3));
+        (removed_at, id.map(|id| slam.landmark(id).unwrap().mean))
+    };
+    let (removed_at, remapped) = run(Some(4));
+    assert_eq!(removed_at, Some(4), "removed after exactly 4 gated steps");
+    let remapped = remapped.expect("the feature is mapped again");
+    assert!((remapped - moved).norm() < 0.1, "{remapped} vs {moved}");
+    let (removed_at, kept) = run(None);
+    assert_eq!(removed_at, None);
+    let kept = kept.unwrap();
+    assert!(
+        (kept - moved).norm() > 0.5,
+        "without the option it stays wrong: {kept} vs {moved}"
+    );
+}
+
+#[test]
+fn drop_after_gated_of_zero_is_refused() {
+    let config = SlamConfig {
+        drop_after_gated: Some(0),
+        ..SlamConfig::default()
+    };
+    let r = Slam::new(
+        Unicycle::new(filter_noise()).unwrap(),
+        RangeBearing::new(0.1, 0.01),
+        config,
+        Pose2::identity(),
+        Matrix3::zeros(),
+    );
+    assert!(matches!(
+        r.err(),
+        Some(MapError::InvalidConfig {
+            name: "drop_after_gated",
+            ..
+        })
+    ));
+}
