@@ -23,8 +23,7 @@
 //!   Without them the filter gains heading information that no relative measurement holds
 //!   while the robot sees only landmarks it has just mapped after a blind stretch. It then
 //!   holds a heading tens of degrees off with a σ of a few degrees and rejects or
-//!   under-weights the loop closure that would correct it (robots 4 and 5 lose most).
-//!
+//!   under-weights the loop closure that would correct it (robots 4 and 5 lose most);
 //! - bearing-only only ([`MrclamOptions::for_model`]): a landmark whose observations fail
 //!   the gate 5 times in a row is dropped and mapped again
 //!   (`vslam_map::SlamConfig::drop_after_gated`). Landmarks triangulated from a poor pair
@@ -305,8 +304,7 @@ where
             .iter()
             .filter(|(i, id)| {
                 let subject = step.measurements[*i].subject;
-                slam.landmark_infos()
-                    .find(|l| l.id == *id)
+                slam.landmark_info(*id)
                     .and_then(|l| l.feature)
                     .is_some_and(|f| f.0 != u64::from(subject))
             })

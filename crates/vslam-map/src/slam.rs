@@ -448,6 +448,11 @@ where
         self.landmarks.values()
     }
 
+    /// One landmark's bookkeeping, if it is in the map.
+    pub fn landmark_info(&self, id: LandmarkId) -> Option<&LandmarkInfo> {
+        self.landmarks.get(&id)
+    }
+
     /// The landmark of a feature, if mapped.
     pub fn landmark_of(&self, feature: FeatureId) -> Option<LandmarkId> {
         self.by_feature.get(&feature).copied()
