@@ -81,8 +81,8 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
         ModelKind::RangeBearing => PlanarModel::RangeBearing,
         ModelKind::Bearing => PlanarModel::Bearing,
     };
+    let base = MrclamOptions::for_model(model);
     let options = MrclamOptions {
-        model,
         association: match args.association {
             AssociationKind::Known => Association::Known,
             AssociationKind::Nearest => Association::NearestNeighbour,
@@ -98,10 +98,10 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
         drop_after_gated: match args.drop_after_gated {
             Some(0) => None,
             Some(n) => Some(n),
-            None => MrclamOptions::for_model(model).drop_after_gated,
+            None => base.drop_after_gated,
         },
         observability_constrained: args.jacobians == JacobianKind::ObservabilityConstrained,
-        ..MrclamOptions::default()
+        ..base
     };
     let result = run(&robot, &options)?;
     write_run_outputs(

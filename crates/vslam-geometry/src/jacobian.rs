@@ -80,8 +80,7 @@ pub fn numeric_jacobian<const N: usize, const M: usize>(
                 best = Some(d);
             }
             // Stop once the highest order got worse by a good margin.
-            let diverging = prev.len() + 1 == row.len()
-                && !prev.is_empty()
+            let diverging = !prev.is_empty()
                 && gap(&row[row.len() - 1], &prev[prev.len() - 1]) >= 2.0 * best_err;
             prev = row;
             if diverging {

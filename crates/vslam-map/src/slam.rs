@@ -989,9 +989,8 @@ where
                 // Seed form: the past pose is not in the state; its unobservable directions
                 // are taken at its stored estimate.
                 let n_past = Gauge::new(&past.pose).robot;
-                past_gauge = Some(nalgebra::DMatrix::from_fn(L, 3, |r, c| {
-                    (init.d_poses[0] * n_past)[(r, c)]
-                }));
+                let extra = init.d_poses[0] * n_past;
+                past_gauge = Some(nalgebra::DMatrix::from_fn(L, 3, |r, c| extra[(r, c)]));
             }
         }
         let id = self.insert(i, Some(feature), &init.landmark, &sources, &added, report)?;
@@ -1200,29 +1199,17 @@ impl Gauge {
         let Some(nl) = self.blocks.get(&id).filter(|n| n.nrows() == L) else {
             return (*h_r, *h_l);
         };
-        let n = nalgebra::DMatrix::from_fn(3 + L, 3, |r, c| {
-            if r < 3 {
-                self.robot[(r, c)]
-            } else {
-                nl[(r - 3, c)]
-            }
-        });
-        let h =
-            nalgebra::DMatrix::from_fn(
-                Z,
-                3 + L,
-                |r, c| {
-                    if c < 3 { h_r[(r, c)] } else { h_l[(r, c - 3)] }
-                },
-            );
-        let Some(ntn_inv) = (n.transpose() * &n).try_inverse() else {
+        // With N = [N_r; N_l] and H = [H_r H_l], fixed-size throughout (no allocation on
+        // this per-observation path): H N = H_r N_r + H_l N_l, NᵀN = N_rᵀN_r + N_lᵀN_l.
+        let nl: SMatrix<f64, L, 3> = nl.fixed_view::<L, 3>(0, 0).into_owned();
+        let hn = h_r * self.robot + h_l * nl;
+        let Some(ntn_inv) =
+            (self.robot.transpose() * self.robot + nl.transpose() * nl).try_inverse()
+        else {
             return (*h_r, *h_l);
         };
-        let hs = &h - &h * &n * ntn_inv * n.transpose();
-        (
-            SMatrix::<f64, Z, 3>::from_fn(|r, c| hs[(r, c)]),
-            SMatrix::<f64, Z, L>::from_fn(|r, c| hs[(r, c + 3)]),
-        )
+        let m = hn * ntn_inv;
+        (h_r - m * self.robot.transpose(), h_l - m * nl.transpose())
     }
 }
 
