@@ -370,13 +370,28 @@ impl Ekf {
     }
 
     /// Checks an observation against the state; returns its landmark's range.
-    fn check_observation(&self, i: usize, obs: &Observation) -> Result<Range<usize>> {
-        let checks = || -> Result<Range<usize>> {
+    /// Validates an observation against the state; returns the ranges of its pose block
+    /// and of its landmark block.
+    fn check_observation(
+        &self,
+        i: usize,
+        obs: &Observation,
+    ) -> Result<(Range<usize>, Range<usize>)> {
+        let checks = || -> Result<(Range<usize>, Range<usize>)> {
             obs.check_self()?;
             let range = self.block_range(Block::Landmark(obs.landmark))?;
+            let pose = self.block_range(obs.pose_block)?;
+            check_len("pose block dimension", self.r, pose.len())?;
+            if obs.pose_block == Block::Landmark(obs.landmark) {
+                return Err(EkfError::DimensionMismatch {
+                    what: format!("pose block {} is the observed landmark", obs.landmark),
+                    expected: 0,
+                    got: 1,
+                });
+            }
             check_len("h_robot columns", self.r, obs.h_robot.ncols())?;
             check_len("h_landmark columns", range.len(), obs.h_landmark.ncols())?;
-            Ok(range)
+            Ok((pose, range))
         };
         checks().map_err(|e| e.in_context(|| format!("observation {i}")))
     }
@@ -387,14 +402,14 @@ impl Ekf {
     /// # Errors
     /// The observation's validation errors.
     pub fn innovation_covariance(&self, obs: &Observation) -> Result<Mat<f64>> {
-        let range = self.check_observation(0, obs)?;
+        let (pose, range) = self.check_observation(0, obs)?;
         let p = self.p.view();
-        let (r, l, d) = (self.r, range.start, range.len());
+        let (o, r, l, d) = (pose.start, self.r, range.start, range.len());
         let hr = obs.h_robot.as_ref();
         let hl = obs.h_landmark.as_ref();
         // H P Hᵀ = Hr Prr Hrᵀ + Hr PrL Hlᵀ + Hl PLr Hrᵀ + Hl PLL Hlᵀ.
-        let a = hr * p.submatrix(0, 0, r, r) + hl * p.submatrix(l, 0, d, r);
-        let b = hr * p.submatrix(0, l, r, d) + hl * p.submatrix(l, l, d, d);
+        let a = hr * p.submatrix(o, o, r, r) + hl * p.submatrix(l, o, d, r);
+        let b = hr * p.submatrix(o, l, r, d) + hl * p.submatrix(l, l, d, d);
         let s = &a * hr.transpose() + &b * hl.transpose() + &obs.noise;
         let m = obs.dim();
         Ok(Mat::from_fn(m, m, |i, j| 0.5 * (s[(i, j)] + s[(j, i)])))
@@ -442,11 +457,14 @@ impl Ekf {
             return Ok(UpdateReport::default());
         }
         let (n, r) = (self.dim(), self.r);
+        let mut poses = Vec::with_capacity(obs.len());
         let mut ranges = Vec::with_capacity(obs.len());
         let mut rows = Vec::with_capacity(obs.len());
         let mut k = 0;
         for (i, o) in obs.iter().enumerate() {
-            ranges.push(self.check_observation(i, o)?);
+            let (pose, range) = self.check_observation(i, o)?;
+            poses.push(pose.start);
+            ranges.push(range);
             rows.push(k);
             k += o.dim();
         }
@@ -455,13 +473,13 @@ impl Ekf {
         let ws = &mut self.ws;
         // C = P Hᵀ from the two non-zero column blocks of each observation's H.
         let mut c = panel(&mut ws.c, n, k);
-        for ((o, range), &row) in obs.iter().zip(&ranges).zip(&rows) {
+        for (((o, range), &row), &pose) in obs.iter().zip(&ranges).zip(&rows).zip(&poses) {
             let m = o.dim();
             let mut cm = c.rb_mut_sub(0, row, n, m);
             matmul(
                 cm.as_mut(),
                 Accum::Replace,
-                p.subcols(0, r),
+                p.subcols(pose, r),
                 o.h_robot.transpose(),
                 1.0,
                 Par::Seq,
@@ -479,14 +497,14 @@ impl Ekf {
         check_finite_mat("P Hᵀ", c)?;
         // S = H C + R.
         let mut s = Mat::<f64>::zeros(k, k);
-        for ((o, range), &row) in obs.iter().zip(&ranges).zip(&rows) {
+        for (((o, range), &row), &pose) in obs.iter().zip(&ranges).zip(&rows).zip(&poses) {
             let m = o.dim();
             let mut sm = s.as_mut().subrows_mut(row, m);
             matmul(
                 sm.as_mut(),
                 Accum::Replace,
                 o.h_robot.as_ref(),
-                c.subrows(0, r),
+                c.subrows(pose, r),
                 1.0,
                 Par::Seq,
             );

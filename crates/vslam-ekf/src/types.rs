@@ -37,10 +37,17 @@ impl From<LandmarkId> for Block {
 ///
 /// H has non-zero columns only at the robot block and the observed landmark's block, which
 /// is what makes the update O(n) in its gathering step.
+///
+/// The "robot" block is [`Block::Robot`] unless [`Observation::from_pose_block`] names
+/// another block of the robot's dimension — a cloned past pose, for an observation taken
+/// from it and applied later (delayed initialization replays its buffered views so).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Observation {
     /// The observed landmark.
     pub landmark: LandmarkId,
+    /// The block `h_robot` applies to: [`Block::Robot`] (what [`Observation::new`] sets)
+    /// or a block holding a past robot pose.
+    pub pose_block: Block,
     /// The innovation y = z − h(x̂), already wrapped by the caller where components are angles (m).
     pub innovation: Vec<f64>,
     /// ∂h/∂robot (m × r).
@@ -68,6 +75,7 @@ impl Observation {
     ) -> Result<Self> {
         let obs = Self {
             landmark,
+            pose_block: Block::Robot,
             innovation,
             h_robot,
             h_landmark,
@@ -76,6 +84,30 @@ impl Observation {
         obs.check_self()
             .map_err(|e| e.in_context(|| "observation".into()))?;
         Ok(obs)
+    }
+
+    /// The same observation taken from the pose held in `block` instead of the robot's
+    /// current pose (`h_robot` then applies to that block, which must have the robot's
+    /// dimension and differ from the landmark's; the filter checks when it is used).
+    ///
+    /// ```
+    /// use faer::Mat;
+    /// use vslam_ekf::{Block, LandmarkId, Observation};
+    /// let obs = Observation::new(
+    ///     LandmarkId(1),
+    ///     vec![0.1],
+    ///     Mat::zeros(1, 3),
+    ///     Mat::zeros(1, 2),
+    ///     Mat::identity(1, 1),
+    /// )?
+    /// .from_pose_block(Block::Landmark(LandmarkId(0)));
+    /// assert_eq!(obs.pose_block, Block::Landmark(LandmarkId(0)));
+    /// # Ok::<(), vslam_ekf::EkfError>(())
+    /// ```
+    #[must_use]
+    pub fn from_pose_block(mut self, block: Block) -> Self {
+        self.pose_block = block;
+        self
     }
 
     /// The measurement dimension m.

@@ -6,7 +6,7 @@ mod reference;
 
 use common::{Rng, assert_close, insert_both, pair, random_obs};
 use proptest::prelude::*;
-use vslam_ekf::LandmarkId;
+use vslam_ekf::{Block, LandmarkId};
 
 const TOL: f64 = 1e-9;
 
@@ -36,7 +36,19 @@ fn step(
                     let id = ids[rng.below(ids.len())];
                     let d = fast.landmark_dim(id).unwrap();
                     let m = 1 + rng.below(3);
-                    random_obs(rng, id, r, d, m)
+                    let obs = random_obs(rng, id, r, d, m);
+                    // Sometimes taken from a past pose held in another block of the
+                    // robot's dimension (a clone).
+                    let clones: Vec<LandmarkId> = ids
+                        .iter()
+                        .copied()
+                        .filter(|&c| c != id && fast.landmark_dim(c).unwrap() == r)
+                        .collect();
+                    if !clones.is_empty() && rng.below(2) == 0 {
+                        obs.from_pose_block(Block::Landmark(clones[rng.below(clones.len())]))
+                    } else {
+                        obs
+                    }
                 })
                 .collect();
             if op % 5 == 1 {
@@ -73,7 +85,12 @@ fn step(
             naive.remove(id);
         }
         _ => {
-            let d = 2 + rng.below(2);
+            // Landmarks of 2–3 dimensions, and now and then one of the robot's (a clone).
+            let d = if rng.below(3) == 0 {
+                r
+            } else {
+                2 + rng.below(2)
+            };
             insert_both(rng, fast, naive, d);
         }
     }

@@ -166,6 +166,20 @@ fn update_errors_leave_filter_unchanged() {
         e.nis(&o),
         Err(EkfError::NotPositiveDefinite { .. })
     ));
+    // A pose block that is unknown or the observed landmark itself.
+    let o = good
+        .clone()
+        .from_pose_block(Block::Landmark(LandmarkId(77)));
+    assert!(matches!(
+        assert_unchanged(&mut e, |e| e.update(&o)),
+        EkfError::UnknownLandmark(LandmarkId(77))
+    ));
+    let o = good.clone().from_pose_block(Block::Landmark(ids[0]));
+    assert!(matches!(
+        assert_unchanged(&mut e, |e| e.update(&o)),
+        EkfError::DimensionMismatch { .. }
+    ));
+    assert!(e.nis(&o).is_err());
     // In a block, one bad observation rejects the whole block.
     let mut bad = good.clone();
     bad.landmark = LandmarkId(1234);

@@ -87,9 +87,10 @@ impl NaiveEkf {
         let mut row = 0;
         for o in obs {
             let lr = self.range(Block::Landmark(o.landmark));
+            let pr = self.range(o.pose_block);
             for i in 0..o.dim() {
                 for j in 0..self.r {
-                    h[(row + i, j)] += o.h_robot[(i, j)];
+                    h[(row + i, pr.start + j)] += o.h_robot[(i, j)];
                 }
                 for j in 0..lr.len() {
                     h[(row + i, lr.start + j)] += o.h_landmark[(i, j)];
