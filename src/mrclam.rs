@@ -29,7 +29,11 @@
 //!   (`vslam_map::SlamConfig::drop_after_gated`). Landmarks triangulated from a poor pair
 //!   of views otherwise stay wrong and are gated thousands of times. Range–bearing
 //!   landmarks do not need it (it changes nothing there with known association), and with
-//!   nearest-neighbour association it drops good landmarks.
+//!   nearest-neighbour association it drops good landmarks;
+//! - bearing-only only: up to 16 later sightings of a feature waiting for parallax are kept,
+//!   each with a clone of its pose, and applied once the landmark is initialized
+//!   (`vslam_map::SlamConfig::replay_views`). Without that, the sightings taken while the
+//!   parallax grows (often tens of them) are thrown away.
 //!
 //! The odometry baseline (`ate_odometry_m`) is dead reckoning of the *raw* odometry, as in
 //! the data README.
@@ -91,6 +95,9 @@ pub struct MrclamOptions {
     /// Remove a landmark after this many consecutive gated observations (see
     /// `vslam_map::SlamConfig::drop_after_gated`).
     pub drop_after_gated: Option<u32>,
+    /// Later buffered sightings kept per feature and applied once its landmark is
+    /// initialized (see `vslam_map::SlamConfig::replay_views`; 0: none).
+    pub replay_views: usize,
 }
 
 impl Default for MrclamOptions {
@@ -119,20 +126,20 @@ impl Default for MrclamOptions {
             iterations: 1,
             observability_constrained: true,
             drop_after_gated: None,
+            replay_views: 0,
         }
     }
 }
 
 impl MrclamOptions {
     /// The defaults for one model: [`MrclamOptions::default`] with `model` set, and for
-    /// bearing-only `drop_after_gated = Some(5)`.
+    /// bearing-only `drop_after_gated = Some(5)` and `replay_views = 16`.
     pub fn for_model(model: PlanarModel) -> Self {
+        let bearing = model == PlanarModel::Bearing;
         Self {
             model,
-            drop_after_gated: match model {
-                PlanarModel::RangeBearing => None,
-                PlanarModel::Bearing => Some(5),
-            },
+            drop_after_gated: bearing.then_some(5),
+            replay_views: if bearing { 16 } else { 0 },
             ..Self::default()
         }
     }
@@ -189,6 +196,7 @@ fn map_config(o: &MrclamOptions) -> SlamConfig {
         iterations: o.iterations,
         observability_constrained: o.observability_constrained,
         drop_after_gated: o.drop_after_gated,
+        replay_views: o.replay_views,
         ..SlamConfig::default()
     }
 }
@@ -419,6 +427,7 @@ where
             "range_fraction": options.range_fraction,
             "observability_constrained": options.observability_constrained,
             "drop_after_gated": options.drop_after_gated,
+            "replay_views": options.replay_views,
         },
     });
     Ok(MrclamRun {

@@ -259,6 +259,23 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(s["options"]["observability_constrained"], false);
+    // Bearing-only replays 16 later views by default; the flag overrides it.
+    for (flag, expected) in [(None, 16), (Some("0"), 0)] {
+        let out = dir.join(format!("replay_{expected}"));
+        let mut cmd = bin();
+        cmd.args(["mrclam", data, "--robot", "1", "--model", "bearing"])
+            .args(["--duration", "30", "--out"])
+            .arg(&out);
+        if let Some(n) = flag {
+            cmd.args(["--replay-views", n]);
+        }
+        let o = cmd.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let s: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(s["options"]["replay_views"], expected);
+    }
     let o = bin()
         .args(["mrclam", data, "--jacobians", "fancy"])
         .output()

@@ -58,6 +58,10 @@ pub struct MrclamArgs {
     /// default: 5 for bearing-only, never for range–bearing).
     #[arg(long, value_name = "N")]
     pub drop_after_gated: Option<u32>,
+    /// Later sightings of a not-yet-mapped feature kept (each with a clone of its pose) and
+    /// applied once its landmark is initialized (0: none; default: 16 for bearing-only).
+    #[arg(long, value_name = "N")]
+    pub replay_views: Option<usize>,
     /// Output directory.
     #[arg(long, default_value = "out/mrclam")]
     pub out: PathBuf,
@@ -100,6 +104,7 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
             Some(n) => Some(n),
             None => base.drop_after_gated,
         },
+        replay_views: args.replay_views.unwrap_or(base.replay_views),
         observability_constrained: args.jacobians == JacobianKind::ObservabilityConstrained,
         ..base
     };

@@ -70,6 +70,30 @@ pub struct BufferedObservation<S, const Z: usize> {
     pub pose_cov: Matrix3<f64>,
     /// The pose clone in the filter state (cloned form), if any.
     pub clone: Option<LandmarkId>,
+    /// Later observations of the feature kept for replay, oldest first (see
+    /// `SlamConfig::replay_views`).
+    pub later: Vec<LaterView<S, Z>>,
+}
+
+/// A later observation of a buffered feature, kept with the clone of the pose it was
+/// taken from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LaterView<S, const Z: usize> {
+    /// Step of capture.
+    pub step: u64,
+    /// The view (pose estimate at capture, setting, measurement).
+    pub view: View<S, Z>,
+    /// The pose clone in the filter state.
+    pub clone: LandmarkId,
+}
+
+impl<S, const Z: usize> BufferedObservation<S, Z> {
+    /// Every clone the entry refers to: the first view's and the later views'.
+    pub fn clones(&self) -> impl Iterator<Item = LandmarkId> + '_ {
+        self.clone
+            .into_iter()
+            .chain(self.later.iter().map(|v| v.clone))
+    }
 }
 
 /// The bounded buffer of unmatched observations.
@@ -158,6 +182,89 @@ impl<S: Clone, const Z: usize> FeatureBuffer<S, Z> {
 
     /// Whether any entry still refers to this clone.
     pub fn uses_clone(&self, clone: LandmarkId) -> bool {
-        self.entries.iter().any(|e| e.clone == Some(clone))
+        self.entries.iter().any(|e| e.clones().any(|c| c == clone))
+    }
+
+    /// Appends a later view to a buffered feature, keeping at most `max` of them; returns
+    /// the view that left (the oldest, when full), or the new one itself when the feature
+    /// is not buffered or `max` is 0.
+    pub fn add_later(
+        &mut self,
+        feature: FeatureId,
+        view: LaterView<S, Z>,
+        max: usize,
+    ) -> Option<LaterView<S, Z>> {
+        let Some(e) = self.entries.iter_mut().find(|e| e.feature == feature) else {
+            return Some(view);
+        };
+        if max == 0 {
+            return Some(view);
+        }
+        e.later.push(view);
+        (e.later.len() > max).then(|| e.later.remove(0))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use vslam_geometry::Pose2;
+
+    fn view(z: f64) -> View<(), 1> {
+        View {
+            pose: Pose2::identity(),
+            setting: (),
+            z: nalgebra::Vector1::new(z),
+        }
+    }
+
+    fn entry(feature: u64, clone: u64) -> BufferedObservation<(), 1> {
+        BufferedObservation {
+            feature: FeatureId(feature),
+            step: 1,
+            time: 0.0,
+            view: view(0.0),
+            pose_cov: Matrix3::zeros(),
+            clone: Some(LandmarkId(clone)),
+            later: Vec::new(),
+        }
+    }
+
+    fn later(step: u64, clone: u64) -> LaterView<(), 1> {
+        LaterView {
+            step,
+            view: view(step as f64),
+            clone: LandmarkId(clone),
+        }
+    }
+
+    /// Later views are kept up to the limit, the oldest leaving first; a feature that is
+    /// not buffered, or a limit of 0, hands the view back; clones of later views count as
+    /// used.
+    #[test]
+    fn later_views_are_bounded_and_tracked() {
+        let mut b = FeatureBuffer::new(BufferConfig::default()).unwrap();
+        assert!(b.push(entry(7, 100)).is_empty());
+        assert_eq!(b.add_later(FeatureId(7), later(2, 101), 2), None);
+        assert_eq!(b.add_later(FeatureId(7), later(3, 102), 2), None);
+        assert_eq!(
+            b.add_later(FeatureId(7), later(4, 103), 2),
+            Some(later(2, 101))
+        );
+        let e = b.get(FeatureId(7)).unwrap();
+        assert_eq!(
+            e.clones().collect::<Vec<_>>(),
+            vec![LandmarkId(100), LandmarkId(102), LandmarkId(103)]
+        );
+        assert!(b.uses_clone(LandmarkId(103)) && !b.uses_clone(LandmarkId(101)));
+        assert_eq!(
+            b.add_later(FeatureId(8), later(5, 104), 2),
+            Some(later(5, 104))
+        );
+        assert_eq!(
+            b.add_later(FeatureId(7), later(5, 104), 0),
+            Some(later(5, 104))
+        );
+        assert_eq!(b.get(FeatureId(7)).unwrap().later.len(), 2);
     }
 }

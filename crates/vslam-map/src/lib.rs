@@ -38,7 +38,7 @@ mod convert;
 mod error;
 mod slam;
 
-pub use buffer::{BufferConfig, BufferedObservation, FeatureBuffer};
+pub use buffer::{BufferConfig, BufferedObservation, FeatureBuffer, LaterView};
 pub use error::MapError;
 pub use slam::{
     Association, FaultRecovery, FeatureId, InitForm, LandmarkInfo, MapLimit, MappedLandmark,

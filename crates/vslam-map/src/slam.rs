@@ -12,7 +12,7 @@ use vslam_sensors::{InverseModel, MotionModel, SensorError, View};
 
 use crate::MapError;
 use crate::association::{Candidate, JcbbConfig, jcbb, nearest_neighbour};
-use crate::buffer::{BufferConfig, BufferedObservation, FeatureBuffer};
+use crate::buffer::{BufferConfig, BufferedObservation, FeatureBuffer, LaterView};
 use crate::convert::mat_from;
 
 /// What identifies a feature across observations: a simulated feature id, a barcode, a
@@ -134,6 +134,13 @@ pub struct SlamConfig {
     /// views otherwise stay wrong for good. Removals are listed in
     /// [`StepReport::removed`].
     pub drop_after_gated: Option<u32>,
+    /// Keep up to this many of a buffered feature's later observations, each with a clone
+    /// of the pose it was taken from, and apply them as updates (gated) once the feature's
+    /// landmark is initialized from its two views: the sightings taken while the parallax
+    /// grew then inform the map and, through the clones' correlations, the robot, instead
+    /// of being discarded. When more arrive, the oldest kept one is dropped. `0` keeps only
+    /// the first view (the paper's delayed initialization). Needs [`InitForm::Cloned`].
+    pub replay_views: usize,
 }
 
 /// Recovery from odometry failures: when most observations of mapped landmarks in a step
@@ -185,6 +192,7 @@ impl Default for SlamConfig {
             iterations: 1,
             observability_constrained: false,
             drop_after_gated: None,
+            replay_views: 0,
         }
     }
 }
@@ -197,6 +205,13 @@ impl SlamConfig {
                 name: "iterations",
                 value: 0.0,
                 reason: "must be ≥ 1",
+            });
+        }
+        if self.replay_views > 0 && self.init_form == InitForm::Seed {
+            return Err(MapError::InvalidConfig {
+                name: "replay_views",
+                value: self.replay_views as f64,
+                reason: "needs init_form Cloned (a replayed view is applied against its clone)",
             });
         }
         if self.drop_after_gated == Some(0) {
@@ -316,6 +331,11 @@ pub struct StepReport {
     pub rejected: Vec<Rejection>,
     /// Two-view initializations that failed (other than for too little parallax).
     pub init_failures: Vec<(usize, SensorError)>,
+    /// Buffered later views applied to the landmarks initialized in this step (see
+    /// [`SlamConfig::replay_views`]).
+    pub replayed: usize,
+    /// Buffered later views that failed the gate when replayed (not applied).
+    pub replay_gated: usize,
     /// An update the filter refused (state unchanged by it).
     pub update_error: Option<MapError>,
     /// The step looked like an odometry failure and the pose covariance was inflated.
@@ -958,12 +978,14 @@ where
         let views = [past, current];
         let parallax = self.sensor.parallax(&views).unwrap_or(0.0);
         if parallax < self.config.min_parallax_rad {
+            self.keep_later(feature, current)?;
             report.buffered.push(i);
             return Ok(());
         }
         let init = match self.sensor.initialize(&views) {
             Ok(init) => init,
             Err(SensorError::InsufficientParallax { .. }) => {
+                self.keep_later(feature, current)?;
                 report.buffered.push(i);
                 return Ok(());
             }
@@ -999,6 +1021,9 @@ where
         {
             *n += extra;
         }
+        if let Some(id) = id {
+            self.replay(id, &entry.later, report);
+        }
         let used = self.buffer.take(feature);
         self.release_clones(used.as_slice());
         Ok(())
@@ -1026,6 +1051,7 @@ where
             view,
             pose_cov: self.pose_covariance(),
             clone,
+            later: Vec::new(),
         };
         let gone = self.buffer.push(entry);
         self.release_clones(&gone);
@@ -1037,13 +1063,13 @@ where
     /// buffered in it): a 3-dim block equal to the robot pose, fully correlated with it.
     fn clone_for_this_step(&mut self) -> Result<LandmarkId, MapError> {
         // The clone is shared only within one step: the robot changes between steps.
-        if let Some(c) = self
-            .buffer
-            .iter()
-            .rev()
-            .filter(|e| e.step == self.step)
-            .find_map(|e| e.clone)
-        {
+        let step = self.step;
+        if let Some(c) = self.buffer.iter().rev().find_map(|e| {
+            (e.step == step)
+                .then_some(e.clone)
+                .flatten()
+                .or_else(|| e.later.iter().find(|v| v.step == step).map(|v| v.clone))
+        }) {
             return Ok(c);
         }
         let mean = self.ekf.robot_mean().to_vec();
@@ -1063,15 +1089,97 @@ where
     /// Marginalizes the clones of entries that left the buffer, once no entry uses them.
     fn release_clones(&mut self, gone: &[BufferedObservation<O::Setting, Z>]) {
         for e in gone {
-            if let Some(c) = e.clone
-                && !self.buffer.uses_clone(c)
-                && self.ekf.contains(c)
-            {
-                // A clone is never referenced elsewhere; removal cannot fail for a known id.
-                let _ = self.ekf.remove_landmark(c);
-                self.gauge.blocks.remove(&c);
+            for c in e.clones() {
+                self.release_clone(c);
             }
         }
+    }
+
+    /// Marginalizes one clone unless a buffer entry still uses it.
+    fn release_clone(&mut self, c: LandmarkId) {
+        if !self.buffer.uses_clone(c) && self.ekf.contains(c) {
+            // A clone is never referenced elsewhere; removal cannot fail for a known id.
+            let _ = self.ekf.remove_landmark(c);
+            self.gauge.blocks.remove(&c);
+        }
+    }
+
+    /// Keeps a later view of a buffered feature for replay (with its own pose clone),
+    /// dropping the oldest kept one beyond [`SlamConfig::replay_views`].
+    fn keep_later(
+        &mut self,
+        feature: FeatureId,
+        view: View<O::Setting, Z>,
+    ) -> Result<(), MapError> {
+        let max = self.config.replay_views;
+        if max == 0 || self.config.init_form != InitForm::Cloned {
+            return Ok(());
+        }
+        let clone = self.clone_for_this_step()?;
+        let later = LaterView {
+            step: self.step,
+            view,
+            clone,
+        };
+        if let Some(gone) = self.buffer.add_later(feature, later, max) {
+            self.release_clone(gone.clone);
+        }
+        Ok(())
+    }
+
+    /// Applies the later views of a feature to its new landmark, each against the clone
+    /// of the pose it was taken from, one at a time (each relinearized at the current
+    /// estimate and gated).
+    fn replay(
+        &mut self,
+        id: LandmarkId,
+        later: &[LaterView<O::Setting, Z>],
+        report: &mut StepReport,
+    ) {
+        for v in later {
+            let Ok(obs) = self.replay_block(id, v) else {
+                continue;
+            };
+            match self.ekf.nis(&obs) {
+                Ok(nis) if nis <= self.gate_threshold => {
+                    if self.ekf.update(&obs).is_ok() {
+                        report.replayed += 1;
+                        if let Some(info) = self.landmarks.get_mut(&id) {
+                            info.times_seen += 1;
+                        }
+                    }
+                }
+                Ok(_) => report.replay_gated += 1,
+                Err(_) => {}
+            }
+        }
+    }
+
+    /// The observation block of a later view: taken from its clone's pose.
+    fn replay_block(
+        &self,
+        id: LandmarkId,
+        v: &LaterView<O::Setting, Z>,
+    ) -> Result<Observation, MapError> {
+        let c = self.ekf.landmark_mean(v.clone)?;
+        let pose = Pose2::new(c[0], c[1], c[2]);
+        let l = SVector::<f64, L>::from_column_slice(self.ekf.landmark_mean(id)?);
+        let mut lin = self.sensor.linearize(&v.view.setting, &pose, &l)?;
+        let y = self.sensor.residual(&v.view.z, &lin.z);
+        let from = Block::Landmark(v.clone);
+        if self.config.observability_constrained {
+            (lin.d_robot, lin.d_landmark) =
+                self.gauge
+                    .constrain_from(from, id, &lin.d_robot, &lin.d_landmark);
+        }
+        Ok(Observation::new(
+            id,
+            y.as_slice().to_vec(),
+            mat_from(&lin.d_robot),
+            mat_from(&lin.d_landmark),
+            mat_from(&self.sensor.noise_for(&v.view.z)),
+        )?
+        .from_pose_block(from))
     }
 
     /// Inserts a landmark, first making room under the map limit; its id, or `None` when
@@ -1196,20 +1304,38 @@ impl Gauge {
         h_r: &SMatrix<f64, Z, 3>,
         h_l: &SMatrix<f64, Z, L>,
     ) -> (SMatrix<f64, Z, 3>, SMatrix<f64, Z, L>) {
+        self.constrain_from(Block::Robot, id, h_r, h_l)
+    }
+
+    /// As [`Gauge::constrain`], for an observation taken from the pose in `pose` (the
+    /// robot or a clone of it).
+    fn constrain_from<const Z: usize, const L: usize>(
+        &self,
+        pose: Block,
+        id: LandmarkId,
+        h_r: &SMatrix<f64, Z, 3>,
+        h_l: &SMatrix<f64, Z, L>,
+    ) -> (SMatrix<f64, Z, 3>, SMatrix<f64, Z, L>) {
+        let n_pose = match pose {
+            Block::Robot => self.robot,
+            Block::Landmark(c) => match self.blocks.get(&c).filter(|n| n.nrows() == 3) {
+                Some(n) => n.fixed_view::<3, 3>(0, 0).into_owned(),
+                None => return (*h_r, *h_l),
+            },
+        };
         let Some(nl) = self.blocks.get(&id).filter(|n| n.nrows() == L) else {
             return (*h_r, *h_l);
         };
         // With N = [N_r; N_l] and H = [H_r H_l], fixed-size throughout (no allocation on
         // this per-observation path): H N = H_r N_r + H_l N_l, NᵀN = N_rᵀN_r + N_lᵀN_l.
         let nl: SMatrix<f64, L, 3> = nl.fixed_view::<L, 3>(0, 0).into_owned();
-        let hn = h_r * self.robot + h_l * nl;
-        let Some(ntn_inv) =
-            (self.robot.transpose() * self.robot + nl.transpose() * nl).try_inverse()
+        let hn = h_r * n_pose + h_l * nl;
+        let Some(ntn_inv) = (n_pose.transpose() * n_pose + nl.transpose() * nl).try_inverse()
         else {
             return (*h_r, *h_l);
         };
         let m = hn * ntn_inv;
-        (h_r - m * self.robot.transpose(), h_l - m * nl.transpose())
+        (h_r - m * n_pose.transpose(), h_l - m * nl.transpose())
     }
 }
 
@@ -1288,6 +1414,20 @@ mod tests {
         // Unknown landmark: unchanged.
         let (hr3, hl3) = g.constrain(LandmarkId(9), &lin.d_robot, &lin.d_landmark);
         assert_eq!((hr3, hl3), (lin.d_robot, lin.d_landmark));
+        // Taken from the clone instead (a replayed view): blind to [N_clone; N_l].
+        let (hr4, hl4) =
+            g.constrain_from(Block::Landmark(clone), lm, &lin.d_robot, &lin.d_landmark);
+        let nc = &g.blocks[&clone];
+        let hn = hr4 * nc.fixed_view::<3, 3>(0, 0) + hl4 * g.blocks[&lm].fixed_view::<2, 3>(0, 0);
+        assert!(hn.amax() < 1e-12, "H* N from the clone = {hn}");
+        // Unknown clone: unchanged.
+        let (hr5, hl5) = g.constrain_from(
+            Block::Landmark(LandmarkId(9)),
+            lm,
+            &lin.d_robot,
+            &lin.d_landmark,
+        );
+        assert_eq!((hr5, hl5), (lin.d_robot, lin.d_landmark));
     }
 
     /// The unobservable directions follow the filter's blocks exactly: one entry per

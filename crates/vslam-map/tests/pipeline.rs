@@ -578,3 +578,106 @@ fn drop_after_gated_of_zero_is_refused() {
         })
     ));
 }
+
+/// Bearing-only on a noisy circle, with or without replaying the buffered later views;
+/// returns, over seeded runs, the mean error and NEES of landmarks as they enter the map,
+/// how many entered and how many views were replayed, after checking the clone
+/// bookkeeping at every step.
+fn bearing_only_with_replay(replay_views: usize) -> (f64, usize, usize, f64) {
+    let world = ring2(16, 5.0);
+    let noise = UnicycleNoise {
+        sigma_v: 0.01,
+        sigma_omega: 0.01,
+        k_v: 0.0,
+        k_omega: 0.0,
+        reference_dt: None,
+    };
+    let bo = BearingOnly::new(0.01);
+    let config = SlamConfig {
+        replay_views,
+        min_parallax_rad: 8f64.to_radians(),
+        ..SlamConfig::default()
+    };
+    let (mut err, mut nees, mut mapped, mut replayed) = (0.0, 0.0, 0usize, 0usize);
+    for seed in 0..8 {
+        let mut slam = slam_at_origin(noise, bo, config);
+        let mut rng = ChaCha8Rng::seed_from_u64(300 + seed);
+        for s in &circle(300, 0.1, 0.5, 2.0, noise, seed) {
+            let obs = observe(&bo, (), &s.truth, &world, &[0.01], &mut rng);
+            let report = slam.step(&s.control, s.dt, &obs).unwrap();
+            replayed += report.replayed;
+            // The landmark as it enters the map (after the replay).
+            for (_, id) in &report.initialized {
+                let l = slam.landmark(*id).unwrap();
+                let e = l.mean - world[l.info.feature.unwrap().0 as usize];
+                err += e.norm();
+                nees += e.dot(&(l.cov.try_inverse().unwrap() * e));
+                mapped += 1;
+            }
+            // Every block besides the landmarks is a clone some buffer entry still uses,
+            // and no entry keeps more later views than allowed.
+            let mut clones: Vec<LandmarkId> =
+                slam.buffer().iter().flat_map(|e| e.clones()).collect();
+            clones.sort();
+            clones.dedup();
+            assert_eq!(
+                slam.ekf().num_landmarks(),
+                slam.num_landmarks() + clones.len(),
+                "step {}",
+                report.step
+            );
+            assert!(slam.buffer().iter().all(|e| e.later.len() <= replay_views));
+        }
+    }
+    (err / mapped as f64, mapped, replayed, nees / mapped as f64)
+}
+
+/// The sightings taken while a feature waits for parallax are applied once its landmark
+/// exists: they are counted, their clones leave the state with the buffer entry, and the
+/// map is more accurate than with the first view alone and still consistent.
+#[test]
+fn replayed_views_sharpen_the_map() {
+    let (plain_err, plain_mapped, plain_replayed, plain_nees) = bearing_only_with_replay(0);
+    let (err, mapped, replayed, nees) = bearing_only_with_replay(8);
+    assert_eq!(plain_replayed, 0);
+    assert!(
+        replayed >= mapped,
+        "replayed {replayed} for {mapped} landmarks"
+    );
+    assert!(
+        mapped >= plain_mapped * 9 / 10,
+        "{mapped} vs {plain_mapped}"
+    );
+    assert!(
+        err < 0.8 * plain_err,
+        "mean landmark error at entry {err:.4} with replay vs {plain_err:.4} without"
+    );
+    // 2-dof NEES: mean 2 when consistent.
+    assert!(
+        nees < 4.0,
+        "mean NEES {nees:.2} (without replay {plain_nees:.2})"
+    );
+}
+
+#[test]
+fn replay_needs_the_cloned_form() {
+    let config = SlamConfig {
+        replay_views: 4,
+        init_form: InitForm::Seed,
+        ..SlamConfig::default()
+    };
+    let r = Slam::new(
+        Unicycle::new(filter_noise()).unwrap(),
+        BearingOnly::new(0.01),
+        config,
+        Pose2::identity(),
+        Matrix3::zeros(),
+    );
+    assert!(matches!(
+        r.err(),
+        Some(MapError::InvalidConfig {
+            name: "replay_views",
+            ..
+        })
+    ));
+}
