@@ -282,6 +282,7 @@ where
     };
     let mut records = Vec::new();
     let (mut matched, mut gated_out, mut rejected, mut wrong_matches) = (0, 0, 0, 0);
+    let (mut replayed, mut replay_gated) = (0, 0);
     let mut last_record = f64::NEG_INFINITY;
     let mut step_seconds = 0.0;
     let mut steps_since_record = 0usize;
@@ -318,6 +319,8 @@ where
             })
             .count();
         gated_out += report.gated_out.len();
+        replayed += report.replayed;
+        replay_gated += report.replay_gated;
         rejected += report.rejected.len();
         if step.t - last_record >= options.record_every_s
             && let Some(truth) = robot.groundtruth.interpolate(step.t)
@@ -381,7 +384,7 @@ where
     let landmark_rmse = (!lm_errors.is_empty())
         .then(|| (lm_errors.iter().map(|e| e * e).sum::<f64>() / lm_errors.len() as f64).sqrt());
     let d = &robot.dropped;
-    let summary = serde_json::json!({
+    let mut summary = serde_json::json!({
         "robot": robot.robot,
         "model": options_model_name(options),
         "association": match options.association { Association::Known => "known", Association::NearestNeighbour => "nearest", Association::Jcbb => "jcbb" },
@@ -430,6 +433,9 @@ where
             "replay_views": options.replay_views,
         },
     });
+    // Added after the literal, which is at serde_json's macro recursion limit.
+    summary["observations_replayed"] = replayed.into();
+    summary["observations_replay_gated"] = replay_gated.into();
     Ok(MrclamRun {
         records,
         landmarks,

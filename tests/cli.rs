@@ -264,7 +264,7 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
         let out = dir.join(format!("replay_{expected}"));
         let mut cmd = bin();
         cmd.args(["mrclam", data, "--robot", "1", "--model", "bearing"])
-            .args(["--duration", "30", "--out"])
+            .args(["--duration", "120", "--out"])
             .arg(&out);
         if let Some(n) = flag {
             cmd.args(["--replay-views", n]);
@@ -275,6 +275,8 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
                 .unwrap();
         assert_eq!(s["options"]["replay_views"], expected);
+        let replayed = s["observations_replayed"].as_u64().unwrap();
+        assert_eq!(replayed > 0, expected > 0, "{replayed} replayed");
     }
     let o = bin()
         .args(["mrclam", data, "--jacobians", "fancy"])
