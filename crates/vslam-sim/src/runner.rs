@@ -79,6 +79,7 @@ pub fn map_config(scenario: &Scenario) -> MapConfig {
             rule: RemovalRule::LeastRecentlySeen,
         }),
         observability_constrained: s.observability_constrained,
+        replay_views: s.replay_views,
         ..MapConfig::default()
     }
 }

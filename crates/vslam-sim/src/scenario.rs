@@ -429,6 +429,10 @@ pub struct SlamConfig {
     /// Observability-constrained Jacobians (see
     /// `vslam_map::SlamConfig::observability_constrained`).
     pub observability_constrained: bool,
+    /// Later sightings kept per buffered feature and applied once its landmark is
+    /// initialized (see `vslam_map::SlamConfig::replay_views`; 0: none). Needs
+    /// `init_form = "cloned"`.
+    pub replay_views: usize,
 }
 
 impl Default for SlamConfig {
@@ -440,6 +444,7 @@ impl Default for SlamConfig {
             max_landmarks: None,
             block_update: true,
             observability_constrained: false,
+            replay_views: 0,
         }
     }
 }
@@ -556,6 +561,13 @@ impl Scenario {
                 "slam.gate_probability",
                 s.gate_probability,
                 "must be in (0, 1)",
+            ));
+        }
+        if s.replay_views > 0 && s.init_form == InitForm::Seed {
+            return Err(SimError::out_of_range(
+                "slam.replay_views",
+                s.replay_views as f64,
+                "needs init_form = \"cloned\" (a replayed view is applied against its clone)",
             ));
         }
         if s.max_landmarks == Some(0) {

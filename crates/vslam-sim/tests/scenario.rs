@@ -286,3 +286,16 @@ fn other_worlds_and_schedules_parse() {
     assert_eq!(Scenario::from_toml_str(&text).unwrap(), s);
     assert!(text.contains("kind = \"random\"") && text.contains("kind = \"fixed\""));
 }
+
+/// Replaying later views needs the cloned form; the seed's form with replay is refused,
+/// naming the key.
+#[test]
+fn replay_with_the_seed_form_is_refused() {
+    let text = edited("replay_views = 0\n", "replay_views = 4\n")
+        .replace("init_form = \"cloned\"\n", "init_form = \"seed\"\n");
+    let err = parse_err(&text);
+    assert_eq!(err.key(), Some("slam.replay_views"), "{err}");
+    assert!(err.to_string().contains("cloned"), "{err}");
+    // Either change alone is accepted.
+    Scenario::from_toml_str(&edited("replay_views = 0\n", "replay_views = 4\n")).unwrap();
+}
