@@ -140,6 +140,10 @@ pub struct SlamConfig {
     /// grew then inform the map and, through the clones' correlations, the robot, instead
     /// of being discarded. When more arrive, the oldest kept one is dropped. `0` keeps only
     /// the first view (the paper's delayed initialization). Needs [`InitForm::Cloned`].
+    ///
+    /// Cost: every kept view holds a 3-dim pose clone in the state (shared by the features
+    /// seen in the same step), so the state can grow by up to
+    /// 3 · `replay_views` · `buffer.max_entries` entries, and every update is O(n²) in it.
     pub replay_views: usize,
 }
 
