@@ -1115,8 +1115,9 @@ where
         feature: FeatureId,
         view: View<O::Setting, Z>,
     ) -> Result<(), MapError> {
+        // (The configuration check refuses replay with the seed's form.)
         let max = self.config.replay_views;
-        if max == 0 || self.config.init_form != InitForm::Cloned {
+        if max == 0 {
             return Ok(());
         }
         let clone = self.clone_for_this_step()?;

@@ -557,26 +557,27 @@ fn landmark_failing_the_gate_is_dropped_and_remapped() {
     );
 }
 
+/// The name of the configuration field a bearing-only pipeline refuses, if any.
+fn refused_field(config: SlamConfig) -> Option<&'static str> {
+    match Slam::new(
+        Unicycle::new(filter_noise()).unwrap(),
+        BearingOnly::new(0.01),
+        config,
+        Pose2::identity(),
+        Matrix3::zeros(),
+    ) {
+        Err(MapError::InvalidConfig { name, .. }) => Some(name),
+        _ => None,
+    }
+}
+
 #[test]
 fn drop_after_gated_of_zero_is_refused() {
     let config = SlamConfig {
         drop_after_gated: Some(0),
         ..SlamConfig::default()
     };
-    let r = Slam::new(
-        Unicycle::new(filter_noise()).unwrap(),
-        RangeBearing::new(0.1, 0.01),
-        config,
-        Pose2::identity(),
-        Matrix3::zeros(),
-    );
-    assert!(matches!(
-        r.err(),
-        Some(MapError::InvalidConfig {
-            name: "drop_after_gated",
-            ..
-        })
-    ));
+    assert_eq!(refused_field(config), Some("drop_after_gated"));
 }
 
 /// Bearing-only on a noisy circle, with or without replaying the buffered later views;
@@ -666,18 +667,18 @@ fn replay_needs_the_cloned_form() {
         init_form: InitForm::Seed,
         ..SlamConfig::default()
     };
-    let r = Slam::new(
-        Unicycle::new(filter_noise()).unwrap(),
-        BearingOnly::new(0.01),
-        config,
-        Pose2::identity(),
-        Matrix3::zeros(),
-    );
-    assert!(matches!(
-        r.err(),
-        Some(MapError::InvalidConfig {
-            name: "replay_views",
-            ..
-        })
-    ));
+    assert_eq!(refused_field(config), Some("replay_views"));
+    // Either alone is fine.
+    for config in [
+        SlamConfig {
+            replay_views: 4,
+            ..SlamConfig::default()
+        },
+        SlamConfig {
+            init_form: InitForm::Seed,
+            ..SlamConfig::default()
+        },
+    ] {
+        assert_eq!(refused_field(config), None);
+    }
 }
