@@ -17,6 +17,14 @@ fn summary(robot: u8, options: &MrclamOptions) -> serde_json::Value {
     run(&data, options).unwrap().summary
 }
 
+/// (odometry ATE, estimate ATE) of a summary.
+fn ates(s: &serde_json::Value) -> (f64, f64) {
+    (
+        s["ate_odometry_m"].as_f64().unwrap(),
+        s["ate_estimate_m"].as_f64().unwrap(),
+    )
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -29,8 +37,7 @@ fn range_bearing_meets_the_dataset_targets_on_all_five_robots() {
     let (mut ate, mut aligned) = (Vec::new(), Vec::new());
     for robot in 1..=5 {
         let s = summary(robot, &options);
-        let odo = s["ate_odometry_m"].as_f64().unwrap();
-        let est = s["ate_estimate_m"].as_f64().unwrap();
+        let (odo, est) = ates(&s);
         assert!(
             est <= 0.5 * odo,
             "robot {robot}: estimate ATE {est:.3} m vs odometry {odo:.3} m"
@@ -51,8 +58,7 @@ fn bearing_only_beats_three_quarters_of_odometry_on_all_five_robots() {
     let options = MrclamOptions::for_model(PlanarModel::Bearing);
     for robot in 1..=5 {
         let s = summary(robot, &options);
-        let odo = s["ate_odometry_m"].as_f64().unwrap();
-        let est = s["ate_estimate_m"].as_f64().unwrap();
+        let (odo, est) = ates(&s);
         assert!(
             est <= 0.75 * odo,
             "robot {robot}: estimate ATE {est:.3} m vs odometry {odo:.3} m"
@@ -78,9 +84,6 @@ fn nearest_neighbour_maps_each_landmark_once() {
         s["wrong_matches"].as_u64().unwrap() > 0,
         "the twins cannot be told apart"
     );
-    let (odo, est) = (
-        s["ate_odometry_m"].as_f64().unwrap(),
-        s["ate_estimate_m"].as_f64().unwrap(),
-    );
+    let (odo, est) = ates(&s);
     assert!(est < 0.5 * odo, "nearest: {est} vs odometry {odo}");
 }

@@ -17,14 +17,19 @@ use vslam_sensors::{
     BearingOnly, ObservationModel, PtzCamera, RangeBearing, SensorError, Unicycle, UnicycleNoise,
 };
 
-fn filter_noise() -> UnicycleNoise {
+/// Odometry noise with these σ per step (no velocity-proportional part, no density).
+fn per_step_noise(sigma_v: f64, sigma_omega: f64) -> UnicycleNoise {
     UnicycleNoise {
-        sigma_v: 0.02,
-        sigma_omega: 0.02,
+        sigma_v,
+        sigma_omega,
         k_v: 0.0,
         k_omega: 0.0,
         reference_dt: None,
     }
+}
+
+fn filter_noise() -> UnicycleNoise {
+    per_step_noise(0.02, 0.02)
 }
 
 fn noise_free_ptz(form: InitForm) {
@@ -36,20 +41,7 @@ fn noise_free_ptz(form: InitForm) {
     };
     let mut slam = slam_at_origin(filter_noise(), cam, config);
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let traj = circle(
-        400,
-        0.1,
-        0.5,
-        3.0,
-        UnicycleNoise {
-            sigma_v: 0.0,
-            sigma_omega: 0.0,
-            k_v: 0.0,
-            k_omega: 0.0,
-            reference_dt: None,
-        },
-        0,
-    );
+    let traj = circle(400, 0.1, 0.5, 3.0, per_step_noise(0.0, 0.0), 0);
     let mut initialized = std::collections::HashMap::<u64, usize>::new();
     let mut seen_with_parallax = std::collections::HashSet::new();
     for s in &traj {
@@ -107,13 +99,7 @@ fn noise_free_ptz_seed_form() {
 #[test]
 fn noise_free_planar_models() {
     let world = ring2(16, 5.0);
-    let zero = UnicycleNoise {
-        sigma_v: 0.0,
-        sigma_omega: 0.0,
-        k_v: 0.0,
-        k_omega: 0.0,
-        reference_dt: None,
-    };
+    let zero = per_step_noise(0.0, 0.0);
     let traj = circle(300, 0.1, 0.5, 2.0, zero, 1);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
 
@@ -165,13 +151,7 @@ fn noisy_landmarks_within_three_sigma() {
 fn three_sigma_fraction(form: InitForm) -> (f64, usize) {
     let cam = PtzCamera::default();
     let world = ring3(24, 6.0);
-    let noise = UnicycleNoise {
-        sigma_v: 0.01,
-        sigma_omega: 0.01,
-        k_v: 0.0,
-        k_omega: 0.0,
-        reference_dt: None,
-    };
+    let noise = per_step_noise(0.01, 0.01);
     let config = SlamConfig {
         init_form: form,
         min_parallax_rad: 6f64.to_radians(),
@@ -202,13 +182,7 @@ fn nearest_neighbour_makes_no_wrong_match() {
     // Landmarks 0.8 m apart on a ring; range–bearing with realistic noise.
     let world = ring2(30, 4.0);
     let rb = RangeBearing::new(0.03, 0.005);
-    let noise = UnicycleNoise {
-        sigma_v: 0.01,
-        sigma_omega: 0.01,
-        k_v: 0.0,
-        k_omega: 0.0,
-        reference_dt: None,
-    };
+    let noise = per_step_noise(0.01, 0.01);
     let config = SlamConfig {
         association: Association::NearestNeighbour,
         gate_probability: 0.99,
@@ -245,14 +219,7 @@ fn jcbb_beats_nearest_neighbour_on_an_ambiguous_case() {
     let b = Vector2::new(5.0 * 0.2f64.cos(), 5.0 * 0.2f64.sin());
     let rb = RangeBearing::new(0.01, 0.005);
     let run = |association| {
-        let motion = Unicycle::new(UnicycleNoise {
-            sigma_v: 0.001,
-            sigma_omega: 0.2,
-            k_v: 0.0,
-            k_omega: 0.0,
-            reference_dt: None,
-        })
-        .unwrap();
+        let motion = Unicycle::new(per_step_noise(0.001, 0.2)).unwrap();
         let config = SlamConfig {
             association,
             ..SlamConfig::default()
@@ -294,13 +261,7 @@ fn bad_input_is_reported_and_changes_nothing_else() {
     let cam = PtzCamera::default();
     let world = ring3(24, 6.0);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    let zero = UnicycleNoise {
-        sigma_v: 0.0,
-        sigma_omega: 0.0,
-        k_v: 0.0,
-        k_omega: 0.0,
-        reference_dt: None,
-    };
+    let zero = per_step_noise(0.0, 0.0);
     let traj = circle(120, 0.1, 0.5, 3.0, zero, 3);
     let mk = || slam_at_origin(filter_noise(), cam, SlamConfig::default());
     let (mut good, mut bad) = (mk(), mk());
@@ -468,14 +429,7 @@ fn iterated_update_corrects_a_large_heading_error_better() {
             fault_recovery: None,
             ..SlamConfig::default()
         };
-        let motion = Unicycle::new(UnicycleNoise {
-            sigma_v: 1.0,
-            sigma_omega: 0.4,
-            k_v: 0.0,
-            k_omega: 0.0,
-            reference_dt: None,
-        })
-        .unwrap();
+        let motion = Unicycle::new(per_step_noise(1.0, 0.4)).unwrap();
         let mut slam = Slam::new(motion, rb, config, Pose2::identity(), Matrix3::zeros()).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let mut at = |p: &Pose2| observe(&rb, (), p, &world, &[0.0, 0.0], &mut rng);
@@ -586,13 +540,7 @@ fn drop_after_gated_of_zero_is_refused() {
 /// bookkeeping at every step.
 fn bearing_only_with_replay(replay_views: usize) -> (f64, usize, usize, f64) {
     let world = ring2(16, 5.0);
-    let noise = UnicycleNoise {
-        sigma_v: 0.01,
-        sigma_omega: 0.01,
-        k_v: 0.0,
-        k_omega: 0.0,
-        reference_dt: None,
-    };
+    let noise = per_step_noise(0.01, 0.01);
     let bo = BearingOnly::new(0.01);
     let config = SlamConfig {
         replay_views,
