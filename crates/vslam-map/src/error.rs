@@ -25,6 +25,17 @@ pub enum MapError {
     /// No landmark with this id is in the map.
     #[error("unknown landmark {0}")]
     UnknownLandmark(LandmarkId),
+    /// A model returned a result of the wrong shape (for example an inverse model with
+    /// fewer Jacobians than views): a bug in that model, refused rather than indexed.
+    #[error("model output {what}: {got} given, {expected} expected")]
+    ModelOutput {
+        /// Which output.
+        what: &'static str,
+        /// How many the pipeline needs.
+        expected: usize,
+        /// How many the model gave.
+        got: usize,
+    },
     /// The innovation covariance of an observation is not positive definite.
     #[error("innovation covariance is not positive definite")]
     NotPositiveDefinite,

@@ -373,6 +373,26 @@ where
 }
 
 /// χ² gate threshold for `dof` at probability `p`.
+/// Checks an inverse model gave one pose and one measurement Jacobian per view.
+fn check_init_shape<const Z: usize, const L: usize>(
+    init: &vslam_sensors::Initialization<Z, L>,
+    views: usize,
+) -> Result<(), MapError> {
+    for (what, got) in [
+        ("d_poses", init.d_poses.len()),
+        ("d_measurements", init.d_measurements.len()),
+    ] {
+        if got != views {
+            return Err(MapError::ModelOutput {
+                what,
+                expected: views,
+                got,
+            });
+        }
+    }
+    Ok(())
+}
+
 fn gate(dof: usize, p: f64) -> Result<f64, MapError> {
     Ok(vslam_ekf::chi2_quantile(dof, p)?)
 }
@@ -392,6 +412,7 @@ where
         initial_cov: Matrix3<f64>,
     ) -> Result<Self, MapError> {
         config.validate()?;
+        sensor.validate()?;
         initial_pose
             .validate()
             .map_err(|e| MapError::Sensor(SensorError::Geometry(e)))?;
@@ -532,7 +553,30 @@ where
         dt: f64,
         observations: &[Measurement<O::Setting, Z>],
     ) -> Result<StepReport, MapError> {
-        // 1. Predict (validated by the model; nothing changes on error).
+        // 1. Predict (nothing changes on error). The step's own inputs are checked here
+        // too, so a motion model that does not check them cannot corrupt the clock.
+        if !dt.is_finite() {
+            return Err(SensorError::NonFinite {
+                what: "dt",
+                value: dt,
+            }
+            .into());
+        }
+        if dt < 0.0 {
+            return Err(SensorError::InvalidParameter {
+                name: "dt",
+                value: dt,
+                reason: "must be ≥ 0",
+            }
+            .into());
+        }
+        if let Some(&value) = control.iter().find(|c| !c.is_finite()) {
+            return Err(SensorError::NonFinite {
+                what: "control",
+                value,
+            }
+            .into());
+        }
         let lin = self.motion.linearize(&self.pose(), control, dt)?;
         let q =
             lin.d_control * self.motion.control_noise_for(control, dt) * lin.d_control.transpose();
@@ -958,6 +1002,7 @@ where
                     return Ok(());
                 }
             };
+            check_init_shape(&init, 1)?;
             let added = init.d_measurements[0]
                 * self.sensor.noise_for(&m.z)
                 * init.d_measurements[0].transpose();
@@ -1003,6 +1048,7 @@ where
                 return Ok(());
             }
         };
+        check_init_shape(&init, 2)?;
         let (r0, r1) = (self.sensor.noise_for(&past.z), self.sensor.noise_for(&m.z));
         let mut added = init.d_measurements[0] * r0 * init.d_measurements[0].transpose()
             + init.d_measurements[1] * r1 * init.d_measurements[1].transpose();

@@ -34,6 +34,62 @@ impl Default for PlanarFov {
     }
 }
 
+impl PlanarFov {
+    /// Checks the limits: 0 < `max_bearing` ≤ π, 0 ≤ `min_range` < `max_range` (which may be
+    /// infinite); the error names the field.
+    pub fn validate(&self) -> Result<(), SensorError> {
+        if !(self.max_bearing > 0.0 && self.max_bearing <= std::f64::consts::PI) {
+            return Err(SensorError::InvalidParameter {
+                name: "fov.max_bearing",
+                value: self.max_bearing,
+                reason: "must be in (0, π]",
+            });
+        }
+        if !(self.min_range.is_finite() && self.min_range >= 0.0) {
+            return Err(SensorError::InvalidParameter {
+                name: "fov.min_range",
+                value: self.min_range,
+                reason: "must be finite and ≥ 0",
+            });
+        }
+        if !(self.max_range > self.min_range) {
+            return Err(SensorError::InvalidParameter {
+                name: "fov.max_range",
+                value: self.max_range,
+                reason: "must be > fov.min_range",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A noise σ that must be finite and > 0 (the filter's measurement covariance must be
+/// positive definite).
+fn positive_sigma(name: &'static str, value: f64) -> Result<(), SensorError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(SensorError::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite and > 0",
+        })
+    }
+}
+
+/// A threshold that must be finite and ≥ 0.
+fn non_negative(name: &'static str, value: f64) -> Result<(), SensorError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(SensorError::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite and ≥ 0",
+        })
+    }
+}
+
 /// Offset, range and bearing of a landmark relative to the robot; errors on zero range.
 fn relative(robot: &Pose2, landmark: &Vector2<f64>) -> Result<(f64, f64, f64, f64), SensorError> {
     finite_pose(robot)?;
@@ -116,6 +172,15 @@ impl RangeBearing {
 
 impl ObservationModel<2, 2> for RangeBearing {
     type Setting = ();
+
+    /// σ_range and σ_bearing finite and > 0, `range_fraction` finite and ≥ 0, a valid
+    /// field of view.
+    fn validate(&self) -> Result<(), SensorError> {
+        positive_sigma("sigma_range", self.sigma_range)?;
+        positive_sigma("sigma_bearing", self.sigma_bearing)?;
+        non_negative("range_fraction", self.range_fraction)?;
+        self.fov.validate()
+    }
 
     fn linearize(
         &self,
@@ -260,6 +325,16 @@ impl BearingOnly {
 
 impl ObservationModel<1, 2> for BearingOnly {
     type Setting = ();
+
+    /// σ_bearing finite and > 0, the triangulation thresholds finite and ≥ 0, a valid
+    /// field of view.
+    fn validate(&self) -> Result<(), SensorError> {
+        positive_sigma("sigma_bearing", self.sigma_bearing)?;
+        non_negative("min_parallax_rad", self.min_parallax_rad)?;
+        non_negative("min_condition", self.min_condition)?;
+        non_negative("min_range", self.min_range)?;
+        self.fov.validate()
+    }
 
     fn linearize(
         &self,

@@ -178,7 +178,8 @@ fn d_inverse(d_rot: &Matrix3<f64>, t: &Vector3<f64>) -> Matrix4<f64> {
 
 impl PtzCamera {
     /// Checks every parameter: finite offsets, positive focal lengths, non-empty image,
-    /// non-negative noise, positive minimum depth, sensible thresholds.
+    /// positive noise (the filter's measurement covariance must be positive definite),
+    /// positive minimum depth, sensible thresholds.
     pub fn validate(&self) -> Result<(), SensorError> {
         self.mount.validate()?;
         let i = &self.intrinsics;
@@ -204,11 +205,11 @@ impl PtzCamera {
             ("sigma_u", self.noise.sigma_u),
             ("sigma_v", self.noise.sigma_v),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
+            if !(v.is_finite() && v > 0.0) {
                 return Err(SensorError::InvalidParameter {
                     name,
                     value: v,
-                    reason: "must be finite and ≥ 0",
+                    reason: "must be finite and > 0",
                 });
             }
         }
@@ -293,7 +294,8 @@ impl PtzCamera {
         Self::check_inputs(&pan_tilt, robot, landmark)?;
         let m = self.camera_from_world(pan_tilt, robot);
         let p = m.transform_point(landmark);
-        if !(p.z >= self.min_depth) {
+        // (A point at or behind the optical centre is refused even with a `min_depth` ≤ 0.)
+        if !(p.z > 0.0 && p.z >= self.min_depth) {
             return Err(SensorError::BehindCamera {
                 depth: p.z,
                 min_depth: self.min_depth,
@@ -434,6 +436,11 @@ impl PtzCamera {
 impl ObservationModel<2, 3> for PtzCamera {
     type Setting = PanTilt;
 
+    /// [`PtzCamera::validate`].
+    fn validate(&self) -> Result<(), SensorError> {
+        PtzCamera::validate(self)
+    }
+
     fn linearize(
         &self,
         setting: &PanTilt,
@@ -536,7 +543,7 @@ impl InverseModel<2, 3> for PtzCamera {
                 .camera_from_world(v.setting, &v.pose)
                 .transform_point(&landmark)
                 .z;
-            if !(depth >= self.min_depth) {
+            if !(depth > 0.0 && depth >= self.min_depth) {
                 return Err(SensorError::TriangulatedBehind { view: i, depth });
             }
         }

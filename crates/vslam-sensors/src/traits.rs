@@ -95,6 +95,13 @@ pub trait ObservationModel<const Z: usize, const L: usize> {
         a - b
     }
 
+    /// Checks the model's own parameters (finite, positive noise and so on); the error
+    /// names the parameter. The SLAM pipeline calls it once, when it is built. Default:
+    /// always valid.
+    fn validate(&self) -> Result<(), SensorError> {
+        Ok(())
+    }
+
     /// Checks a sensor setting is usable (e.g. finite pan and tilt). Default: always usable.
     fn validate_setting(&self, _setting: &Self::Setting) -> Result<(), SensorError> {
         Ok(())

@@ -221,3 +221,67 @@ fn range_noise_grows_with_range() {
     let bo = BearingOnly::new(0.01);
     assert_eq!(bo.noise_for(&nalgebra::Vector1::new(0.3)), bo.noise());
 }
+
+/// `validate` names the first unusable parameter of each planar model.
+#[test]
+fn planar_models_validate_their_parameters() {
+    let name = |r: Result<(), SensorError>| match r {
+        Ok(()) => None,
+        Err(SensorError::InvalidParameter { name, .. }) => Some(name),
+        Err(e) => panic!("unexpected {e}"),
+    };
+    let rb = RangeBearing::new(0.1, 0.01);
+    assert_eq!(name(rb.validate()), None);
+    assert_eq!(
+        name(RangeBearing::new(-0.1, 0.01).validate()),
+        Some("sigma_range")
+    );
+    assert_eq!(
+        name(RangeBearing::new(0.1, f64::NAN).validate()),
+        Some("sigma_bearing")
+    );
+    let rf = RangeBearing {
+        range_fraction: f64::INFINITY,
+        ..rb
+    };
+    assert_eq!(name(rf.validate()), Some("range_fraction"));
+    let fov = |max_bearing, min_range, max_range| RangeBearing {
+        fov: vslam_sensors::PlanarFov {
+            max_bearing,
+            min_range,
+            max_range,
+        },
+        ..rb
+    };
+    assert_eq!(name(fov(1.0, 0.0, f64::INFINITY).validate()), None);
+    assert_eq!(name(fov(4.0, 0.0, 1.0).validate()), Some("fov.max_bearing"));
+    assert_eq!(
+        name(fov(1.0, f64::NAN, 1.0).validate()),
+        Some("fov.min_range")
+    );
+    assert_eq!(name(fov(1.0, 1.0, 1.0).validate()), Some("fov.max_range"));
+    let bo = BearingOnly::new(0.01);
+    assert_eq!(name(bo.validate()), None);
+    assert_eq!(
+        name(BearingOnly::new(0.0).validate()),
+        Some("sigma_bearing")
+    );
+    for (b, field) in [
+        (
+            BearingOnly {
+                min_condition: f64::NAN,
+                ..bo
+            },
+            "min_condition",
+        ),
+        (
+            BearingOnly {
+                min_range: -1.0,
+                ..bo
+            },
+            "min_range",
+        ),
+    ] {
+        assert_eq!(name(b.validate()), Some(field));
+    }
+}

@@ -229,6 +229,21 @@ fn bad_input_gives_typed_errors() {
         cam.project(pt, &robot, &Vector3::new(5.0, 20.0, 0.37)),
         Err(SensorError::OutsideImage { .. })
     ));
+    // A camera built without `validate` and a minimum depth ≤ 0 still refuses points
+    // behind it (they would project to a mirrored pixel).
+    let careless = PtzCamera {
+        min_depth: -1.0,
+        ..cam
+    };
+    assert!(careless.validate().is_err());
+    match careless.project_with_jacobians(pt, &robot, &Vector3::new(-5.0, 0.0, 0.37)) {
+        Err(SensorError::BehindCamera { depth, .. }) => assert!(depth < 0.0),
+        other => panic!("expected BehindCamera, got {other:?}"),
+    }
+    assert!(matches!(
+        careless.project_with_jacobians(pt, &robot, &centre),
+        Err(SensorError::BehindCamera { .. })
+    ));
 
     // Zero parallax: the same view twice; and the same ray from two poses along it.
     let z = cam.observe(&pt, &robot, &ahead).unwrap();
@@ -323,6 +338,21 @@ fn bad_input_gives_typed_errors() {
         bad.validate(),
         Err(SensorError::InvalidParameter {
             name: "sigma_u",
+            ..
+        })
+    ));
+    // Zero noise would give the filter a singular measurement covariance.
+    let noiseless = PtzCamera {
+        noise: PixelNoise {
+            sigma_u: 1.0,
+            sigma_v: 0.0,
+        },
+        ..cam
+    };
+    assert!(matches!(
+        ObservationModel::validate(&noiseless),
+        Err(SensorError::InvalidParameter {
+            name: "sigma_v",
             ..
         })
     ));
