@@ -63,9 +63,15 @@ pub fn best_fit_se2(estimate: &[(f64, f64)], truth: &[(f64, f64)]) -> Option<Pos
 /// Root-mean-square position error √(Σᵢ |eᵢ − gᵢ|² / N) of paired positions, without
 /// alignment (the ATE of a run that starts from the true pose).
 ///
-/// `None` when the slices are empty or differ in length.
+/// `None` when the slices are empty, differ in length, or hold a non-finite value (as
+/// [`best_fit_se2`]). Finite positions so far apart that the squared error overflows give
+/// `Some(f64::INFINITY)`.
 pub fn ate_rmse(estimate: &[(f64, f64)], truth: &[(f64, f64)]) -> Option<f64> {
     if estimate.is_empty() || estimate.len() != truth.len() {
+        return None;
+    }
+    let finite = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite();
+    if !estimate.iter().all(finite) || !truth.iter().all(finite) {
         return None;
     }
     let sum: f64 = estimate
@@ -78,6 +84,8 @@ pub fn ate_rmse(estimate: &[(f64, f64)], truth: &[(f64, f64)]) -> Option<f64> {
 
 /// The ATE after the best-fit SE(2) alignment of the estimate onto the truth
 /// ([`best_fit_se2`]); never larger than [`ate_rmse`] of the same pairs.
+///
+/// `None` in the same cases as [`best_fit_se2`] (empty or unequal slices, a non-finite value).
 pub fn aligned_ate_rmse(estimate: &[(f64, f64)], truth: &[(f64, f64)]) -> Option<f64> {
     let t = best_fit_se2(estimate, truth)?;
     let (s, c) = t.theta.sin_cos();
@@ -115,6 +123,29 @@ mod tests {
             Some(12.5f64.sqrt())
         );
         assert_eq!(aligned_ate_rmse(&[(0.0, 0.0)], &[(1.0, 1.0)]), Some(0.0));
+    }
+
+    /// A NaN or infinite coordinate, in either slice and either component, gives `None`
+    /// (as `best_fit_se2`), not `Some(NaN)` or `Some(inf)`.
+    #[test]
+    fn ate_rmse_rejects_non_finite_input() {
+        let good = [(0.0, 0.0), (1.0, 2.0)];
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            for (i, xy) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                let mut e = good;
+                if xy == 0 {
+                    e[i].0 = bad;
+                } else {
+                    e[i].1 = bad;
+                }
+                assert_eq!(ate_rmse(&e, &good), None, "estimate {e:?}");
+                assert_eq!(ate_rmse(&good, &e), None, "truth {e:?}");
+                assert_eq!(best_fit_se2(&e, &good), None);
+                assert_eq!(aligned_ate_rmse(&e, &good), None);
+            }
+        }
+        // Finite input is unaffected.
+        assert_eq!(ate_rmse(&good, &good), Some(0.0));
     }
 
     #[test]

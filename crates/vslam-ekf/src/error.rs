@@ -84,6 +84,16 @@ pub enum EkfError {
         /// The state dimension that was asked for.
         requested: usize,
     },
+    /// The operating system refused the memory for the covariance storage.
+    #[error(
+        "could not allocate {bytes} bytes of covariance storage for state dimension {requested}"
+    )]
+    AllocationFailed {
+        /// The state dimension the storage was asked for.
+        requested: usize,
+        /// The number of bytes that could not be allocated.
+        bytes: usize,
+    },
     /// A probability outside the open interval (0, 1).
     #[error("probability {0} is not in (0, 1)")]
     InvalidProbability(f64),

@@ -101,7 +101,9 @@ impl Ekf {
     /// until the state grows past it.
     ///
     /// # Errors
-    /// As [`new`](Self::new), and [`EkfError::CapacityOverflow`].
+    /// As [`new`](Self::new), and [`EkfError::CapacityOverflow`] when the storage for
+    /// `state_capacity` overflows the address space, [`EkfError::AllocationFailed`] when
+    /// the system refuses it.
     pub fn with_capacity(
         robot_mean: &[f64],
         robot_cov: MatRef<'_, f64>,
@@ -120,7 +122,7 @@ impl Ekf {
             let mut v = p.view_mut();
             for j in 0..r {
                 for i in 0..r {
-                    v[(i, j)] = 0.5 * (robot_cov[(i, j)] + robot_cov[(j, i)]);
+                    v[(i, j)] = symmetric_mean(robot_cov[(i, j)], robot_cov[(j, i)]);
                 }
             }
         }
@@ -198,7 +200,9 @@ impl Ekf {
     /// Reserves covariance storage for `additional` more state components (exactly).
     ///
     /// # Errors
-    /// [`EkfError::CapacityOverflow`].
+    /// [`EkfError::CapacityOverflow`] when the storage would overflow the address space,
+    /// [`EkfError::AllocationFailed`] when the system refuses it; the filter is unchanged
+    /// on error.
     pub fn reserve(&mut self, additional: usize) -> Result<()> {
         let needed = self
             .dim()
@@ -212,7 +216,9 @@ impl Ekf {
     /// Releases spare covariance capacity.
     ///
     /// # Errors
-    /// [`EkfError::CapacityOverflow`] cannot happen in practice (the new buffer is smaller).
+    /// [`EkfError::AllocationFailed`] if the system refuses the (smaller) new buffer; the
+    /// filter is unchanged on error. ([`EkfError::CapacityOverflow`] cannot happen: the new
+    /// buffer is smaller.)
     pub fn shrink_to_fit(&mut self) -> Result<()> {
         self.p.shrink_to_fit()
     }
@@ -448,8 +454,11 @@ impl Ekf {
     /// With C = P Hᵀ (n×k), S = H C + R = L Lᵀ, W = C L⁻ᵀ and v = L⁻¹ y:
     /// x ← x + W v, P ← P − W Wᵀ (= P − K S Kᵀ with K = C S⁻¹), and NIS = vᵀ v.
     ///
+    /// The updated mean is checked to be finite before anything is committed.
+    ///
     /// # Errors
-    /// [`EkfError::UnknownLandmark`], [`EkfError::DimensionMismatch`], [`EkfError::NonFinite`],
+    /// [`EkfError::UnknownLandmark`], [`EkfError::DimensionMismatch`], [`EkfError::NonFinite`]
+    /// (an input, an intermediate result, or an updated mean that overflows),
     /// [`EkfError::NotSymmetric`], [`EkfError::NegativeVariance`], [`EkfError::EmptyBlock`],
     /// [`EkfError::NotPositiveDefinite`] (S); the filter is unchanged on error.
     pub fn update_block(&mut self, obs: &[Observation]) -> Result<UpdateReport> {
@@ -606,13 +615,16 @@ impl Ekf {
                 .collect();
         }
         check_finite_slice("state correction", &dx)?;
-        // Validation is over: mutate.
+        // The new mean, x + dx, in place of dx (same rounding as x += dx).
+        for (d, x) in dx.iter_mut().zip(&self.x) {
+            *d += *x;
+        }
+        check_finite_slice("updated mean", &dx)?;
         let u = MatRef::from_column_major_slice(&ws.u, n, signs.len());
+        // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
         sym_rank_update(data, ld, np, u, &signs, &mut ws.kernel);
-        for (x, d) in self.x.iter_mut().zip(&dx) {
-            *x += d;
-        }
+        self.x.copy_from_slice(&dx);
         self.wrap_angles();
         Ok(UpdateReport {
             nis,
@@ -635,7 +647,8 @@ impl Ekf {
     /// [`EkfError::EmptyBlock`], [`EkfError::UnknownLandmark`] (a source),
     /// [`EkfError::DimensionMismatch`], [`EkfError::NonFinite`], [`EkfError::NotSymmetric`],
     /// [`EkfError::NegativeVariance`], [`EkfError::InvalidAngleIndex`],
-    /// [`EkfError::CapacityOverflow`]; the filter is unchanged on error.
+    /// [`EkfError::CapacityOverflow`], [`EkfError::AllocationFailed`] (growing the
+    /// covariance storage); the filter is unchanged on error.
     pub fn insert_landmark(
         &mut self,
         mean: &[f64],
@@ -734,6 +747,13 @@ impl<'a> SubMut<'a> for MatMut<'a, f64> {
     fn rb_mut_sub(&mut self, i: usize, j: usize, nr: usize, nc: usize) -> MatMut<'_, f64> {
         self.as_mut().submatrix_mut(i, j, nr, nc)
     }
+}
+
+/// ½ (a + b) for finite a, b, without overflowing when a + b does (entries above
+/// `f64::MAX / 2`); bit-identical to `0.5 * (a + b)` whenever that is finite.
+fn symmetric_mean(a: f64, b: f64) -> f64 {
+    let m = 0.5 * (a + b);
+    if m.is_finite() { m } else { 0.5 * a + 0.5 * b }
 }
 
 fn check_finite_mat(what: &str, m: MatRef<'_, f64>) -> Result<()> {

@@ -95,14 +95,32 @@ fn gamma_pq(a: f64, x: f64) -> (f64, f64) {
 
 /// The χ² cumulative distribution function F(q; dof).
 ///
+/// F is 0 for q ≤ 0 (including −∞) and 1 for q = +∞.
+///
 /// # Errors
-/// [`EkfError::ZeroDegreesOfFreedom`] for `dof == 0`.
+/// [`EkfError::ZeroDegreesOfFreedom`] for `dof == 0`, [`EkfError::NonFinite`] (naming `q`)
+/// for a NaN `q`.
+///
+/// # Example
+/// ```
+/// use vslam_ekf::chi2_cdf;
+/// assert!((chi2_cdf(2, 5.991464547107979).unwrap() - 0.95).abs() < 1e-12);
+/// assert_eq!(chi2_cdf(2, f64::INFINITY).unwrap(), 1.0);
+/// assert!(chi2_cdf(2, f64::NAN).is_err());
+/// ```
 pub fn chi2_cdf(dof: usize, q: f64) -> Result<f64> {
     if dof == 0 {
         return Err(EkfError::ZeroDegreesOfFreedom);
     }
     if q.is_nan() {
-        return Ok(f64::NAN);
+        return Err(EkfError::NonFinite {
+            what: "chi-square cdf argument q".into(),
+            index: 0,
+            value: q,
+        });
+    }
+    if q == f64::INFINITY {
+        return Ok(1.0);
     }
     Ok(gamma_pq(dof as f64 / 2.0, (q / 2.0).max(0.0)).0)
 }

@@ -10,6 +10,13 @@
 //! column, and with 4 KiB pages those accesses are bound by TLB misses. The capacity grows
 //! by a factor 1.5 (amortized O(n) per inserted component), or is set exactly with
 //! [`crate::Ekf::reserve`].
+//!
+//! Every allocation is fallible: a capacity the machine cannot provide is an
+//! [`EkfError::AllocationFailed`], never an abort. An anonymous map is only a reservation of
+//! address space, so on a system that overcommits memory a huge capacity can succeed (and
+//! costs nothing until written); it fails when the map is refused (beyond the address space,
+//! or beyond what the kernel's overcommit policy accepts), and then the heap fallback is
+//! tried, fallibly as well.
 
 use faer::{MatMut, MatRef};
 
@@ -28,7 +35,9 @@ enum Buffer {
 }
 
 impl Buffer {
-    fn zeroed(len: usize) -> Self {
+    /// `len` zeros, or `None` when neither a map nor a heap allocation of `bytes` succeeds.
+    /// The caller has checked that `bytes = len × 8` does not overflow.
+    fn zeroed(len: usize) -> Option<Self> {
         let bytes = len * core::mem::size_of::<f64>();
         if bytes >= MAP_THRESHOLD
             && let Ok(map) = memmap2::MmapMut::map_anon(bytes)
@@ -38,9 +47,12 @@ impl Buffer {
                 // Advice only: without huge pages everything works, with more TLB misses.
                 let _ = map.advise(memmap2::Advice::HugePage);
             }
-            return Buffer::Mapped(map);
+            return Some(Buffer::Mapped(map));
         }
-        Buffer::Heap(vec![0.0; len])
+        let mut v = Vec::new();
+        v.try_reserve_exact(len).ok()?;
+        v.resize(len, 0.0);
+        Some(Buffer::Heap(v))
     }
 }
 
@@ -82,26 +94,38 @@ pub(crate) struct SymStorage {
 }
 
 impl Clone for SymStorage {
-    /// Copies the active part only (the spare capacity stays uncommitted).
+    /// Copies the active part only (the spare capacity stays uncommitted). A clone is
+    /// infallible: if the full capacity cannot be allocated, the clone gets a capacity equal
+    /// to the active dimension, and only if even that fails does it abort, as any
+    /// standard-library clone does when memory is exhausted.
     fn clone(&self) -> Self {
-        let (ld, n) = (self.ld, self.n);
-        let mut data = Buffer::zeroed(ld * ld);
+        let n = self.n;
+        let (ld, mut data) = match alloc(self.ld) {
+            Ok(data) => (self.ld, data),
+            Err(_) => (n, Buffer::Heap(vec![0.0; n * n])),
+        };
         for j in 0..n {
-            data[j * ld..j * ld + n].copy_from_slice(&self.data[j * ld..j * ld + n]);
+            data[j * ld..j * ld + n].copy_from_slice(&self.data[j * self.ld..j * self.ld + n]);
         }
         Self { data, ld, n }
     }
 }
 
+/// Bytes of a cap×cap buffer, if they fit in `isize::MAX`.
+fn buffer_bytes(cap: usize) -> Option<usize> {
+    cap.checked_mul(cap)?
+        .checked_mul(core::mem::size_of::<f64>())
+        .filter(|&b| b <= isize::MAX as usize)
+}
+
+/// A zeroed cap×cap buffer: [`EkfError::CapacityOverflow`] when its size overflows the
+/// address space, [`EkfError::AllocationFailed`] when the system refuses it.
 fn alloc(cap: usize) -> Result<Buffer> {
-    let len = cap
-        .checked_mul(cap)
-        .filter(|len| {
-            len.checked_mul(core::mem::size_of::<f64>())
-                .is_some_and(|b| b <= isize::MAX as usize)
-        })
-        .ok_or(EkfError::CapacityOverflow { requested: cap })?;
-    Ok(Buffer::zeroed(len))
+    let bytes = buffer_bytes(cap).ok_or(EkfError::CapacityOverflow { requested: cap })?;
+    Buffer::zeroed(cap * cap).ok_or(EkfError::AllocationFailed {
+        requested: cap,
+        bytes,
+    })
 }
 
 impl SymStorage {
@@ -274,5 +298,35 @@ mod tests {
             assert_eq!(st.capacity(), model.nrows());
             assert_eq!(st.view(), model.as_ref());
         }
+    }
+
+    /// A buffer the system cannot provide is an error (not an abort, as `vec!` was), and a
+    /// failed `reserve` keeps the old buffer. 3·10⁸² × 8 B = 7.2·10¹⁷ B is below isize::MAX
+    /// but beyond any 64-bit user address space, so both the map and the heap fallback are
+    /// refused without touching memory.
+    #[cfg(target_pointer_width = "64")]
+    #[test]
+    fn impossible_buffers_are_errors() {
+        const HUGE: usize = 300_000_000;
+        assert!(matches!(
+            SymStorage::zeros(1, HUGE),
+            Err(EkfError::AllocationFailed {
+                requested: HUGE,
+                bytes
+            }) if bytes == HUGE * HUGE * 8
+        ));
+        assert!(Buffer::zeroed(HUGE * HUGE).is_none());
+        let mut st = SymStorage::zeros(2, 4).unwrap();
+        st.view_mut()[(1, 0)] = 3.0;
+        assert!(matches!(
+            st.reserve(HUGE, true),
+            Err(EkfError::AllocationFailed { .. })
+        ));
+        assert_eq!(st.capacity(), 4);
+        assert_eq!(st.view()[(1, 0)], 3.0);
+        assert!(matches!(
+            st.reserve(usize::MAX / 2, true),
+            Err(EkfError::CapacityOverflow { .. })
+        ));
     }
 }

@@ -280,3 +280,114 @@ fn accessors_are_consistent() {
     assert_eq!(format!("{}", ids[2]), "L2");
     assert!(e.allocated_bytes() >= 15 * 15 * 8);
 }
+
+/// Capacities the machine cannot provide are errors, not aborts, and a failed `reserve`
+/// leaves the filter as it was.
+///
+/// 3·10⁸ state components need 3·10⁸² × 8 B = 7.2·10¹⁷ B (640 PiB): below `isize::MAX`, so
+/// past the overflow check, but beyond the user address space of any 64-bit machine
+/// (at most 2⁵⁷ B with 5-level paging; 2⁴⁷ by default on x86-64 Linux). The anonymous map and
+/// the heap fallback are therefore refused deterministically whatever the overcommit policy,
+/// and no memory is touched. (A smaller impossible size such as 2·10⁶ landmarks × 3 = 288 TB
+/// is only refused by overcommit accounting or a 48-bit address space: an overcommitting
+/// system with a larger address space could map it lazily, which is not an error.)
+#[cfg(target_pointer_width = "64")]
+#[test]
+fn impossible_capacity_is_an_error_not_an_abort() {
+    const HUGE: usize = 300_000_000;
+    const BYTES: usize = HUGE * HUGE * 8;
+    let i3 = Mat::<f64>::identity(3, 3);
+    assert_eq!(
+        Ekf::with_capacity(&[0.0; 3], i3.as_ref(), &[], HUGE).unwrap_err(),
+        EkfError::AllocationFailed {
+            requested: HUGE,
+            bytes: BYTES
+        }
+    );
+    let (mut e, _) = filter();
+    let (cap, bytes) = (e.capacity(), e.allocated_bytes());
+    let err = assert_unchanged(&mut e, |e| e.reserve(HUGE - e.dim()));
+    assert_eq!(
+        err,
+        EkfError::AllocationFailed {
+            requested: HUGE,
+            bytes: BYTES
+        }
+    );
+    assert_eq!((e.capacity(), e.allocated_bytes()), (cap, bytes));
+    // Past isize::MAX it is still the overflow error, and the filter keeps working.
+    let err = assert_unchanged(&mut e, |e| e.reserve(usize::MAX / 2));
+    assert!(matches!(err, EkfError::CapacityOverflow { .. }));
+    e.reserve(10).unwrap();
+    assert!(e.capacity() >= 25);
+}
+
+/// An update whose correction is finite but whose new mean overflows is rejected with the
+/// filter unchanged (it used to commit x = +∞).
+#[test]
+fn update_overflowing_the_mean_is_rejected() {
+    let mut e = Ekf::new(&[f64::MAX, 0.0], Mat::<f64>::identity(2, 2).as_ref(), &[]).unwrap();
+    let id = e
+        .insert_landmark(&[0.0], &[], &[], Mat::<f64>::identity(1, 1).as_ref())
+        .unwrap();
+    let obs =
+        Observation::new(id, vec![1e308], mat![[1.0, 0.0]], mat![[0.0]], mat![[1e-6]]).unwrap();
+    let err = assert_unchanged(&mut e, |e| e.update(&obs));
+    assert!(
+        matches!(&err, EkfError::NonFinite { what, index: 0, .. } if what.contains("mean")),
+        "{err}"
+    );
+}
+
+/// A valid covariance with entries above `f64::MAX / 2` is stored as given: the
+/// symmetrization ½ (Pᵢⱼ + Pⱼᵢ) used to overflow and commit P₀₀ = +∞.
+#[test]
+fn constructor_keeps_entries_near_the_top_of_the_range() {
+    for big in [f64::MAX, 1e308, -1e308] {
+        let p = mat![[f64::MAX, big], [big, f64::MAX]];
+        let e = Ekf::new(&[0.0, 0.0], p.as_ref(), &[]).unwrap();
+        assert_eq!(e.covariance(), p.as_ref());
+    }
+    // Nearly symmetric huge entries are averaged without overflow.
+    let (a, b) = (f64::MAX, f64::MAX * (1.0 - 1e-12));
+    let p = mat![[1.0, a], [b, 1.0]];
+    let e = Ekf::new(&[0.0, 0.0], p.as_ref(), &[]).unwrap();
+    let c = e.covariance();
+    assert!(c[(0, 1)].is_finite() && c[(0, 1)] == c[(1, 0)]);
+    assert!(b <= c[(0, 1)] && c[(0, 1)] <= a);
+}
+
+/// Entries near the top of the f64 range are valid: an update that does not overflow gives
+/// the same result as on the same problem with that entry in the normal range.
+#[test]
+fn update_near_the_top_of_the_range_still_works() {
+    let big = 1e308;
+    let make = |p00: f64| {
+        let p = mat![[p00, 0.0], [0.0, 2.0]];
+        let mut e = Ekf::new(&[0.0, 0.0], p.as_ref(), &[]).unwrap();
+        let id = e
+            .insert_landmark(&[0.0], &[], &[], Mat::<f64>::identity(1, 1).as_ref())
+            .unwrap();
+        let obs =
+            Observation::new(id, vec![0.5], mat![[0.0, 1.0]], mat![[1.0]], mat![[0.5]]).unwrap();
+        (e, obs)
+    };
+    let (mut near, obs) = make(big);
+    let (mut normal, _) = make(1.0);
+    let a = near.update(&obs).unwrap();
+    let b = normal.update(&obs).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(near.mean(), normal.mean());
+    let (pn, pm) = (near.covariance(), normal.covariance());
+    assert_eq!(pn[(0, 0)], big);
+    for j in 0..3 {
+        for i in 0..3 {
+            if (i, j) != (0, 0) {
+                assert_eq!(pn[(i, j)].to_bits(), pm[(i, j)].to_bits(), "({i}, {j})");
+            }
+        }
+    }
+    // And again.
+    near.update(&obs).unwrap();
+    assert_eq!(near.covariance()[(0, 0)], big);
+}

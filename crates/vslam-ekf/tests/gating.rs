@@ -76,3 +76,26 @@ fn gate_thresholds() {
     assert!(!g.accepts(f64::NAN, 1).unwrap());
     assert_eq!(g.accepts(1.0, 0), Err(EkfError::ZeroDegreesOfFreedom));
 }
+
+/// +∞ is certain (F = 1, not a NaN hidden as 0), −∞ and 0 are impossible, and a NaN
+/// argument is an error naming the value instead of Ok(NaN).
+#[test]
+fn chi2_cdf_at_infinity_and_nan() {
+    for dof in [1, 2, 3, 7, 100] {
+        assert_eq!(chi2_cdf(dof, f64::INFINITY), Ok(1.0), "dof {dof}");
+        assert_eq!(chi2_cdf(dof, f64::NEG_INFINITY), Ok(0.0), "dof {dof}");
+        assert_eq!(chi2_cdf(dof, 0.0), Ok(0.0), "dof {dof}");
+        // The largest finite argument is already 1 (continuous at +∞).
+        assert_eq!(chi2_cdf(dof, f64::MAX), Ok(1.0), "dof {dof}");
+        match chi2_cdf(dof, f64::NAN) {
+            Err(EkfError::NonFinite { what, index, value }) => {
+                assert!(what.contains('q'), "{what}");
+                assert_eq!(index, 0);
+                assert!(value.is_nan());
+            }
+            other => panic!("dof {dof}: expected NonFinite, got {other:?}"),
+        }
+    }
+    // dof = 0 is still reported first.
+    assert_eq!(chi2_cdf(0, f64::NAN), Err(EkfError::ZeroDegreesOfFreedom));
+}
