@@ -88,7 +88,10 @@ fn equal_bounds(points: impl Iterator<Item = (f64, f64)>, aspect: f64) -> (f64, 
     (cx - w / 2.0, cx + w / 2.0, cy - h / 2.0, cy + h / 2.0)
 }
 
-/// Points of the 3σ ellipse of a 2×2 covariance around (x, y).
+/// Points of the `n_sigma`-σ ellipse of a 2×2 covariance around (x, y): `n` segments,
+/// so `n + 1` points with the last equal to the first (a closed path).
+///
+/// `n = 0` (no segment) gives no points.
 pub fn ellipse_points(
     x: f64,
     y: f64,
@@ -96,6 +99,10 @@ pub fn ellipse_points(
     n_sigma: f64,
     n: usize,
 ) -> Vec<(f64, f64)> {
+    if n == 0 {
+        // 2π·i / n would be 0/0 = NaN.
+        return Vec::new();
+    }
     let sym = 0.5 * (cov + cov.transpose());
     let eig = SymmetricEigen::new(sym);
     let (a, b) = (
@@ -447,4 +454,26 @@ pub fn nees_svg(
             .draw()?;
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `n = 0` used to give one point at 2π·0/0 = NaN.
+    #[test]
+    fn ellipse_with_no_segments_has_no_points() {
+        let cov = Matrix2::new(4.0, 0.0, 0.0, 1.0);
+        assert!(ellipse_points(1.0, 2.0, &cov, 3.0, 0).is_empty());
+        let one = ellipse_points(1.0, 2.0, &cov, 3.0, 1);
+        assert_eq!(one.len(), 2);
+        assert!(one.iter().all(|p| p.0.is_finite() && p.1.is_finite()));
+        let ring = ellipse_points(1.0, 2.0, &cov, 3.0, 4);
+        assert_eq!(ring.len(), 5);
+        assert!((ring[0].0 - ring[4].0).abs() < 1e-12 && (ring[0].1 - ring[4].1).abs() < 1e-12);
+        // The semi-axes are 3σ: 6 along x, 3 along y.
+        let reach_x = ring.iter().map(|p| (p.0 - 1.0).abs()).fold(0.0, f64::max);
+        let reach_y = ring.iter().map(|p| (p.1 - 2.0).abs()).fold(0.0, f64::max);
+        assert!((reach_x - 6.0).abs() < 1e-9 && (reach_y - 3.0).abs() < 1e-9);
+    }
 }

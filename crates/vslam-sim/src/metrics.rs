@@ -193,6 +193,10 @@ pub struct NeesBand {
 impl NeesBand {
     /// The band for `runs` runs of `dof`-dimensional NEES at confidence `confidence`.
     ///
+    /// # Errors
+    /// [`SimError::InvalidInput`] if `runs` or `dof` is 0, `runs · dof` overflows `usize`,
+    /// or `confidence` is not in (0, 1).
+    ///
     /// ```
     /// use vslam_sim::NeesBand;
     /// let b = NeesBand::new(20, 3, 0.95).unwrap();
@@ -209,7 +213,11 @@ impl NeesBand {
                 reason: format!("confidence {confidence} is not in (0, 1)"),
             });
         }
-        let k = runs * dof;
+        let k = runs
+            .checked_mul(dof)
+            .ok_or_else(|| SimError::InvalidInput {
+                reason: format!("a NEES band of {runs} runs × {dof} dof overflows the χ² dof"),
+            })?;
         let quantile = |p: f64| {
             chi2_quantile(k, p).map_err(|e| SimError::InvalidInput {
                 reason: format!("χ² quantile: {e}"),
@@ -509,5 +517,19 @@ mod tests {
         assert!(monte_carlo_nees(&bad, 3, 0.95).is_err());
         assert!(monte_carlo_nees(&[], 3, 0.95).is_err());
         assert!(Summary::compute(&[], &[], &World::default()).is_err());
+    }
+
+    /// `runs · dof` was an unchecked multiply (a panic in debug builds, a wrong band in
+    /// release); it is an error naming both now.
+    #[test]
+    fn nees_band_with_overflowing_dof_is_an_error() {
+        let err = NeesBand::new(usize::MAX, 3, 0.95).unwrap_err();
+        assert!(matches!(err, SimError::InvalidInput { .. }), "{err:?}");
+        let message = err.to_string();
+        assert!(
+            message.contains(&usize::MAX.to_string()) && message.contains("overflows"),
+            "{message}"
+        );
+        assert!(NeesBand::new(usize::MAX / 2 + 1, 2, 0.95).is_err());
     }
 }

@@ -103,7 +103,7 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(u64, u64)) -> Result<Ru
     let mut dead_reckoning = DeadReckoning::new(start);
     let total = sim.total_steps() + 1;
     let active = matches!(sim.schedule().mode, PanTiltMode::Active { .. });
-    let mut records = Vec::with_capacity(total as usize);
+    let mut records = Vec::with_capacity(record_capacity(total));
     let mut done = 0;
     let mut fault_detections = Vec::new();
     loop {
@@ -162,8 +162,9 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(u64, u64)) -> Result<Ru
         .faults()
         .iter()
         .map(|f| TimeSpan {
-            start: (f.first_step - 1) as f64 * scenario.dt,
-            end: (f.end_step - 1) as f64 * scenario.dt,
+            // A fault from t = 0 (first_step 0) starts at the first record, t = 0.
+            start: f.first_step.saturating_sub(1) as f64 * scenario.dt,
+            end: f.end_step.saturating_sub(1) as f64 * scenario.dt,
             label: match f.kind {
                 FaultKind::Slip => "slip".into(),
                 FaultKind::Lift => "lift".into(),
@@ -181,6 +182,16 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(u64, u64)) -> Result<Ru
         fault_detections,
         summary,
     })
+}
+
+/// Most records reserved up front: a long run (up to 10⁸ steps) grows its vector as it
+/// goes instead of claiming gigabytes before the first step.
+const MAX_RESERVED_RECORDS: u64 = 1 << 16;
+
+/// The capacity to reserve for a run of `total` records.
+fn record_capacity(total: u64) -> usize {
+    // ≤ 2¹⁶, so the cast is lossless on every target.
+    total.min(MAX_RESERVED_RECORDS) as usize
 }
 
 /// The map as the metrics want it.
@@ -291,4 +302,20 @@ pub fn monte_carlo(
         times,
         nees,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `steps` may be up to 10⁸: reserving all records up front was ~19 GB before the
+    /// first step.
+    #[test]
+    fn records_are_not_reserved_for_the_whole_of_a_long_run() {
+        assert_eq!(record_capacity(0), 0);
+        assert_eq!(record_capacity(1201), 1201);
+        assert_eq!(record_capacity(1 << 16), 1 << 16);
+        assert_eq!(record_capacity(100_000_001), 1 << 16);
+        assert_eq!(record_capacity(u64::MAX), 1 << 16);
+    }
 }

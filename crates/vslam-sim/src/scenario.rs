@@ -15,6 +15,10 @@ use crate::SimError;
 
 const DEFAULT_TOML: &str = include_str!("../scenarios/default.toml");
 
+/// The most motion steps a run may have; also the latest step a fault may start at and the
+/// most steps it may last (a fault beyond the longest run can never happen).
+pub(crate) const MAX_STEPS: u64 = 100_000_000;
+
 /// A whole simulation scenario, as read from TOML.
 ///
 /// Exactly one of `duration` and `steps` is given. The run has `steps` motion steps of
@@ -522,7 +526,6 @@ impl Scenario {
                 }
             }
         }
-        const MAX_STEPS: u64 = 100_000_000;
         if self.step_count() > MAX_STEPS {
             return Err(SimError::out_of_range(
                 if self.steps.is_some() {
@@ -590,111 +593,27 @@ impl Scenario {
     }
 
     fn validate_world(&self) -> Result<(), SimError> {
-        match &self.world {
-            WorldConfig::Room(r) => {
-                positive("world.width", r.width)?;
-                positive("world.depth", r.depth)?;
-                positive("world.height", r.height)?;
-                finite("world.center", r.center[0])?;
-                finite("world.center", r.center[1])?;
-                match (r.spacing, r.per_wall) {
-                    (Some(_), Some(n)) => {
-                        return Err(SimError::out_of_range(
-                            "world.per_wall",
-                            f64::from(n),
-                            "give either `spacing` or `per_wall`, not both",
-                        ));
-                    }
-                    (None, None) => {
-                        return Err(SimError::MissingKey {
-                            key: "world.spacing".into(),
-                            line: None,
-                        });
-                    }
-                    (Some(s), None) => {
-                        positive("world.spacing", s)?;
-                        let longest = r.width.max(r.depth);
-                        if longest / s > 100_000.0 {
-                            return Err(SimError::out_of_range(
-                                "world.spacing",
-                                s,
-                                "gives more than 100000 landmarks per wall",
-                            ));
-                        }
-                    }
-                    (None, Some(n)) => {
-                        if !(1..=100_000).contains(&n) {
-                            return Err(SimError::out_of_range(
-                                "world.per_wall",
-                                f64::from(n),
-                                "must be in [1, 100000]",
-                            ));
-                        }
-                    }
-                }
-                non_negative("world.min_height", r.min_height)?;
-                if !(r.max_height >= r.min_height) {
-                    return Err(SimError::out_of_range(
-                        "world.max_height",
-                        r.max_height,
-                        "must be ≥ world.min_height",
-                    ));
-                }
-                if !(r.max_height <= r.height) {
-                    return Err(SimError::out_of_range(
-                        "world.max_height",
-                        r.max_height,
-                        "must be ≤ world.height",
-                    ));
-                }
-                if !(r.jitter >= 0.0 && r.jitter < 1.0) {
-                    return Err(SimError::out_of_range(
-                        "world.jitter",
-                        r.jitter,
-                        "must be in [0, 1)",
-                    ));
-                }
-                let inside = |x: f64, y: f64| {
-                    (x - r.center[0]).abs() < r.width / 2.0
-                        && (y - r.center[1]).abs() < r.depth / 2.0
-                };
-                if !inside(self.start.x, self.start.y) {
+        validate_world_config(&self.world)?;
+        if let WorldConfig::Room(r) = &self.world {
+            let inside = |x: f64, y: f64| {
+                (x - r.center[0]).abs() < r.width / 2.0 && (y - r.center[1]).abs() < r.depth / 2.0
+            };
+            if !inside(self.start.x, self.start.y) {
+                return Err(SimError::InvalidWorld {
+                    reason: format!(
+                        "the start ({}, {}) is outside the room",
+                        self.start.x, self.start.y
+                    ),
+                });
+            }
+            for (i, w) in self.trajectory.waypoints.iter().enumerate() {
+                if !inside(w[0], w[1]) {
                     return Err(SimError::InvalidWorld {
                         reason: format!(
-                            "the start ({}, {}) is outside the room",
-                            self.start.x, self.start.y
+                            "trajectory.waypoints[{i}] = ({}, {}) is outside the room",
+                            w[0], w[1]
                         ),
                     });
-                }
-                for (i, w) in self.trajectory.waypoints.iter().enumerate() {
-                    if !inside(w[0], w[1]) {
-                        return Err(SimError::InvalidWorld {
-                            reason: format!(
-                                "trajectory.waypoints[{i}] = ({}, {}) is outside the room",
-                                w[0], w[1]
-                            ),
-                        });
-                    }
-                }
-            }
-            WorldConfig::Random(f) => {
-                if !(1..=10_000_000).contains(&f.count) {
-                    return Err(SimError::out_of_range(
-                        "world.count",
-                        f64::from(f.count),
-                        "must be in [1, 10000000]",
-                    ));
-                }
-                for (key, r) in [("world.x", f.x), ("world.y", f.y), ("world.z", f.z)] {
-                    finite(key, r[0])?;
-                    finite(key, r[1])?;
-                    if !(r[1] > r[0]) {
-                        return Err(SimError::out_of_range(
-                            key,
-                            r[1],
-                            "the upper bound must be > the lower bound",
-                        ));
-                    }
                 }
             }
         }
@@ -752,6 +671,17 @@ impl Scenario {
             let key = |k: &str| format!("faults[{i}].{k}");
             non_negative(&key("at"), f.at())?;
             non_negative(&key("duration"), f.duration())?;
+            // Bounded in steps so that the window's step arithmetic cannot overflow.
+            let longest = MAX_STEPS as f64 * self.dt;
+            for (k, v) in [("at", f.at()), ("duration", f.duration())] {
+                if !(v / self.dt <= MAX_STEPS as f64) {
+                    return Err(SimError::out_of_range(
+                        key(k),
+                        v,
+                        format!("must be ≤ {longest} s ({MAX_STEPS} steps of dt)"),
+                    ));
+                }
+            }
             match f {
                 FaultConfig::Slip(s) => {
                     in_range(&key("v_factor"), s.v_factor, -2.0, 2.0)?;
@@ -772,11 +702,20 @@ impl Scenario {
             }
         }
         // No two events may overlap (in steps, as the simulator applies them).
-        let windows: Vec<_> = self
+        let windows = self
             .faults
             .iter()
-            .map(|f| fault_window(f.at(), f.duration(), self.dt))
-            .collect();
+            .enumerate()
+            .map(|(i, f)| {
+                fault_window(f.at(), f.duration(), self.dt).ok_or_else(|| {
+                    SimError::out_of_range(
+                        format!("faults[{i}].duration"),
+                        f.duration(),
+                        "the event's steps overflow",
+                    )
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         for i in 0..windows.len() {
             for j in 0..i {
                 let (a, b) = (windows[i], windows[j]);
@@ -804,8 +743,8 @@ impl Scenario {
         if c.height < 1 {
             return Err(SimError::out_of_range("camera.height", 0.0, "must be ≥ 1"));
         }
-        non_negative("camera.sigma_u", c.sigma_u)?;
-        non_negative("camera.sigma_v", c.sigma_v)?;
+        positive("camera.sigma_u", c.sigma_u)?;
+        positive("camera.sigma_v", c.sigma_v)?;
         positive("camera.min_depth", c.min_depth)?;
         positive("camera.max_range", c.max_range)?;
         if !(c.max_range > c.min_depth) {
@@ -863,13 +802,129 @@ impl Scenario {
     }
 }
 
+/// The largest extent of a world along any axis \[m\] (a room's width, depth or height,
+/// the span of a random field's box).
+pub(crate) const MAX_EXTENT_M: f64 = 1e6;
+
+/// Checks a world table on its own (what [`crate::World::from_config`] needs); the error
+/// names the first offending key.
+pub(crate) fn validate_world_config(world: &WorldConfig) -> Result<(), SimError> {
+    match world {
+        WorldConfig::Room(r) => {
+            for (key, v) in [
+                ("world.width", r.width),
+                ("world.depth", r.depth),
+                ("world.height", r.height),
+            ] {
+                positive(key, v)?;
+                if v > MAX_EXTENT_M {
+                    return Err(SimError::out_of_range(
+                        key,
+                        v,
+                        format!("must be ≤ {MAX_EXTENT_M} m"),
+                    ));
+                }
+            }
+            finite("world.center", r.center[0])?;
+            finite("world.center", r.center[1])?;
+            match (r.spacing, r.per_wall) {
+                (Some(_), Some(n)) => {
+                    return Err(SimError::out_of_range(
+                        "world.per_wall",
+                        f64::from(n),
+                        "give either `spacing` or `per_wall`, not both",
+                    ));
+                }
+                (None, None) => {
+                    return Err(SimError::MissingKey {
+                        key: "world.spacing".into(),
+                        line: None,
+                    });
+                }
+                (Some(s), None) => {
+                    positive("world.spacing", s)?;
+                    let longest = r.width.max(r.depth);
+                    if longest / s > 100_000.0 {
+                        return Err(SimError::out_of_range(
+                            "world.spacing",
+                            s,
+                            "gives more than 100000 landmarks per wall",
+                        ));
+                    }
+                }
+                (None, Some(n)) => {
+                    if !(1..=100_000).contains(&n) {
+                        return Err(SimError::out_of_range(
+                            "world.per_wall",
+                            f64::from(n),
+                            "must be in [1, 100000]",
+                        ));
+                    }
+                }
+            }
+            non_negative("world.min_height", r.min_height)?;
+            if !(r.max_height >= r.min_height) {
+                return Err(SimError::out_of_range(
+                    "world.max_height",
+                    r.max_height,
+                    "must be ≥ world.min_height",
+                ));
+            }
+            if !(r.max_height <= r.height) {
+                return Err(SimError::out_of_range(
+                    "world.max_height",
+                    r.max_height,
+                    "must be ≤ world.height",
+                ));
+            }
+            if !(r.jitter >= 0.0 && r.jitter < 1.0) {
+                return Err(SimError::out_of_range(
+                    "world.jitter",
+                    r.jitter,
+                    "must be in [0, 1)",
+                ));
+            }
+        }
+        WorldConfig::Random(f) => {
+            if !(1..=10_000_000).contains(&f.count) {
+                return Err(SimError::out_of_range(
+                    "world.count",
+                    f64::from(f.count),
+                    "must be in [1, 10000000]",
+                ));
+            }
+            for (key, r) in [("world.x", f.x), ("world.y", f.y), ("world.z", f.z)] {
+                finite(key, r[0])?;
+                finite(key, r[1])?;
+                if !(r[1] > r[0]) {
+                    return Err(SimError::out_of_range(
+                        key,
+                        r[1],
+                        "the upper bound must be > the lower bound",
+                    ));
+                }
+                // Also keeps hi − lo finite, which uniform sampling needs.
+                if !(r[1] - r[0] <= MAX_EXTENT_M) {
+                    return Err(SimError::out_of_range(
+                        key,
+                        r[1] - r[0],
+                        format!("the range must span ≤ {MAX_EXTENT_M} m"),
+                    ));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The motion steps `[first, end)` a fault covers: motion step m spans
 /// `[m·dt, (m+1)·dt)`; the fault starts at the first step starting at or after `at` and
-/// lasts `max(1, round(duration / dt))` steps.
-pub(crate) fn fault_window(at: f64, duration: f64, dt: f64) -> (u64, u64) {
+/// lasts `max(1, round(duration / dt))` steps. `None` if the end overflows `u64` (the
+/// float-to-integer casts saturate; [`Scenario::validate`] bounds both by [`MAX_STEPS`]).
+pub(crate) fn fault_window(at: f64, duration: f64, dt: f64) -> Option<(u64, u64)> {
     let first = (at / dt - 1e-9).ceil().max(0.0) as u64;
     let n = ((duration / dt).round() as u64).max(1);
-    (first, first + n)
+    Some((first, first.checked_add(n)?))
 }
 
 fn finite(key: &str, v: f64) -> Result<(), SimError> {
@@ -1050,8 +1105,12 @@ mod tests {
 
     #[test]
     fn fault_windows_in_steps() {
-        assert_eq!(fault_window(30.0, 2.0, 0.1), (300, 320));
-        assert_eq!(fault_window(75.0, 0.0, 0.1), (750, 751));
-        assert_eq!(fault_window(0.05, 0.0, 0.1), (1, 2));
+        assert_eq!(fault_window(30.0, 2.0, 0.1), Some((300, 320)));
+        assert_eq!(fault_window(75.0, 0.0, 0.1), Some((750, 751)));
+        assert_eq!(fault_window(0.05, 0.0, 0.1), Some((1, 2)));
+        assert_eq!(fault_window(0.0, 0.0, 0.1), Some((0, 1)));
+        // Saturating casts used to overflow `first + n` (a panic in debug builds).
+        assert_eq!(fault_window(1e30, 1.0, 0.1), None);
+        assert_eq!(fault_window(1.0, 1e30, 0.1), None);
     }
 }

@@ -67,9 +67,15 @@ pub struct FaultEvent {
 }
 
 impl FaultEvent {
-    fn from_config(index: usize, f: &FaultConfig, dt: f64) -> Self {
-        let (first_step, end_step) = fault_window(f.at(), f.duration(), dt);
-        match f {
+    fn from_config(index: usize, f: &FaultConfig, dt: f64) -> Result<Self, SimError> {
+        let (first_step, end_step) = fault_window(f.at(), f.duration(), dt).ok_or_else(|| {
+            SimError::out_of_range(
+                format!("faults[{index}].duration"),
+                f.duration(),
+                "the event's steps overflow",
+            )
+        })?;
+        Ok(match f {
             FaultConfig::Slip(s) => Self {
                 index,
                 kind: FaultKind::Slip,
@@ -86,7 +92,7 @@ impl FaultEvent {
                 factors: (1.0, 1.0),
                 displacement: Vector3::new(l.dx, l.dy, l.dtheta_deg.to_radians()),
             },
-        }
+        })
     }
 
     /// True if motion step `m` is affected.
@@ -175,14 +181,14 @@ impl Simulator {
             world: World::from_config(&scenario.world, scenario.seed)?,
             camera,
             model,
-            controller: WaypointController::from_config(&scenario.trajectory, &start),
+            controller: WaypointController::from_config(&scenario.trajectory, &start)?,
             schedule: PanTiltSchedule::from_scenario(scenario),
             faults: scenario
                 .faults
                 .iter()
                 .enumerate()
                 .map(|(i, f)| FaultEvent::from_config(i, f, scenario.dt))
-                .collect(),
+                .collect::<Result<_, _>>()?,
             odometry_rng: stream(scenario.seed, ODOMETRY_STREAM),
             pixel_rng: stream(scenario.seed, PIXEL_STREAM),
             max_range: scenario.camera.max_range,
@@ -257,6 +263,10 @@ impl Simulator {
     /// The next step, its image taken at `pan_tilt` if given (e.g. from
     /// [`PanTiltSchedule::choose`] with the estimator's state) or else at the schedule's
     /// open-loop setting; `None` after the last step.
+    ///
+    /// A NaN or infinite `pan_tilt` is not refused (this method returns no `Result`): the
+    /// step is taken as usual, reports that setting as [`SimStep::pan_tilt`], and sees no
+    /// landmark. Pass finite angles.
     pub fn step_with(&mut self, pan_tilt: Option<PanTilt>) -> Option<SimStep> {
         if self.index > self.total_steps {
             return None;
@@ -302,20 +312,26 @@ impl Simulator {
             let odometry = self.noisy(Odometry::default(), dt);
             return (Odometry::default(), odometry, Some(FaultKind::Lift));
         }
+        // The controller only refuses a non-finite pose (dt is validated): a validated
+        // scenario can get there only by lifts adding up past f64::MAX; the wheels then
+        // stay still rather than the run panicking.
         let wheels = if self.schedule.in_still_phase(t0) {
             Odometry::default()
         } else {
-            self.controller.command(&self.pose, dt)
+            self.controller.command(&self.pose, dt).unwrap_or_default()
         };
         let odometry = self.noisy(wheels, dt);
         let true_velocity = match fault {
             Some(f) => Odometry::new(f.factors.0 * wheels.v, f.factors.1 * wheels.omega),
             None => wheels,
         };
-        self.pose = self
+        // Fails only for a pose already non-finite (see above), which then stays as it is.
+        if let Ok(pose) = self
             .model
             .propagate(&self.pose, &true_velocity.to_vector(), dt)
-            .expect("validated finite inputs");
+        {
+            self.pose = pose;
+        }
         (true_velocity, odometry, fault.map(|f| f.kind))
     }
 
@@ -412,8 +428,13 @@ impl DeadReckoning {
         self.pose
     }
 
-    /// Integrates one odometry reading over `dt` and returns the new pose. Non-finite
-    /// input leaves the pose unchanged.
+    /// Integrates one odometry reading over `dt` and returns the new pose.
+    ///
+    /// Bad input is **ignored, not reported**: if `odometry.v` or `odometry.omega` is NaN
+    /// or infinite, or `dt` is NaN, infinite or negative, the reading is skipped and the
+    /// current pose is returned unchanged (the unicycle model refuses it; no error is
+    /// returned and nothing panics). `dt = 0` also returns the pose unchanged. Callers
+    /// that need to detect such readings must check them before calling.
     pub fn update(&mut self, odometry: &Odometry, dt: f64) -> Pose2 {
         if let Ok(p) = self.model.propagate(&self.pose, &odometry.to_vector(), dt) {
             self.pose = p;

@@ -1,11 +1,15 @@
 //! Waypoint following: a heading controller that produces the robot's true commanded
 //! velocities (v, ω) each step within velocity, turn-rate and (optionally) acceleration
 //! limits, looping over the waypoints for a number of laps and then stopping.
+//!
+//! Bad parameters or inputs (non-finite values, negative limits or steps) are a
+//! [`SimError::OutOfRange`] naming the value; nothing here panics.
 
 use nalgebra::Vector2;
 use vslam_geometry::{Pose2, angle_diff};
 use vslam_sensors::Odometry;
 
+use crate::SimError;
 use crate::scenario::TrajectoryConfig;
 
 /// Velocity and acceleration limits of the robot.
@@ -34,10 +38,66 @@ impl MotionLimits {
         }
     }
 
-    /// Clamps a desired control to the limits, given the previous control and the step.
-    pub fn clamp(&self, desired: Odometry, previous: Odometry, dt: f64) -> Odometry {
-        let dv = self.max_accel * dt;
-        let dw = self.max_angular_accel * dt;
+    /// Checks the limits: `max_v` and `max_omega` finite and ≥ 0, `max_accel` and
+    /// `max_angular_accel` ≥ 0 (+∞: unlimited). The error names the first bad field.
+    pub fn validate(&self) -> Result<(), SimError> {
+        for (key, value) in [
+            ("limits.max_v", self.max_v),
+            ("limits.max_omega", self.max_omega),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(SimError::out_of_range(key, value, "must be finite and ≥ 0"));
+            }
+        }
+        for (key, value) in [
+            ("limits.max_accel", self.max_accel),
+            ("limits.max_angular_accel", self.max_angular_accel),
+        ] {
+            // NaN fails the comparison; +∞ (unlimited) passes.
+            if !(value >= 0.0) {
+                return Err(SimError::out_of_range(
+                    key,
+                    value,
+                    "must be ≥ 0 (infinite: unlimited)",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Clamps a desired control to the limits, given the previous control and the step
+    /// `dt` \[s\]: the change from `previous` is at most the acceleration limits times `dt`
+    /// (so `dt = 0` keeps `previous`, within the velocity limits), and the result is
+    /// within the velocity limits.
+    ///
+    /// # Errors
+    /// [`SimError::OutOfRange`] naming the value if the limits are invalid (see
+    /// [`MotionLimits::validate`]), `dt` is not finite or negative, or a velocity of
+    /// `desired` or `previous` is not finite.
+    pub fn clamp(
+        &self,
+        desired: Odometry,
+        previous: Odometry,
+        dt: f64,
+    ) -> Result<Odometry, SimError> {
+        self.validate()?;
+        check_dt(dt)?;
+        for (key, value) in [
+            ("desired.v", desired.v),
+            ("desired.omega", desired.omega),
+            ("previous.v", previous.v),
+            ("previous.omega", previous.omega),
+        ] {
+            if !value.is_finite() {
+                return Err(SimError::out_of_range(key, value, "must be finite"));
+            }
+        }
+        // With dt = 0 nothing may change, even when a limit is infinite (∞·0 is NaN).
+        let (dv, dw) = if dt == 0.0 {
+            (0.0, 0.0)
+        } else {
+            (self.max_accel * dt, self.max_angular_accel * dt)
+        };
         let v = desired
             .v
             .clamp(previous.v - dv, previous.v + dv)
@@ -46,7 +106,30 @@ impl MotionLimits {
             .omega
             .clamp(previous.omega - dw, previous.omega + dw)
             .clamp(-self.max_omega, self.max_omega);
-        Odometry::new(v, omega)
+        Ok(Odometry::new(v, omega))
+    }
+}
+
+/// A pose must be finite; the error names `what.x`, `what.y` or `what.theta`.
+fn check_pose(what: &str, pose: &Pose2) -> Result<(), SimError> {
+    for (axis, value) in [("x", pose.x), ("y", pose.y), ("theta", pose.theta)] {
+        if !value.is_finite() {
+            return Err(SimError::out_of_range(
+                format!("{what}.{axis}"),
+                value,
+                "must be finite",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A step length must be finite and ≥ 0.
+fn check_dt(dt: f64) -> Result<(), SimError> {
+    if dt.is_finite() && dt >= 0.0 {
+        Ok(())
+    } else {
+        Err(SimError::out_of_range("dt", dt, "must be finite and ≥ 0"))
     }
 }
 
@@ -59,9 +142,11 @@ impl MotionLimits {
 /// use vslam_sim::{Scenario, WaypointController};
 /// use vslam_geometry::Pose2;
 /// let s = Scenario::default_scenario();
-/// let mut c = WaypointController::from_config(&s.trajectory, &s.start.pose());
-/// let u = c.command(&s.start.pose(), s.dt);
+/// let mut c = WaypointController::from_config(&s.trajectory, &s.start.pose()).unwrap();
+/// let u = c.command(&s.start.pose(), s.dt).unwrap();
 /// assert!(u.v >= 0.0 && u.v <= s.trajectory.max_v);
+/// // A bad step is an error, not a panic, and changes nothing.
+/// assert!(c.command(&s.start.pose(), f64::NAN).is_err());
 /// ```
 #[derive(Debug, Clone, PartialEq)]
 pub struct WaypointController {
@@ -78,6 +163,11 @@ pub struct WaypointController {
 impl WaypointController {
     /// A controller for these waypoints and limits, starting from `start` (a first
     /// waypoint already within reach counts as visited).
+    ///
+    /// # Errors
+    /// [`SimError::OutOfRange`] naming the value if a waypoint or the start is not finite,
+    /// the limits are invalid ([`MotionLimits::validate`]), `arrive_radius` is not finite
+    /// and ≥ 0, or `heading_gain` is not finite.
     pub fn new(
         waypoints: Vec<Vector2<f64>>,
         limits: MotionLimits,
@@ -85,7 +175,34 @@ impl WaypointController {
         heading_gain: f64,
         laps: u32,
         start: &Pose2,
-    ) -> Self {
+    ) -> Result<Self, SimError> {
+        for (i, w) in waypoints.iter().enumerate() {
+            for value in [w.x, w.y] {
+                if !value.is_finite() {
+                    return Err(SimError::out_of_range(
+                        format!("waypoints[{i}]"),
+                        value,
+                        "must be finite",
+                    ));
+                }
+            }
+        }
+        limits.validate()?;
+        if !(arrive_radius.is_finite() && arrive_radius >= 0.0) {
+            return Err(SimError::out_of_range(
+                "arrive_radius",
+                arrive_radius,
+                "must be finite and ≥ 0",
+            ));
+        }
+        if !heading_gain.is_finite() {
+            return Err(SimError::out_of_range(
+                "heading_gain",
+                heading_gain,
+                "must be finite",
+            ));
+        }
+        check_pose("start", start)?;
         let mut c = Self {
             waypoints,
             limits,
@@ -101,11 +218,14 @@ impl WaypointController {
         {
             c.target = 1 % c.waypoints.len();
         }
-        c
+        Ok(c)
     }
 
     /// The controller of a scenario's trajectory table.
-    pub fn from_config(c: &TrajectoryConfig, start: &Pose2) -> Self {
+    ///
+    /// # Errors
+    /// As [`WaypointController::new`] (never for a validated scenario).
+    pub fn from_config(c: &TrajectoryConfig, start: &Pose2) -> Result<Self, SimError> {
         Self::new(
             c.waypoints
                 .iter()
@@ -139,12 +259,27 @@ impl WaypointController {
         self.target
     }
 
-    /// The command for the next `dt` seconds from the robot's (true) pose.
-    pub fn command(&mut self, pose: &Pose2, dt: f64) -> Odometry {
+    /// The command for the next `dt` seconds from the robot's (true) pose, within the
+    /// limits of the previous command ([`MotionLimits::clamp`]; `dt = 0` repeats it).
+    ///
+    /// # Errors
+    /// [`SimError::OutOfRange`] naming the value if the pose is not finite or `dt` is not
+    /// finite or negative; the controller is then left unchanged.
+    pub fn command(&mut self, pose: &Pose2, dt: f64) -> Result<Odometry, SimError> {
+        check_pose("pose", pose)?;
+        check_dt(dt)?;
+        let (target, laps_done) = (self.target, self.laps_done);
         let desired = self.desired(pose);
-        let u = self.limits.clamp(desired, self.last, dt);
-        self.last = u;
-        u
+        match self.limits.clamp(desired, self.last, dt) {
+            Ok(u) => {
+                self.last = u;
+                Ok(u)
+            }
+            Err(e) => {
+                (self.target, self.laps_done) = (target, laps_done);
+                Err(e)
+            }
+        }
     }
 
     /// Holds the robot (e.g. while it is lifted): the command is zero, immediately.
@@ -205,6 +340,7 @@ mod tests {
             2,
             &Pose2::identity(),
         )
+        .unwrap()
     }
 
     #[test]
@@ -216,7 +352,7 @@ mod tests {
         let mut last = Odometry::default();
         let mut visited_far_corner = false;
         for _ in 0..3000 {
-            let u = c.command(&pose, dt);
+            let u = c.command(&pose, dt).unwrap();
             assert!(u.v.abs() <= 0.5 + 1e-12 && u.omega.abs() <= 1.0 + 1e-12);
             assert!((u.v - last.v).abs() <= 0.5 * dt + 1e-12);
             assert!((u.omega - last.omega).abs() <= 2.0 * dt + 1e-12);
@@ -233,6 +369,162 @@ mod tests {
             pose.x.hypot(pose.y) < 1.0,
             "stopped near the start: {pose:?}"
         );
-        assert_eq!(c.command(&pose, dt), Odometry::default());
+        assert_eq!(c.command(&pose, dt).unwrap(), Odometry::default());
+    }
+
+    fn unlimited() -> MotionLimits {
+        MotionLimits {
+            max_v: 0.5,
+            max_omega: 1.0,
+            max_accel: f64::INFINITY,
+            max_angular_accel: f64::INFINITY,
+        }
+    }
+
+    /// dt = 0 with unlimited acceleration was ∞·0 = NaN bounds and a `clamp` panic; now
+    /// it repeats the previous command.
+    #[test]
+    fn zero_dt_without_acceleration_limits_repeats_the_last_command() {
+        let waypoints = vec![Vector2::new(4.0, 0.0), Vector2::new(4.0, 4.0)];
+        let mut c =
+            WaypointController::new(waypoints, unlimited(), 0.3, 2.0, 1, &Pose2::identity())
+                .unwrap();
+        assert_eq!(
+            c.command(&Pose2::identity(), 0.0).unwrap(),
+            Odometry::default()
+        );
+        let moving = c.command(&Pose2::identity(), 0.1).unwrap();
+        assert_eq!(moving, Odometry::new(0.5, 0.0));
+        assert_eq!(c.command(&Pose2::identity(), 0.0).unwrap(), moving);
+        // With finite limits dt = 0 also allows no change.
+        let mut c = square();
+        let _ = c.command(&Pose2::new(0.0, 0.0, 0.0), 0.1).unwrap();
+        let last = c.command(&Pose2::new(0.0, 0.0, 0.0), 0.1).unwrap();
+        assert_eq!(c.command(&Pose2::new(0.0, 0.0, 0.0), 0.0).unwrap(), last);
+    }
+
+    /// Negative or non-finite steps and poses are errors naming the value, and leave the
+    /// controller as it was.
+    #[test]
+    fn bad_step_or_pose_is_an_error_and_changes_nothing() {
+        let mut c = square();
+        let _ = c.command(&Pose2::identity(), 0.1).unwrap();
+        let before = c.clone();
+        for dt in [-0.1, f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let err = c.command(&Pose2::identity(), dt).unwrap_err();
+            assert_eq!(err.key(), Some("dt"), "{err}");
+            assert_eq!(c, before);
+        }
+        let err = c.command(&Pose2::new(f64::NAN, 0.0, 0.0), 0.1).unwrap_err();
+        assert_eq!(err.key(), Some("pose.x"), "{err}");
+        let err = c
+            .command(&Pose2::new(0.0, 0.0, f64::INFINITY), 0.1)
+            .unwrap_err();
+        assert_eq!(err.key(), Some("pose.theta"), "{err}");
+        assert_eq!(c, before);
+    }
+
+    /// Negative or NaN public limits used to make `f64::clamp` panic (min > max or NaN).
+    #[test]
+    fn bad_limits_are_errors_naming_the_field() {
+        let u = Odometry::new(0.2, 0.1);
+        let cases = [
+            (
+                MotionLimits {
+                    max_v: -1.0,
+                    ..unlimited()
+                },
+                "limits.max_v",
+            ),
+            (
+                MotionLimits {
+                    max_v: f64::NAN,
+                    ..unlimited()
+                },
+                "limits.max_v",
+            ),
+            (
+                MotionLimits {
+                    max_omega: -0.5,
+                    ..unlimited()
+                },
+                "limits.max_omega",
+            ),
+            (
+                MotionLimits {
+                    max_accel: -1.0,
+                    ..unlimited()
+                },
+                "limits.max_accel",
+            ),
+            (
+                MotionLimits {
+                    max_accel: f64::NAN,
+                    ..unlimited()
+                },
+                "limits.max_accel",
+            ),
+            (
+                MotionLimits {
+                    max_angular_accel: f64::NAN,
+                    ..unlimited()
+                },
+                "limits.max_angular_accel",
+            ),
+        ];
+        for (limits, key) in cases {
+            let err = limits.clamp(u, u, 0.1).unwrap_err();
+            assert_eq!(err.key(), Some(key), "{err}");
+            let err = WaypointController::new(
+                vec![Vector2::new(1.0, 0.0)],
+                limits,
+                0.3,
+                2.0,
+                1,
+                &Pose2::identity(),
+            )
+            .unwrap_err();
+            assert_eq!(err.key(), Some(key), "{err}");
+        }
+        let err = unlimited()
+            .clamp(Odometry::new(f64::NAN, 0.0), u, 0.1)
+            .unwrap_err();
+        assert_eq!(err.key(), Some("desired.v"), "{err}");
+        let err = unlimited()
+            .clamp(u, Odometry::new(0.0, f64::NAN), 0.1)
+            .unwrap_err();
+        assert_eq!(err.key(), Some("previous.omega"), "{err}");
+        let err = unlimited().clamp(u, u, -1.0).unwrap_err();
+        assert_eq!(err.key(), Some("dt"), "{err}");
+        // Zero limits are valid: nothing may move.
+        let still = MotionLimits {
+            max_v: 0.0,
+            max_omega: 0.0,
+            max_accel: 0.0,
+            max_angular_accel: 0.0,
+        };
+        assert_eq!(
+            still.clamp(u, Odometry::default(), 0.1).unwrap(),
+            Odometry::default()
+        );
+    }
+
+    #[test]
+    fn bad_controller_parameters_are_errors() {
+        let new = |w: Vector2<f64>, radius: f64, gain: f64, start: Pose2| {
+            WaypointController::new(vec![w], unlimited(), radius, gain, 1, &start)
+        };
+        let ok = Vector2::new(1.0, 0.0);
+        let id = Pose2::identity();
+        let err = new(Vector2::new(f64::NAN, 0.0), 0.3, 2.0, id).unwrap_err();
+        assert_eq!(err.key(), Some("waypoints[0]"), "{err}");
+        let err = new(ok, f64::NAN, 2.0, id).unwrap_err();
+        assert_eq!(err.key(), Some("arrive_radius"), "{err}");
+        let err = new(ok, -1.0, 2.0, id).unwrap_err();
+        assert_eq!(err.key(), Some("arrive_radius"), "{err}");
+        let err = new(ok, 0.3, f64::INFINITY, id).unwrap_err();
+        assert_eq!(err.key(), Some("heading_gain"), "{err}");
+        let err = new(ok, 0.3, 2.0, Pose2::new(0.0, f64::NAN, 0.0)).unwrap_err();
+        assert_eq!(err.key(), Some("start.y"), "{err}");
     }
 }

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::SimError;
 use crate::rng::stream;
-use crate::scenario::{RandomFieldConfig, RoomConfig, WorldConfig};
+use crate::scenario::{RandomFieldConfig, RoomConfig, WorldConfig, validate_world_config};
 
 /// One true landmark.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,7 +30,14 @@ pub struct World {
 impl World {
     /// Builds the world a scenario's `world` table describes; the same seed gives the same
     /// world.
+    ///
+    /// # Errors
+    /// [`SimError::OutOfRange`] (or [`SimError::MissingKey`]) naming the key if the table is
+    /// invalid as [`crate::Scenario::validate`] checks it (e.g. a non-finite or too large
+    /// extent: at most 10⁶ m along any axis), [`SimError::InvalidWorld`] if it has no
+    /// landmarks.
     pub fn from_config(config: &WorldConfig, seed: u64) -> Result<Self, SimError> {
+        validate_world_config(config)?;
         let mut rng = stream(seed, crate::rng::WORLD_STREAM);
         let world = match config {
             WorldConfig::Room(r) => Self::room(r, &mut rng),
@@ -91,7 +98,7 @@ impl World {
         // Walls counter-clockwise from the south-west corner.
         for w in 0..4 {
             let (a, b) = (corners[w], corners[(w + 1) % 4]);
-            let length = ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
+            let length = (b.0 - a.0).hypot(b.1 - a.1);
             let n = match (r.per_wall, r.spacing) {
                 (Some(n), _) => n as usize,
                 (None, Some(s)) => ((length / s).floor() as usize).max(1),
@@ -197,5 +204,44 @@ mod tests {
                 && (2.0..3.0).contains(&l.position.y)
                 && (0.0..0.5).contains(&l.position.z)
         }));
+    }
+
+    /// A box of span 2·10³⁰⁸ passed validation and made uniform sampling panic
+    /// (hi − lo = ∞); a box wider than 10⁶ m is refused too.
+    #[test]
+    fn random_field_with_an_infinite_or_huge_span_is_an_error() {
+        for (x, span) in [([-1e308, 1e308], f64::INFINITY), ([0.0, 2e6], 2e6)] {
+            let c = WorldConfig::Random(RandomFieldConfig {
+                count: 10,
+                x,
+                y: [0.0, 1.0],
+                z: [0.0, 1.0],
+            });
+            let err = World::from_config(&c, 3).unwrap_err();
+            assert_eq!(err.key(), Some("world.x"), "{err}");
+            assert!(
+                matches!(err, SimError::OutOfRange { value, .. } if value == span),
+                "{err:?}"
+            );
+        }
+    }
+
+    /// A huge room made the wall length sqrt(dx²) overflow to ∞ and the landmark count
+    /// `usize::MAX` (an endless loop); its extents are bounded now.
+    #[test]
+    fn huge_room_is_an_error() {
+        let mut r = room(1e303);
+        r.width = 1e308;
+        let err = World::from_config(&WorldConfig::Room(r), 7).unwrap_err();
+        assert_eq!(err.key(), Some("world.width"), "{err}");
+        let mut r = room(1.0);
+        r.height = f64::NAN;
+        let err = World::from_config(&WorldConfig::Room(r), 7).unwrap_err();
+        assert_eq!(err.key(), Some("world.height"), "{err}");
+        // The largest room allowed builds, with its per-wall cap.
+        let mut r = room(10.0);
+        r.width = 1e6;
+        let w = World::from_config(&WorldConfig::Room(r), 7).unwrap();
+        assert_eq!(w.len(), 2 * 100_000 + 2);
     }
 }

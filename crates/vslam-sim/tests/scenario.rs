@@ -138,6 +138,13 @@ fn out_of_range_values_are_named() {
             "must be ≥ 0",
         ),
         ("dt = 0.1\n", "dt = 0.0\n", "dt", "must be > 0"),
+        // The pixel noise is also the filter's measurement noise: zero would be singular.
+        (
+            "sigma_u = 1.0\n",
+            "sigma_u = 0.0\n",
+            "camera.sigma_u",
+            "must be > 0",
+        ),
         ("duration = 120.0\n", "steps = 0\n", "steps", "must be ≥ 1"),
         (
             "duration = 120.0\n",
@@ -298,4 +305,88 @@ fn replay_with_the_seed_form_is_refused() {
     assert!(err.to_string().contains("cloned"), "{err}");
     // Either change alone is accepted.
     Scenario::from_toml_str(&edited("replay_views = 0\n", "replay_views = 4\n")).unwrap();
+}
+
+/// A fault at t = 0 starts at motion step 0; the runner's event span used to compute
+/// `(first_step − 1)·dt` and underflow (a panic in debug, a start of ~1.8·10¹⁸ s in
+/// release).
+#[test]
+fn a_fault_at_time_zero_runs_and_its_span_starts_at_zero() {
+    let mut s = Scenario::default_scenario();
+    s.duration = Some(3.0);
+    s.faults = vec![FaultConfig::Lift(vslam_sim::scenario::LiftConfig {
+        at: 0.0,
+        duration: 0.5,
+        dx: 0.1,
+        dy: 0.0,
+        dtheta_deg: 0.0,
+    })];
+    s.validate().unwrap();
+    let lifted: Vec<u64> = vslam_sim::Simulator::new(&s)
+        .unwrap()
+        .filter(|step| step.fault.is_some())
+        .map(|step| step.index)
+        .collect();
+    assert_eq!(lifted, vec![1, 2, 3, 4, 5]);
+    let r = vslam_sim::run(&s, |_, _| {}).unwrap();
+    assert_eq!(r.events.len(), 1);
+    assert_eq!(r.events[0].start, 0.0);
+    assert!((r.events[0].end - 0.4).abs() < 1e-12, "{:?}", r.events[0]);
+    assert_eq!(r.recoveries[0].start_s, 0.0);
+    assert_eq!(r.records.len(), 31);
+}
+
+/// `at` or `duration` of 10³⁰ s made the fault window's `first + n` overflow inside
+/// `validate` (a panic in debug; in release a wrapped window that passed). Both are bounded
+/// by the longest run now, and the error names the field and its value.
+#[test]
+fn huge_fault_times_are_refused_naming_the_field() {
+    for (old, new, key) in [
+        ("at = 30.0\n", "at = 1e30\n", "faults[0].at"),
+        (
+            "duration = 2.0\n",
+            "duration = 1e30\n",
+            "faults[0].duration",
+        ),
+        ("at = 75.0\n", "at = 1.1e7\n", "faults[1].at"),
+    ] {
+        let err = parse_err(&edited(old, new));
+        assert_eq!(err.key(), Some(key), "{err}");
+        assert!(err.to_string().contains("steps of dt"), "{err}");
+        let SimError::OutOfRange { value, .. } = err else {
+            panic!("expected OutOfRange, got {err:?}")
+        };
+        assert_eq!(
+            value,
+            new[new.find('=').unwrap() + 2..]
+                .trim()
+                .parse::<f64>()
+                .unwrap()
+        );
+    }
+    // The bound is 10⁸ steps: a fault far beyond this run but within it is still valid.
+    Scenario::from_toml_str(&edited("at = 75.0\n", "at = 9999999.0\n")).unwrap();
+}
+
+/// A random field of x = [−10³⁰⁸, 10³⁰⁸] passed validation and then panicked in uniform
+/// sampling (hi − lo = ∞); a room of width 10³⁰⁸ overflowed its wall length to ∞ and
+/// looped for `usize::MAX` landmarks. Extents are bounded (10⁶ m) now.
+#[test]
+fn worlds_with_infinite_or_huge_extents_are_refused() {
+    let mut s = Scenario::default_scenario();
+    s.world = WorldConfig::Random(vslam_sim::scenario::RandomFieldConfig {
+        count: 10,
+        x: [-1e308, 1e308],
+        y: [-2.0, 6.0],
+        z: [0.0, 2.0],
+    });
+    let err = s.validate().unwrap_err();
+    assert_eq!(err.key(), Some("world.x"), "{err}");
+    assert!(vslam_sim::Simulator::new(&s).is_err());
+
+    let text =
+        edited("width = 10.0\n", "width = 1e308\n").replace("spacing = 0.5\n", "spacing = 1e303\n");
+    let err = parse_err(&text);
+    assert_eq!(err.key(), Some("world.width"), "{err}");
+    assert!(err.to_string().contains("1000000"), "{err}");
 }

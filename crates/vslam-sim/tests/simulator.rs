@@ -345,3 +345,36 @@ fn noise_density_form_scales_the_odometry_variance() {
     let want = s.odometry.sigma_v.powi(2) / 4.0;
     assert!((var / want - 1.0).abs() < 0.1, "{var} vs {want}");
 }
+
+/// `DeadReckoning::update` keeps its signature (callers outside this crate use it) and
+/// skips bad readings, as its documentation says: the pose is returned unchanged.
+#[test]
+fn dead_reckoning_skips_bad_readings_unchanged() {
+    let mut dr = DeadReckoning::new(Pose2::identity());
+    let moved = dr.update(&vslam_sensors::Odometry::new(1.0, 0.5), 0.5);
+    for (odometry, dt) in [
+        (vslam_sensors::Odometry::new(f64::NAN, 0.0), 0.1),
+        (vslam_sensors::Odometry::new(1.0, f64::INFINITY), 0.1),
+        (vslam_sensors::Odometry::new(1.0, 0.0), -0.1),
+        (vslam_sensors::Odometry::new(1.0, 0.0), f64::NAN),
+        (vslam_sensors::Odometry::new(1.0, 0.0), 0.0),
+    ] {
+        assert_eq!(dr.update(&odometry, dt), moved);
+        assert_eq!(dr.pose(), moved);
+    }
+}
+
+/// `step_with` returns no `Result`; a non-finite pan–tilt is taken as given and sees
+/// nothing (documented), and the run goes on.
+#[test]
+fn non_finite_pan_tilt_sees_nothing() {
+    let mut sim = Simulator::new(&Scenario::default_scenario()).unwrap();
+    let step = sim.step_with(Some(PanTilt::new(f64::NAN, 0.0))).unwrap();
+    assert!(step.pan_tilt.pan.is_nan());
+    assert!(step.observations.is_empty());
+    let step = sim
+        .step_with(Some(PanTilt::new(0.0, f64::INFINITY)))
+        .unwrap();
+    assert!(step.observations.is_empty());
+    assert!(!sim.next_step().unwrap().observations.is_empty());
+}
