@@ -132,6 +132,44 @@ impl Default for MrclamOptions {
 }
 
 impl MrclamOptions {
+    /// Checks the options this module uses itself (the models and the pipeline check
+    /// theirs when they are built): a finite odometry delay, finite scales > 0, a finite
+    /// evaluation interval ≥ 0, a finite duration > 0 and a finite parallax ≥ 0. The error
+    /// names the option.
+    pub fn validate(&self) -> Result<(), MrclamError> {
+        let bad = |name, value, reason| {
+            Err(MrclamError::InvalidOption {
+                name,
+                value,
+                reason,
+            })
+        };
+        if !self.odometry_delay_s.is_finite() {
+            return bad("odometry_delay_s", self.odometry_delay_s, "must be finite");
+        }
+        for (name, v) in [("scale_v", self.scale_v), ("scale_omega", self.scale_omega)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(name, v, "must be finite and > 0");
+            }
+        }
+        if !(self.record_every_s.is_finite() && self.record_every_s >= 0.0) {
+            return bad(
+                "record_every_s",
+                self.record_every_s,
+                "must be finite and ≥ 0",
+            );
+        }
+        if let Some(d) = self.duration_s
+            && !(d.is_finite() && d > 0.0)
+        {
+            return bad("duration_s", d, "must be finite and > 0");
+        }
+        if !(self.parallax_deg.is_finite() && self.parallax_deg >= 0.0) {
+            return bad("parallax_deg", self.parallax_deg, "must be finite and ≥ 0");
+        }
+        Ok(())
+    }
+
     /// The defaults for one model: [`MrclamOptions::default`] with `model` set, and for
     /// bearing-only `drop_after_gated = Some(5)` and `replay_views = 16`.
     pub fn for_model(model: PlanarModel) -> Self {
@@ -181,6 +219,16 @@ pub enum MrclamError {
     /// Nothing to evaluate.
     #[error("no step has ground truth to evaluate against")]
     NothingEvaluated,
+    /// An option of the run is out of range (see [`MrclamOptions::validate`]).
+    #[error("invalid option {name} = {value}: {reason}")]
+    InvalidOption {
+        /// The option.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The valid range.
+        reason: &'static str,
+    },
 }
 
 fn map_config(o: &MrclamOptions) -> SlamConfig {
@@ -202,7 +250,14 @@ fn map_config(o: &MrclamOptions) -> SlamConfig {
 }
 
 /// Runs SLAM on one robot's data.
+///
+/// # Errors
+/// [`MrclamError::InvalidOption`] for options out of range, [`MrclamError::Sensor`] and
+/// [`MrclamError::Map`] when a model or the pipeline refuses its parameters,
+/// [`MrclamError::NoStartPose`] without ground truth at the first odometry time, and
+/// [`MrclamError::NothingEvaluated`] when no step has ground truth.
 pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, MrclamError> {
+    options.validate()?;
     let start = robot.start_pose().ok_or(MrclamError::NoStartPose)?;
     let mut shifted = robot.clone();
     for r in &mut shifted.odometry {
@@ -276,9 +331,10 @@ where
             })
             .collect()
     };
+    // (With no raw step up to the end, dead reckoning stays at the start pose.)
     let raw_at = |t: f64| {
         let i = raw.partition_point(|(rt, _)| *rt <= t);
-        raw[i.saturating_sub(1).min(raw.len().saturating_sub(1))].1
+        raw.get(i.saturating_sub(1)).map_or(start, |r| r.1)
     };
     let mut records = Vec::new();
     let (mut matched, mut gated_out, mut rejected, mut wrong_matches) = (0, 0, 0, 0);

@@ -63,7 +63,11 @@ fn within_a_burst_the_true_parallax_rarely_reaches_ten_degrees() {
         let m = median(p.clone()).to_degrees();
         // Measured: median 0.5–1.7°, and 2–8 % of the 109–205 bursts reach 10°.
         assert!(m < 2.0, "robot {k}: median burst parallax {m:.2}°");
-        assert!(wide < 0.1, "robot {k}: {:.1} % of bursts reach 10°", 100.0 * wide);
+        assert!(
+            wide < 0.1,
+            "robot {k}: {:.1} % of bursts reach 10°",
+            100.0 * wide
+        );
         share.push(wide);
     }
     // Robot 3, where bearing-only does best, has the most bursts that reach 10°.

@@ -1,0 +1,114 @@
+//! MRCLAM run options out of range are refused by name before any work, and odd but
+//! finite options (a huge odometry delay) never panic.
+
+use vslam::mrclam::{MrclamError, MrclamOptions, PlanarModel, run};
+use vslam_datasets::Mrclam;
+
+const DATA: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/data/mrclam/MRCLAM_Dataset6"
+);
+
+#[test]
+fn out_of_range_options_are_refused_by_name() {
+    let robot = Mrclam::load(std::path::Path::new(DATA), 1).unwrap();
+    let base = MrclamOptions {
+        duration_s: Some(5.0),
+        ..MrclamOptions::for_model(PlanarModel::Bearing)
+    };
+    assert!(base.validate().is_ok());
+    let cases: Vec<(MrclamOptions, &str)> = vec![
+        (
+            MrclamOptions {
+                duration_s: Some(-2.0),
+                ..base.clone()
+            },
+            "duration_s",
+        ),
+        (
+            MrclamOptions {
+                duration_s: Some(f64::NAN),
+                ..base.clone()
+            },
+            "duration_s",
+        ),
+        (
+            MrclamOptions {
+                odometry_delay_s: f64::INFINITY,
+                ..base.clone()
+            },
+            "odometry_delay_s",
+        ),
+        (
+            MrclamOptions {
+                scale_v: 0.0,
+                ..base.clone()
+            },
+            "scale_v",
+        ),
+        (
+            MrclamOptions {
+                scale_omega: f64::NAN,
+                ..base.clone()
+            },
+            "scale_omega",
+        ),
+        (
+            MrclamOptions {
+                record_every_s: -1.0,
+                ..base.clone()
+            },
+            "record_every_s",
+        ),
+        (
+            MrclamOptions {
+                parallax_deg: f64::NAN,
+                ..base.clone()
+            },
+            "parallax_deg",
+        ),
+    ];
+    for (options, field) in cases {
+        match run(&robot, &options) {
+            Err(MrclamError::InvalidOption { name, .. }) => assert_eq!(name, field),
+            other => panic!(
+                "{field}: expected InvalidOption, got {:?}",
+                other.map(|r| r.steps)
+            ),
+        }
+    }
+    // The models refuse their own parameters (here a zero bearing σ, which would make the
+    // measurement covariance singular).
+    let zero = MrclamOptions {
+        sigma_bearing: 0.0,
+        ..base.clone()
+    };
+    assert!(matches!(
+        run(&robot, &zero),
+        Err(MrclamError::Map(_) | MrclamError::Sensor(_))
+    ));
+}
+
+/// Odometry delayed so far back that every step ends before the first raw odometry time,
+/// while ground truth (which starts earlier) still covers some of them: the raw dead-reckoning baseline then has
+/// no sample yet and stays at the start pose (this indexed an empty list before).
+#[test]
+fn a_delay_past_the_whole_run_keeps_the_baseline_at_the_start() {
+    let robot = Mrclam::load(std::path::Path::new(DATA), 1).unwrap();
+    let t0 = robot.first_odometry_time().unwrap();
+    let t_last = robot.odometry.last().unwrap().t;
+    // A 1 ms run: no sighting falls in it, so every step is a shifted odometry row.
+    let options = MrclamOptions {
+        odometry_delay_s: -(t_last - t0) - 2.0,
+        duration_s: Some(1e-3),
+        ..MrclamOptions::default()
+    };
+    let start = robot.start_pose().unwrap();
+    let r = run(&robot, &options).unwrap();
+    assert!(!r.records.is_empty());
+    assert!(
+        r.records
+            .iter()
+            .all(|rec| rec.odometry == start && rec.t < t0)
+    );
+}
