@@ -96,6 +96,32 @@ pub(crate) fn finite(what: &'static str, value: f64) -> Result<f64, SensorError>
     }
 }
 
+/// Checks a parameter is finite and > 0; the error names it.
+pub(crate) fn positive(name: &'static str, value: f64) -> Result<(), SensorError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(SensorError::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite and > 0",
+        })
+    }
+}
+
+/// Checks a parameter is finite and ≥ 0; the error names it.
+pub(crate) fn non_negative(name: &'static str, value: f64) -> Result<(), SensorError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(SensorError::InvalidParameter {
+            name,
+            value,
+            reason: "must be finite and ≥ 0",
+        })
+    }
+}
+
 /// Checks a pose's parts are finite.
 pub(crate) fn finite_pose(pose: &vslam_geometry::Pose2) -> Result<(), SensorError> {
     finite("robot x", pose.x)?;

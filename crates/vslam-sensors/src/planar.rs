@@ -7,7 +7,7 @@
 use nalgebra::{DMatrix, DVector, Matrix2, SMatrix, Vector1, Vector2};
 use vslam_geometry::{Pose2, angle_diff, wrap_angle};
 
-use crate::error::{finite, finite_pose, finite_slice};
+use crate::error::{finite, finite_pose, finite_slice, non_negative, positive};
 use crate::{
     Initialization, InverseModel, ObservationLinearization, ObservationModel, SensorError, View,
     lsq,
@@ -45,13 +45,7 @@ impl PlanarFov {
                 reason: "must be in (0, π]",
             });
         }
-        if !(self.min_range.is_finite() && self.min_range >= 0.0) {
-            return Err(SensorError::InvalidParameter {
-                name: "fov.min_range",
-                value: self.min_range,
-                reason: "must be finite and ≥ 0",
-            });
-        }
+        non_negative("fov.min_range", self.min_range)?;
         if !(self.max_range > self.min_range) {
             return Err(SensorError::InvalidParameter {
                 name: "fov.max_range",
@@ -60,33 +54,6 @@ impl PlanarFov {
             });
         }
         Ok(())
-    }
-}
-
-/// A noise σ that must be finite and > 0 (the filter's measurement covariance must be
-/// positive definite).
-fn positive_sigma(name: &'static str, value: f64) -> Result<(), SensorError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(())
-    } else {
-        Err(SensorError::InvalidParameter {
-            name,
-            value,
-            reason: "must be finite and > 0",
-        })
-    }
-}
-
-/// A threshold that must be finite and ≥ 0.
-fn non_negative(name: &'static str, value: f64) -> Result<(), SensorError> {
-    if value.is_finite() && value >= 0.0 {
-        Ok(())
-    } else {
-        Err(SensorError::InvalidParameter {
-            name,
-            value,
-            reason: "must be finite and ≥ 0",
-        })
     }
 }
 
@@ -176,8 +143,9 @@ impl ObservationModel<2, 2> for RangeBearing {
     /// σ_range and σ_bearing finite and > 0, `range_fraction` finite and ≥ 0, a valid
     /// field of view.
     fn validate(&self) -> Result<(), SensorError> {
-        positive_sigma("sigma_range", self.sigma_range)?;
-        positive_sigma("sigma_bearing", self.sigma_bearing)?;
+        // (The filter's measurement covariance must be positive definite.)
+        positive("sigma_range", self.sigma_range)?;
+        positive("sigma_bearing", self.sigma_bearing)?;
         non_negative("range_fraction", self.range_fraction)?;
         self.fov.validate()
     }
@@ -329,7 +297,7 @@ impl ObservationModel<1, 2> for BearingOnly {
     /// σ_bearing finite and > 0, the triangulation thresholds finite and ≥ 0, a valid
     /// field of view.
     fn validate(&self) -> Result<(), SensorError> {
-        positive_sigma("sigma_bearing", self.sigma_bearing)?;
+        positive("sigma_bearing", self.sigma_bearing)?;
         non_negative("min_parallax_rad", self.min_parallax_rad)?;
         non_negative("min_condition", self.min_condition)?;
         non_negative("min_range", self.min_range)?;

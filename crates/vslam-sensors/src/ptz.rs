@@ -9,7 +9,7 @@
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, Matrix4, SMatrix, Vector2, Vector3, Vector4};
 use vslam_geometry::{MountOffsets, PanTilt, Pose2, Transform3};
 
-use crate::error::{finite, finite_pose, finite_slice};
+use crate::error::{finite, finite_pose, finite_slice, positive};
 use crate::{
     Initialization, InverseModel, ObservationLinearization, ObservationModel, SensorError, View,
     lsq,
@@ -183,15 +183,8 @@ impl PtzCamera {
     pub fn validate(&self) -> Result<(), SensorError> {
         self.mount.validate()?;
         let i = &self.intrinsics;
-        for (name, v) in [("alpha_u", i.alpha_u), ("alpha_v", i.alpha_v)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(SensorError::InvalidParameter {
-                    name,
-                    value: v,
-                    reason: "must be finite and > 0",
-                });
-            }
-        }
+        positive("alpha_u", i.alpha_u)?;
+        positive("alpha_v", i.alpha_v)?;
         finite("u0", i.u0)?;
         finite("v0", i.v0)?;
         if self.image.width == 0 || self.image.height == 0 {
@@ -201,25 +194,9 @@ impl PtzCamera {
                 reason: "must be > 0",
             });
         }
-        for (name, v) in [
-            ("sigma_u", self.noise.sigma_u),
-            ("sigma_v", self.noise.sigma_v),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(SensorError::InvalidParameter {
-                    name,
-                    value: v,
-                    reason: "must be finite and > 0",
-                });
-            }
-        }
-        if !(self.min_depth.is_finite() && self.min_depth > 0.0) {
-            return Err(SensorError::InvalidParameter {
-                name: "min_depth",
-                value: self.min_depth,
-                reason: "must be finite and > 0",
-            });
-        }
+        positive("sigma_u", self.noise.sigma_u)?;
+        positive("sigma_v", self.noise.sigma_v)?;
+        positive("min_depth", self.min_depth)?;
         Ok(())
     }
 

@@ -7,7 +7,7 @@
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2};
 use vslam_geometry::{Pose2, wrap_angle};
 
-use crate::error::{finite, finite_pose};
+use crate::error::{finite, finite_pose, non_negative, positive};
 use crate::{MotionLinearization, MotionModel, SensorError};
 
 /// Odometry control u = (v, ω): forward velocity \[m/s\] and turn rate \[rad/s\].
@@ -86,22 +86,10 @@ impl Unicycle {
             ("k_v", noise.k_v),
             ("k_omega", noise.k_omega),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(SensorError::InvalidParameter {
-                    name,
-                    value: v,
-                    reason: "must be finite and ≥ 0",
-                });
-            }
+            non_negative(name, v)?;
         }
-        if let Some(r) = noise.reference_dt
-            && !(r.is_finite() && r > 0.0)
-        {
-            return Err(SensorError::InvalidParameter {
-                name: "reference_dt",
-                value: r,
-                reason: "must be finite and > 0",
-            });
+        if let Some(r) = noise.reference_dt {
+            positive("reference_dt", r)?;
         }
         Ok(Self { noise })
     }
