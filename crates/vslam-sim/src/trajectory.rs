@@ -92,6 +92,12 @@ impl MotionLimits {
                 return Err(SimError::out_of_range(key, value, "must be finite"));
             }
         }
+        Ok(self.clamp_checked(desired, previous, dt))
+    }
+
+    /// [`MotionLimits::clamp`] for inputs already known to be valid (valid limits, finite
+    /// velocities, finite `dt` ≥ 0), where it cannot fail.
+    fn clamp_checked(&self, desired: Odometry, previous: Odometry, dt: f64) -> Odometry {
         // With dt = 0 nothing may change, even when a limit is infinite (∞·0 is NaN).
         let (dv, dw) = if dt == 0.0 {
             (0.0, 0.0)
@@ -106,7 +112,7 @@ impl MotionLimits {
             .omega
             .clamp(previous.omega - dw, previous.omega + dw)
             .clamp(-self.max_omega, self.max_omega);
-        Ok(Odometry::new(v, omega))
+        Odometry::new(v, omega)
     }
 }
 
@@ -268,18 +274,11 @@ impl WaypointController {
     pub fn command(&mut self, pose: &Pose2, dt: f64) -> Result<Odometry, SimError> {
         check_pose("pose", pose)?;
         check_dt(dt)?;
-        let (target, laps_done) = (self.target, self.laps_done);
+        // The limits were validated by `new`, and the desired and last commands are finite
+        // for a finite pose (finite waypoints and gain), so the clamp cannot fail.
         let desired = self.desired(pose);
-        match self.limits.clamp(desired, self.last, dt) {
-            Ok(u) => {
-                self.last = u;
-                Ok(u)
-            }
-            Err(e) => {
-                (self.target, self.laps_done) = (target, laps_done);
-                Err(e)
-            }
-        }
+        self.last = self.limits.clamp_checked(desired, self.last, dt);
+        Ok(self.last)
     }
 
     /// Holds the robot (e.g. while it is lifted): the command is zero, immediately.
