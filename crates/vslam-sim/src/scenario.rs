@@ -695,8 +695,17 @@ impl Scenario {
                     }
                 }
                 FaultConfig::Lift(l) => {
-                    finite(&key("dx"), l.dx)?;
-                    finite(&key("dy"), l.dy)?;
+                    // Bounded like the world, so no sum of lifts can overflow the pose.
+                    for (k, v) in [("dx", l.dx), ("dy", l.dy)] {
+                        finite(&key(k), v)?;
+                        if v.abs() > MAX_EXTENT_M {
+                            return Err(SimError::out_of_range(
+                                key(k),
+                                v,
+                                format!("must be within ±{MAX_EXTENT_M} m"),
+                            ));
+                        }
+                    }
                     finite(&key("dtheta_deg"), l.dtheta_deg)?;
                 }
             }

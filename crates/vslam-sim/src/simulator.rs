@@ -312,9 +312,9 @@ impl Simulator {
             let odometry = self.noisy(Odometry::default(), dt);
             return (Odometry::default(), odometry, Some(FaultKind::Lift));
         }
-        // The controller only refuses a non-finite pose (dt is validated): a validated
-        // scenario can get there only by lifts adding up past f64::MAX; the wheels then
-        // stay still rather than the run panicking.
+        // The controller only refuses a non-finite pose (dt is validated), which a validated
+        // scenario cannot produce (bounded speeds, steps and lifts); should it happen, the
+        // wheels stay still rather than the run panicking.
         let wheels = if self.schedule.in_still_phase(t0) {
             Odometry::default()
         } else {
@@ -325,7 +325,7 @@ impl Simulator {
             Some(f) => Odometry::new(f.factors.0 * wheels.v, f.factors.1 * wheels.omega),
             None => wheels,
         };
-        // Fails only for a pose already non-finite (see above), which then stays as it is.
+        // Fails only for a non-finite pose (unreachable, see above), which then stays.
         if let Ok(pose) = self
             .model
             .propagate(&self.pose, &true_velocity.to_vector(), dt)

@@ -368,6 +368,20 @@ fn huge_fault_times_are_refused_naming_the_field() {
     Scenario::from_toml_str(&edited("at = 75.0\n", "at = 9999999.0\n")).unwrap();
 }
 
+/// Lift displacements are bounded like the world (10⁶ m): lifts of 10³⁰⁸ m each used to
+/// pass and could add up to an infinite true pose.
+#[test]
+fn huge_lift_displacements_are_refused_naming_the_field() {
+    for (old, new, key) in [
+        ("dx = 0.3\n", "dx = 1e308\n", "faults[1].dx"),
+        ("dy = -0.25\n", "dy = -2e6\n", "faults[1].dy"),
+    ] {
+        let err = parse_err(&edited(old, new));
+        assert_eq!(err.key(), Some(key), "{err}");
+    }
+    Scenario::from_toml_str(&edited("dx = 0.3\n", "dx = -1e6\n")).unwrap();
+}
+
 /// A random field of x = [−10³⁰⁸, 10³⁰⁸] passed validation and then panicked in uniform
 /// sampling (hi − lo = ∞); a room of width 10³⁰⁸ overflowed its wall length to ∞ and
 /// looped for `usize::MAX` landmarks. Extents are bounded (10⁶ m) now.
