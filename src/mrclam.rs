@@ -1,5 +1,5 @@
 //! SLAM on the UTIAS MRCLAM dataset (Leung et al., IJRR 2011) with the planar
-//! range–bearing or bearing-only models: the loader of `vslam-datasets`, the pipeline of
+//! range–bearing or bearing-only models (two-view triangulation, or inverse depth): the loader of `vslam-datasets`, the pipeline of
 //! `vslam-map`, and the metrics, files and figures of `vslam-sim`.
 //!
 //! The run starts from the ground-truth pose at the first odometry time (so no alignment
@@ -34,17 +34,26 @@
 //!   each with a clone of its pose, and applied once the landmark is initialized
 //!   (`vslam_map::SlamConfig::replay_views`). Without that, the sightings taken while the
 //!   parallax grows (often tens of them) are thrown away.
+//! - the inverse-depth model ([`PlanarModel::BearingInverseDepth`]): a new landmark's
+//!   inverse depth starts at ρ₀ = 0.4 ± 0.4 m⁻¹. Its 95 % region, −0.4 to 1.2 m⁻¹, holds
+//!   every depth from 0.83 m to infinity; the nearest landmark sightings in the data are at
+//!   1.1 m (0.5th percentile of the measured ranges), the median at 3.4 m. This is the
+//!   recipe of Civera et al. (a prior that holds infinity and the nearest depth), not a
+//!   fit: the README gives what other priors do.
 //!
 //! The odometry baseline (`ate_odometry_m`) is dead reckoning of the *raw* odometry, as in
 //! the data README.
 
 use std::time::Instant;
 
-use nalgebra::{Matrix3, SVector, Vector1, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector1, Vector2, Vector3};
 use vslam_datasets::{MeasurementRow, MrclamRobot, aligned_ate_rmse, ate_rmse};
 use vslam_geometry::Pose2;
 use vslam_map::{Association, BufferConfig, FeatureId, Measurement, Slam, SlamConfig};
-use vslam_sensors::{BearingOnly, InverseModel, PlanarFov, RangeBearing, Unicycle, UnicycleNoise};
+use vslam_sensors::{
+    BearingOnly, InverseDepthBearing, InverseModel, PlanarFov, RangeBearing, Unicycle,
+    UnicycleNoise,
+};
 use vslam_sim::{DeadReckoning, EstimatedLandmark, StepRecord, World, WorldLandmark};
 
 /// Which planar sensor model to run.
@@ -54,6 +63,10 @@ pub enum PlanarModel {
     RangeBearing,
     /// Bearing only; a landmark is triangulated from two sightings with enough parallax.
     Bearing,
+    /// Bearing only over inverse-depth landmarks (x₀, y₀, φ, ρ): a landmark enters the
+    /// map at its first sighting with its inverse depth from a prior, and every later
+    /// sighting refines it (`vslam_sensors::InverseDepthBearing`).
+    BearingInverseDepth,
 }
 
 /// Options of a MRCLAM run.
@@ -81,6 +94,10 @@ pub struct MrclamOptions {
     pub gate_probability: f64,
     /// Minimum parallax of a bearing-only initialization \[deg\].
     pub parallax_deg: f64,
+    /// Prior inverse depth of a new inverse-depth landmark \[1/m\].
+    pub rho_prior: f64,
+    /// Prior σ of the inverse depth \[1/m\].
+    pub sigma_rho: f64,
     /// Only the first `duration_s` seconds (None: the whole run).
     pub duration_s: Option<f64>,
     /// Interval between evaluated records \[s\].
@@ -120,6 +137,8 @@ impl Default for MrclamOptions {
             scale_omega: 0.94,
             gate_probability: 0.99999,
             parallax_deg: 10.0,
+            rho_prior: 0.4,
+            sigma_rho: 0.4,
             duration_s: None,
             record_every_s: 0.1,
             fault_recovery: None,
@@ -170,13 +189,15 @@ impl MrclamOptions {
         Ok(())
     }
 
-    /// The defaults for one model: [`MrclamOptions::default`] with `model` set, and for
-    /// bearing-only `drop_after_gated = Some(5)` and `replay_views = 16`.
+    /// The defaults for one model: [`MrclamOptions::default`] with `model` set, for both
+    /// bearing-only models `drop_after_gated = Some(5)`, and for the two-view one
+    /// `replay_views = 16` (the inverse-depth model has no views waiting).
     pub fn for_model(model: PlanarModel) -> Self {
         let bearing = model == PlanarModel::Bearing;
+        let bearing_only = bearing || model == PlanarModel::BearingInverseDepth;
         Self {
             model,
-            drop_after_gated: bearing.then_some(5),
+            drop_after_gated: bearing_only.then_some(5),
             replay_views: if bearing { 16 } else { 0 },
             ..Self::default()
         }
@@ -284,9 +305,14 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
                 fov,
             };
             let slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
-            drive(robot, &steps, slam, options, |m| {
-                Vector2::new(m.range, m.bearing)
-            })
+            drive(
+                robot,
+                &steps,
+                slam,
+                options,
+                |m| Vector2::new(m.range, m.bearing),
+                euclidean,
+            )
         }
         PlanarModel::Bearing => {
             let sensor = BearingOnly {
@@ -295,20 +321,55 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
                 ..BearingOnly::new(options.sigma_bearing)
             };
             let slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
-            drive(robot, &steps, slam, options, |m| Vector1::new(m.bearing))
+            drive(
+                robot,
+                &steps,
+                slam,
+                options,
+                |m| Vector1::new(m.bearing),
+                euclidean,
+            )
+        }
+        PlanarModel::BearingInverseDepth => {
+            let sensor = InverseDepthBearing {
+                fov,
+                ..InverseDepthBearing::new(
+                    options.sigma_bearing,
+                    options.rho_prior,
+                    options.sigma_rho,
+                )
+            };
+            let slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
+            drive(
+                robot,
+                &steps,
+                slam,
+                options,
+                |m| Vector1::new(m.bearing),
+                |m, c| {
+                    let (p, j) = InverseDepthBearing::point(m).ok()?;
+                    Some((p, j * c * j.transpose()))
+                },
+            )
         }
     }
 }
 
-fn drive<O, const Z: usize>(
+/// The position and covariance of a Euclidean planar landmark: itself.
+fn euclidean(m: &Vector2<f64>, c: &Matrix2<f64>) -> Option<(Vector2<f64>, Matrix2<f64>)> {
+    Some((*m, *c))
+}
+
+fn drive<O, const Z: usize, const L: usize>(
     robot: &MrclamRobot,
     steps: &[vslam_datasets::Step],
-    mut slam: Slam<Unicycle, O, 2, Z, 2>,
+    mut slam: Slam<Unicycle, O, 2, Z, L>,
     options: &MrclamOptions,
     z_of: impl Fn(&MeasurementRow) -> SVector<f64, Z>,
+    position: impl Fn(&SVector<f64, L>, &SMatrix<f64, L, L>) -> Option<(Vector2<f64>, Matrix2<f64>)>,
 ) -> Result<MrclamRun, MrclamError>
 where
-    O: InverseModel<Z, 2, Setting = ()>,
+    O: InverseModel<Z, L, Setting = ()>,
 {
     let start = slam.pose();
     // The baseline: dead reckoning of the raw (unshifted, unscaled) odometry, sampled at
@@ -415,11 +476,12 @@ where
         .landmarks()
         .into_iter()
         .filter_map(|l| {
+            let (p, c) = position(&l.mean, &l.cov)?;
             let mut cov = Matrix3::zeros();
-            cov.fixed_view_mut::<2, 2>(0, 0).copy_from(&l.cov);
+            cov.fixed_view_mut::<2, 2>(0, 0).copy_from(&c);
             Some(EstimatedLandmark {
                 feature_id: l.info.feature?.0,
-                mean: Vector3::new(l.mean.x, l.mean.y, 0.0),
+                mean: Vector3::new(p.x, p.y, 0.0),
                 cov,
             })
         })
@@ -492,6 +554,8 @@ where
     // Added after the literal, which is at serde_json's macro recursion limit.
     summary["observations_replayed"] = replayed.into();
     summary["observations_replay_gated"] = replay_gated.into();
+    summary["options"]["rho_prior_per_m"] = options.rho_prior.into();
+    summary["options"]["sigma_rho_per_m"] = options.sigma_rho.into();
     Ok(MrclamRun {
         records,
         landmarks,
@@ -508,5 +572,6 @@ fn options_model_name(o: &MrclamOptions) -> &'static str {
     match o.model {
         PlanarModel::RangeBearing => "range-bearing",
         PlanarModel::Bearing => "bearing",
+        PlanarModel::BearingInverseDepth => "bearing-inverse-depth",
     }
 }

@@ -60,6 +60,8 @@ pub enum ModelKind {
     RangeBearing,
     /// Bearing only, two-view initialization.
     Bearing,
+    /// Bearing only over inverse-depth landmarks, one-view initialization.
+    BearingInverseDepth,
 }
 
 /// Association for real data.

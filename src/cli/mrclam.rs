@@ -48,6 +48,12 @@ pub struct MrclamArgs {
     /// Minimum parallax of a bearing-only initialization \[deg\].
     #[arg(long, default_value_t = MrclamOptions::default().parallax_deg)]
     pub parallax: f64,
+    /// Prior inverse depth of a new inverse-depth landmark \[1/m\].
+    #[arg(long, default_value_t = MrclamOptions::default().rho_prior)]
+    pub rho_prior: f64,
+    /// Prior σ of the inverse depth \[1/m\].
+    #[arg(long, default_value_t = MrclamOptions::default().sigma_rho)]
+    pub sigma_rho: f64,
     /// Linearizations per update (1: plain EKF; more: iterated EKF).
     #[arg(long, default_value_t = MrclamOptions::default().iterations)]
     pub iterations: usize,
@@ -84,6 +90,7 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
     let model = match args.model {
         ModelKind::RangeBearing => PlanarModel::RangeBearing,
         ModelKind::Bearing => PlanarModel::Bearing,
+        ModelKind::BearingInverseDepth => PlanarModel::BearingInverseDepth,
     };
     let base = MrclamOptions::for_model(model);
     let options = MrclamOptions {
@@ -96,6 +103,8 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
         odometry_delay_s: args.odometry_delay,
         gate_probability: args.gate,
         parallax_deg: args.parallax,
+        rho_prior: args.rho_prior,
+        sigma_rho: args.sigma_rho,
         duration_s: args.duration,
         iterations: args.iterations,
         range_fraction: args.range_fraction,

@@ -1005,7 +1005,8 @@ where
             check_init_shape(&init, 1)?;
             let added = init.d_measurements[0]
                 * self.sensor.noise_for(&m.z)
-                * init.d_measurements[0].transpose();
+                * init.d_measurements[0].transpose()
+                + self.sensor.prior_covariance();
             let sources = [(Block::Robot, mat_from(&init.d_poses[0]))];
             self.insert(i, m.feature, &init.landmark, &sources, &added, report)?;
             return Ok(());
@@ -1051,7 +1052,8 @@ where
         check_init_shape(&init, 2)?;
         let (r0, r1) = (self.sensor.noise_for(&past.z), self.sensor.noise_for(&m.z));
         let mut added = init.d_measurements[0] * r0 * init.d_measurements[0].transpose()
-            + init.d_measurements[1] * r1 * init.d_measurements[1].transpose();
+            + init.d_measurements[1] * r1 * init.d_measurements[1].transpose()
+            + self.sensor.prior_covariance();
         let mut sources = vec![(Block::Robot, mat_from(&init.d_poses[1]))];
         let mut past_gauge = None;
         match entry.clone {

@@ -3,7 +3,9 @@
 //! - [`Unicycle`] odometry u = (v, ω) (paper eq. 3–5), a [`MotionModel`];
 //! - [`PtzCamera`], a pinhole camera on a pan–tilt unit (eq. 6–11), an
 //!   [`ObservationModel`] with the two-view least-squares [`InverseModel`] (eq. 12–15);
-//! - [`RangeBearing`] and [`BearingOnly`], planar models that plug in through the same traits.
+//! - [`RangeBearing`] and [`BearingOnly`], planar models that plug in through the same traits,
+//!   and [`InverseDepthBearing`], bearing-only over inverse-depth landmarks (one-view
+//!   initialization).
 //!
 //! Every Jacobian is checked against central differences by [`testing`]'s one-line entry
 //! points, which a new model can call too.
@@ -25,6 +27,7 @@
 //! ```
 
 mod error;
+mod inverse_depth;
 mod lsq;
 mod planar;
 mod ptz;
@@ -33,6 +36,7 @@ mod traits;
 mod unicycle;
 
 pub use error::SensorError;
+pub use inverse_depth::{InverseDepthBearing, InverseDepthPoint};
 pub use planar::{BearingOnly, PlanarFov, RangeBearing};
 pub use ptz::{
     ImageSize, Intrinsics, Matrix2x3, PixelNoise, Projection, PtzCamera, TriangulationConfig,

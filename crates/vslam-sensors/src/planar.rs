@@ -81,7 +81,8 @@ fn bearing(robot: &Pose2, dx: f64, dy: f64, q: f64) -> ObservationLinearization<
     }
 }
 
-fn in_fov(fov: &PlanarFov, range: f64, bearing: f64) -> Result<(), SensorError> {
+/// Errors when a bearing or range lies outside the field of view.
+pub(crate) fn in_fov(fov: &PlanarFov, range: f64, bearing: f64) -> Result<(), SensorError> {
     if bearing.abs() > fov.max_bearing {
         return Err(SensorError::InvalidParameter {
             name: "bearing",

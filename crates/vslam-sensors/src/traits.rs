@@ -152,6 +152,13 @@ pub trait InverseModel<const Z: usize, const L: usize>: ObservationModel<Z, L> {
         &self,
         views: &[View<Self::Setting, Z>],
     ) -> Result<Initialization<Z, L>, SensorError>;
+
+    /// Covariance of what the views do not determine, added to the new landmark's
+    /// covariance on top of what the views' poses and noise give (e.g. the inverse depth
+    /// of a landmark seen once). Default: zero (the views determine the landmark).
+    fn prior_covariance(&self) -> SMatrix<f64, L, L> {
+        SMatrix::<f64, L, L>::zeros()
+    }
 }
 
 /// The result of [`InverseModel::initialize`].

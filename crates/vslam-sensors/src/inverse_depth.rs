@@ -1,0 +1,225 @@
+//! Bearing-only sensor with an inverse-depth landmark (Civera, Davison & Montiel, IEEE
+//! T-RO 2008, in the plane): the landmark enters the filter at its first sighting, with
+//! its depth unknown, and every later sighting refines it.
+//!
+//! A landmark is m = (x₀, y₀, φ, ρ): the robot position (x₀, y₀) it was first seen from,
+//! the world direction φ of that ray, and the inverse depth ρ along it, so the point is
+//! p = (x₀, y₀) + (cos φ, sin φ) / ρ. The bearing from a robot pose (x, y, θ) is
+//!
+//! b = wrap(atan2(ρ (y₀ − y) + sin φ, ρ (x₀ − x) + cos φ) − θ),
+//!
+//! which is the direction of ρ (p − robot) and stays smooth as ρ → 0 (a point at
+//! infinity). A single bearing fixes (x₀, y₀, φ); ρ starts from a prior ρ₀ ± σ_ρ wide
+//! enough to hold every depth the sensor can see. Two-view triangulation, by contrast,
+//! waits for enough parallax and leaves the sightings taken meanwhile out of the filter
+//! (see [`BearingOnly`](crate::BearingOnly)).
+
+use nalgebra::{SMatrix, SVector, Vector1, Vector2};
+use vslam_geometry::{Pose2, angle_diff, wrap_angle};
+
+use crate::error::{finite, finite_pose, finite_slice, positive};
+use crate::planar::in_fov;
+use crate::{
+    Initialization, InverseModel, ObservationLinearization, ObservationModel, PlanarFov,
+    SensorError, View,
+};
+
+/// An inverse-depth landmark (x₀, y₀, φ, ρ).
+pub type InverseDepthPoint = SVector<f64, 4>;
+
+/// Bearing-only sensor over inverse-depth landmarks: z = b with noise σ_b²,
+/// initialized from one view.
+///
+/// ```
+/// use vslam_sensors::{InverseDepthBearing, InverseModel, ObservationModel, View};
+/// use vslam_geometry::Pose2;
+/// use nalgebra::{Vector2, Vector4};
+/// let s = InverseDepthBearing::new(0.01, 0.5, 0.5);
+/// let robot = Pose2::new(1.0, 0.0, 0.3);
+/// // The point (3, 2), seen from (1, 0) at depth √8, as an inverse-depth landmark:
+/// let phi = 1f64.atan2(1.0);
+/// let m = Vector4::new(1.0, 0.0, phi, 1.0 / 8f64.sqrt());
+/// let (p, _) = InverseDepthBearing::point(&m).unwrap();
+/// assert!((p - Vector2::new(3.0, 2.0)).norm() < 1e-12);
+/// // A first sighting fixes the ray; the depth starts at the prior.
+/// let z = s.observe(&(), &robot, &m).unwrap();
+/// let init = s.initialize(&[View { pose: robot, setting: (), z }]).unwrap();
+/// assert!((init.landmark[2] - phi).abs() < 1e-12);
+/// assert_eq!(init.landmark[3], 0.5);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InverseDepthBearing {
+    /// σ_b \[rad\].
+    pub sigma_bearing: f64,
+    /// Prior inverse depth ρ₀ of a new landmark \[1/m\].
+    pub rho_prior: f64,
+    /// Prior σ of the inverse depth \[1/m\].
+    pub sigma_rho: f64,
+    /// Field of view (the range limits apply to simulated observations only).
+    pub fov: PlanarFov,
+}
+
+impl InverseDepthBearing {
+    /// A sensor with the given bearing noise and inverse-depth prior ρ₀ ± σ_ρ, unlimited
+    /// field of view.
+    pub fn new(sigma_bearing: f64, rho_prior: f64, sigma_rho: f64) -> Self {
+        Self {
+            sigma_bearing,
+            rho_prior,
+            sigma_rho,
+            fov: PlanarFov::default(),
+        }
+    }
+
+    /// The Euclidean point of an inverse-depth landmark, with its 2×4 Jacobian (to carry
+    /// a covariance over: Σ_p = J Σ_m Jᵀ).
+    ///
+    /// # Errors
+    /// [`SensorError::NonFinite`] on non-finite input, and
+    /// [`SensorError::InvalidParameter`] naming `inverse_depth` when ρ ≤ 0: the point is
+    /// at infinity or behind the first view, and has no Euclidean position.
+    pub fn point(m: &InverseDepthPoint) -> Result<(Vector2<f64>, SMatrix<f64, 2, 4>), SensorError> {
+        finite_slice("inverse-depth landmark", m.as_slice())?;
+        let (x0, y0, phi, rho) = (m[0], m[1], m[2], m[3]);
+        if !(rho > 0.0) {
+            return Err(SensorError::InvalidParameter {
+                name: "inverse_depth",
+                value: rho,
+                reason: "must be > 0 for a point at finite depth in front of its first view",
+            });
+        }
+        let (s, c) = phi.sin_cos();
+        let d = 1.0 / rho;
+        let p = Vector2::new(x0 + c * d, y0 + s * d);
+        #[rustfmt::skip]
+        let j = SMatrix::<f64, 2, 4>::new(
+            1.0, 0.0, -s * d, -c * d * d,
+            0.0, 1.0,  c * d, -s * d * d,
+        );
+        Ok((p, j))
+    }
+
+    /// The unnormalized direction (u, w) = ρ (p − robot) and its squared norm.
+    fn direction(robot: &Pose2, m: &InverseDepthPoint) -> Result<(f64, f64, f64), SensorError> {
+        finite_pose(robot)?;
+        finite_slice("inverse-depth landmark", m.as_slice())?;
+        let (s, c) = m[2].sin_cos();
+        let u = m[3] * (m[0] - robot.x) + c;
+        let w = m[3] * (m[1] - robot.y) + s;
+        let q = u * u + w * w;
+        if !(q > 1e-18) {
+            return Err(SensorError::ZeroRange { range: q.sqrt() });
+        }
+        Ok((u, w, q))
+    }
+}
+
+impl ObservationModel<1, 4> for InverseDepthBearing {
+    type Setting = ();
+
+    /// σ_bearing and σ_ρ finite and > 0, ρ₀ finite and > 0, a valid field of view.
+    fn validate(&self) -> Result<(), SensorError> {
+        positive("sigma_bearing", self.sigma_bearing)?;
+        positive("rho_prior", self.rho_prior)?;
+        positive("sigma_rho", self.sigma_rho)?;
+        self.fov.validate()
+    }
+
+    /// Defined for every ρ (the formula is smooth through ρ = 0); errors only when the
+    /// direction vanishes (the robot at the point) or on non-finite input.
+    fn linearize(
+        &self,
+        _: &(),
+        robot: &Pose2,
+        m: &InverseDepthPoint,
+    ) -> Result<ObservationLinearization<1, 4>, SensorError> {
+        let (u, w, q) = Self::direction(robot, m)?;
+        let (s, c) = m[2].sin_cos();
+        let rho = m[3];
+        let (dx0, dy0) = (m[0] - robot.x, m[1] - robot.y);
+        Ok(ObservationLinearization {
+            z: Vector1::new(wrap_angle(w.atan2(u) - robot.theta)),
+            d_robot: SMatrix::<f64, 1, 3>::new(w * rho / q, -u * rho / q, -1.0),
+            d_landmark: SMatrix::<f64, 1, 4>::new(
+                -w * rho / q,
+                u * rho / q,
+                (u * c + w * s) / q,
+                (u * dy0 - w * dx0) / q,
+            ),
+        })
+    }
+
+    /// The bearing, with the field of view enforced; a landmark with ρ ≤ 0 (at infinity or
+    /// behind its first view) is at infinite range.
+    fn observe(
+        &self,
+        s: &(),
+        robot: &Pose2,
+        m: &InverseDepthPoint,
+    ) -> Result<Vector1<f64>, SensorError> {
+        let z = self.linearize(s, robot, m)?.z;
+        let range = match Self::point(m) {
+            Ok((p, _)) => ((p.x - robot.x).powi(2) + (p.y - robot.y).powi(2)).sqrt(),
+            Err(_) => f64::INFINITY,
+        };
+        in_fov(&self.fov, range, z[0])?;
+        Ok(z)
+    }
+
+    fn noise(&self) -> SMatrix<f64, 1, 1> {
+        SMatrix::<f64, 1, 1>::new(self.sigma_bearing.powi(2))
+    }
+
+    fn residual(&self, a: &Vector1<f64>, b: &Vector1<f64>) -> Vector1<f64> {
+        Vector1::new(angle_diff(a[0], b[0]))
+    }
+
+    fn validate_measurement(&self, z: &Vector1<f64>) -> Result<(), SensorError> {
+        finite("bearing", z[0]).map(|_| ())
+    }
+}
+
+impl InverseModel<1, 4> for InverseDepthBearing {
+    const MIN_VIEWS: usize = 1;
+
+    fn parallax(&self, _views: &[View<(), 1>]) -> Option<f64> {
+        None
+    }
+
+    /// m = (x, y, θ + b, ρ₀) from one view. φ is not wrapped, so that m is smooth in the
+    /// view; the observation model only uses sin φ and cos φ.
+    fn initialize(&self, views: &[View<(), 1>]) -> Result<Initialization<1, 4>, SensorError> {
+        let [v] = views else {
+            return Err(SensorError::NotEnoughViews {
+                needed: 1,
+                got: views.len(),
+            });
+        };
+        finite_pose(&v.pose)?;
+        self.validate_measurement(&v.z)?;
+        #[rustfmt::skip]
+        let d_pose = SMatrix::<f64, 4, 3>::new(
+            1.0, 0.0, 0.0,
+            0.0, 1.0, 0.0,
+            0.0, 0.0, 1.0,
+            0.0, 0.0, 0.0,
+        );
+        Ok(Initialization {
+            landmark: SVector::<f64, 4>::new(
+                v.pose.x,
+                v.pose.y,
+                v.pose.theta + v.z[0],
+                self.rho_prior,
+            ),
+            d_poses: vec![d_pose],
+            d_measurements: vec![SMatrix::<f64, 4, 1>::new(0.0, 0.0, 1.0, 0.0)],
+        })
+    }
+
+    /// diag(0, 0, 0, σ_ρ²): the depth no single bearing holds.
+    fn prior_covariance(&self) -> SMatrix<f64, 4, 4> {
+        let mut p = SMatrix::<f64, 4, 4>::zeros();
+        p[(3, 3)] = self.sigma_rho.powi(2);
+        p
+    }
+}
