@@ -204,7 +204,7 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
         "/../shared/data/mrclam/MRCLAM_Dataset6"
     );
     let dir = temp_dir("mrclam");
-    for model in ["range-bearing", "bearing"] {
+    for model in ["range-bearing", "bearing", "bearing-inverse-depth"] {
         let out = dir.join(model);
         let o = bin()
             .args([
@@ -229,8 +229,9 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
             s["ate_odometry_m"].as_f64().unwrap(),
             s["ate_estimate_m"].as_f64().unwrap(),
         );
-        // Range–bearing beats odometry on this slice; bearing-only does not yet (see the
-        // README's results), so for it only the end-to-end path is checked.
+        // Range–bearing beats odometry on this slice (0.16 m against 0.38 m). Two-view
+        // bearing-only does not (0.46 m), and the inverse-depth model only just does
+        // (0.376 m), so for those only the end-to-end path is checked.
         if model == "range-bearing" {
             assert!(est < odo, "{model}: estimate ATE {est} vs odometry {odo}");
         }

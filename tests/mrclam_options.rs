@@ -87,6 +87,19 @@ fn out_of_range_options_are_refused_by_name() {
         run(&robot, &zero),
         Err(MrclamError::Map(_) | MrclamError::Sensor(_))
     ));
+    // The inverse-depth prior is the model's own parameter: its error names it.
+    for (rho_prior, sigma_rho, field) in [(0.0, 0.4, "rho_prior"), (0.4, f64::NAN, "sigma_rho")] {
+        let bad = MrclamOptions {
+            rho_prior,
+            sigma_rho,
+            ..MrclamOptions {
+                duration_s: Some(5.0),
+                ..MrclamOptions::for_model(PlanarModel::BearingInverseDepth)
+            }
+        };
+        let e = run(&robot, &bad).map(|r| r.steps).unwrap_err();
+        assert!(e.to_string().contains(field), "{field}: {e}");
+    }
 }
 
 /// Odometry delayed so far back that every step ends before the first raw odometry time,

@@ -1,6 +1,7 @@
 //! The README's MRCLAM Dataset 6 results, re-measured: full runs of all five robots with the
 //! default options (0.2–0.3 s per robot in release mode). These pin the targets
-//! for range–bearing with known association, bearing-only's per-robot target, and the
+//! for range–bearing with known association, bearing-only's per-robot target (two-view
+//! triangulation), the inverse-depth model's per-robot and aligned targets, and the
 //! nearest-neighbour run's "no duplicate landmarks".
 
 use vslam::mrclam::{MrclamOptions, PlanarModel, run};
@@ -65,6 +66,29 @@ fn bearing_only_beats_three_quarters_of_odometry_on_all_five_robots() {
         );
         assert!(s["landmarks_mapped"].as_u64().unwrap() > 0, "robot {robot}");
     }
+}
+
+/// Bearing-only over inverse-depth landmarks (one-view initialization) meets the per-robot
+/// target and the aligned median (≤ 0.3 m); its median ATE is missed (0.56 m against
+/// ≤ 0.5 m; see the README), so that one is not asserted. Every landmark is mapped: none
+/// waits for parallax.
+#[test]
+fn inverse_depth_bearing_meets_the_per_robot_and_aligned_targets() {
+    let options = MrclamOptions::for_model(PlanarModel::BearingInverseDepth);
+    assert_eq!(options.drop_after_gated, Some(5));
+    let mut aligned = Vec::new();
+    for robot in 1..=5 {
+        let s = summary(robot, &options);
+        let (odo, est) = ates(&s);
+        assert!(
+            est <= 0.75 * odo,
+            "robot {robot}: estimate ATE {est:.3} m vs odometry {odo:.3} m"
+        );
+        assert_eq!(s["landmarks_mapped"], 15, "robot {robot}");
+        aligned.push(s["ate_aligned_estimate_m"].as_f64().unwrap());
+    }
+    let ma = median(aligned.clone());
+    assert!(ma <= 0.3, "median aligned ATE {ma:.3} m over {aligned:?}");
 }
 
 #[test]

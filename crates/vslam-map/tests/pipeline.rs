@@ -14,7 +14,8 @@ use vslam_map::{
     Slam, SlamConfig,
 };
 use vslam_sensors::{
-    BearingOnly, ObservationModel, PtzCamera, RangeBearing, SensorError, Unicycle, UnicycleNoise,
+    BearingOnly, InverseDepthBearing, ObservationModel, PtzCamera, RangeBearing, SensorError,
+    Unicycle, UnicycleNoise,
 };
 
 /// Odometry noise with these σ per step (no velocity-proportional part, no density).
@@ -127,6 +128,53 @@ fn noise_free_planar_models() {
     }
     for l in s2.landmarks() {
         assert!((l.mean - world[l.info.feature.unwrap().0 as usize]).norm() <= 1e-6);
+    }
+}
+
+/// The inverse-depth model plugs in with no change to the pipeline: a landmark enters at
+/// its first sighting with the prior's σ_ρ on its depth (and the bearing's and heading's
+/// σ on its ray), and on a noise-free circle every landmark converges to its true point.
+#[test]
+fn inverse_depth_landmarks_enter_at_once_and_converge() {
+    let world = ring2(16, 5.0);
+    let traj = circle(300, 0.1, 0.5, 2.0, per_step_noise(0.0, 0.0), 1);
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let s = InverseDepthBearing::new(0.01, 0.4, 0.4);
+    let mut slam = slam_at_origin(filter_noise(), s, SlamConfig::default());
+    let bo = BearingOnly::new(0.01); // simulates the bearings of the Euclidean points
+    let mut first = true;
+    for step in &traj {
+        let obs = observe(&bo, (), &step.truth, &world, &[0.0], &mut rng);
+        let report = slam.step(&step.control, step.dt, &obs).unwrap();
+        assert!(
+            report.buffered.is_empty(),
+            "nothing waits for a second view"
+        );
+        if first {
+            assert_eq!(report.initialized.len(), obs.len());
+            let pose_var = slam.pose_covariance()[(2, 2)];
+            for &(_, id) in &report.initialized {
+                let l = slam.landmark(id).unwrap();
+                assert_eq!(l.mean[3], 0.4);
+                // Inserted after this step's updates by the other new landmarks, which
+                // cannot inform its own depth.
+                assert!((l.cov[(3, 3)] - 0.16).abs() < 1e-12, "{}", l.cov[(3, 3)]);
+                assert!(l.cov[(2, 2)] >= 1e-4 + pose_var - 1e-12);
+            }
+            first = false;
+        }
+        let p = slam.pose();
+        assert!(
+            (p.x - step.truth.x).hypot(p.y - step.truth.y) < 0.05,
+            "pose {p:?} vs {:?}",
+            step.truth
+        );
+    }
+    assert_eq!(slam.num_landmarks(), world.len());
+    for l in slam.landmarks() {
+        let truth = world[l.info.feature.unwrap().0 as usize];
+        let (p, _) = InverseDepthBearing::point(&l.mean).unwrap();
+        assert!((p - truth).norm() < 1e-3, "{p:?} vs {truth:?}");
     }
 }
 
