@@ -56,6 +56,34 @@ pub enum EkfError {
         /// The offending variance.
         value: f64,
     },
+    /// A covariance's correlation exceeds 1 in magnitude: |Pᵢⱼ| > √(Pᵢᵢ Pⱼⱼ) (beyond a
+    /// relative 1e-9), so it is not positive semidefinite.
+    #[error(
+        "{what}: entry ({row}, {col}) = {value} exceeds √(variances) = {bound}: correlation above 1, not a covariance"
+    )]
+    CorrelationAboveOne {
+        /// Which input.
+        what: String,
+        /// Row of the entry.
+        row: usize,
+        /// Column of the entry.
+        col: usize,
+        /// The entry.
+        value: f64,
+        /// √(Pᵢᵢ Pⱼⱼ), the largest magnitude a covariance allows there.
+        bound: f64,
+    },
+    /// A covariance has a negative eigenvalue (below −1e-9 × its largest one), so it is
+    /// not positive semidefinite.
+    #[error("{what}: negative eigenvalue {eigenvalue} (largest {largest}): not a covariance")]
+    NotPositiveSemidefinite {
+        /// Which input.
+        what: String,
+        /// Its smallest eigenvalue (NaN if the eigenvalues could not be computed).
+        eigenvalue: f64,
+        /// Its largest eigenvalue.
+        largest: f64,
+    },
     /// A matrix that must be positive definite (for example the innovation covariance S)
     /// failed its Cholesky factorization.
     #[error("{what}: not positive definite (Cholesky pivot {pivot} is not positive)")]
@@ -111,6 +139,8 @@ impl EkfError {
             | EkfError::NotSymmetric { what, .. }
             | EkfError::NegativeVariance { what, .. }
             | EkfError::NotPositiveDefinite { what, .. }
+            | EkfError::CorrelationAboveOne { what, .. }
+            | EkfError::NotPositiveSemidefinite { what, .. }
             | EkfError::InvalidAngleIndex { what, .. }
             | EkfError::EmptyBlock(what) => *what = format!("{}: {what}", context()),
             _ => {}

@@ -14,7 +14,8 @@ use crate::kernel::{KernelWorkspace, sym_rank_update};
 use crate::storage::SymStorage;
 use crate::types::{Block, LandmarkId, Observation, UpdateOptions, UpdateReport};
 use crate::validate::{
-    check_angles, check_covariance, check_finite_slice, check_len, check_matrix, wrap_angle,
+    check_angles, check_covariance, check_finite_slice, check_len, check_matrix, check_psd,
+    wrap_angle,
 };
 
 /// One landmark's place in the state.
@@ -83,11 +84,13 @@ impl core::fmt::Debug for Ekf {
 
 impl Ekf {
     /// A filter with only the robot block: mean, covariance (r×r, symmetric, finite,
-    /// non-negative diagonal) and the indices within the robot block that are angles (their
+    /// positive semidefinite) and the indices within the robot block that are angles (their
     /// mean is kept wrapped to (−π, π]).
     ///
     /// # Errors
-    /// [`EkfError::EmptyBlock`] for r = 0, and the validation errors of the inputs.
+    /// [`EkfError::EmptyBlock`] for r = 0, and the validation errors of the inputs (an
+    /// indefinite covariance: [`EkfError::CorrelationAboveOne`] or
+    /// [`EkfError::NotPositiveSemidefinite`]).
     pub fn new(
         robot_mean: &[f64],
         robot_cov: MatRef<'_, f64>,
@@ -116,6 +119,7 @@ impl Ekf {
         }
         check_finite_slice("robot mean", robot_mean)?;
         check_covariance("robot covariance", robot_cov, r, false)?;
+        check_psd("robot covariance", robot_cov)?;
         check_angles("robot angles", robot_angles, r)?;
         let mut p = SymStorage::zeros(r, state_capacity.max(r))?;
         {
@@ -330,7 +334,8 @@ impl Ekf {
     ///
     /// # Errors
     /// [`EkfError::DimensionMismatch`], [`EkfError::NonFinite`], [`EkfError::NotSymmetric`],
-    /// [`EkfError::NegativeVariance`]; the filter is unchanged on error.
+    /// [`EkfError::NegativeVariance`], [`EkfError::CorrelationAboveOne`] (Q); the filter is
+    /// unchanged on error.
     pub fn predict(
         &mut self,
         new_robot_mean: &[f64],
@@ -646,7 +651,8 @@ impl Ekf {
     /// # Errors
     /// [`EkfError::EmptyBlock`], [`EkfError::UnknownLandmark`] (a source),
     /// [`EkfError::DimensionMismatch`], [`EkfError::NonFinite`], [`EkfError::NotSymmetric`],
-    /// [`EkfError::NegativeVariance`], [`EkfError::InvalidAngleIndex`],
+    /// [`EkfError::NegativeVariance`], [`EkfError::CorrelationAboveOne`] and
+    /// [`EkfError::NotPositiveSemidefinite`] (`added_cov`), [`EkfError::InvalidAngleIndex`],
     /// [`EkfError::CapacityOverflow`], [`EkfError::AllocationFailed`] (growing the
     /// covariance storage); the filter is unchanged on error.
     pub fn insert_landmark(
@@ -663,6 +669,7 @@ impl Ekf {
         check_finite_slice("landmark mean", mean)?;
         check_angles("landmark angles", angles, d)?;
         check_covariance("added landmark covariance", added_cov, d, false)?;
+        check_psd("added landmark covariance", added_cov)?;
         let mut src_ranges = Vec::with_capacity(sources.len());
         for (i, (block, jac)) in sources.iter().enumerate() {
             let range = self.block_range(*block)?;

@@ -61,11 +61,14 @@ pub struct Observation {
 impl Observation {
     /// An observation, checked for internal consistency: m = innovation length ≥ 1, every
     /// matrix has m rows, everything is finite, the noise is symmetric with a positive
-    /// diagonal. (The block sizes are checked against the filter when it is used.)
+    /// diagonal and correlations of at most 1. (The block sizes are checked against the
+    /// filter when it is used; an R that is still indefinite shows as an S that is not
+    /// positive definite.)
     ///
     /// # Errors
     /// [`EkfError::DimensionMismatch`], [`EkfError::NonFinite`], [`EkfError::NotSymmetric`],
-    /// [`EkfError::NegativeVariance`], [`EkfError::EmptyBlock`].
+    /// [`EkfError::NegativeVariance`], [`EkfError::CorrelationAboveOne`],
+    /// [`EkfError::EmptyBlock`].
     pub fn new(
         landmark: LandmarkId,
         innovation: Vec<f64>,

@@ -61,8 +61,14 @@ pub(crate) fn check_matrix(what: &str, m: MatRef<'_, f64>, rows: usize, cols: us
     Ok(())
 }
 
+/// Relative slack of the positive-semidefiniteness checks: a covariance built as J Σ Jᵀ
+/// meets them only up to rounding.
+pub(crate) const PSD_TOL: f64 = 1e-9;
+
 /// Checks a covariance: square `dim`×`dim`, finite, symmetric to a relative 1e-9, with a
-/// non-negative diagonal (and a strictly positive one when `strict`).
+/// non-negative diagonal (and a strictly positive one when `strict`), and every
+/// correlation at most 1 (|Pᵢⱼ| ≤ √(Pᵢᵢ Pⱼⱼ), a necessary condition for positive
+/// semidefiniteness that costs no more than the symmetry check).
 pub(crate) fn check_covariance(
     what: &str,
     m: MatRef<'_, f64>,
@@ -92,6 +98,59 @@ pub(crate) fn check_covariance(
                 });
             }
         }
+    }
+    // (After the loop above, so that a negative variance is reported as such.)
+    for j in 0..dim {
+        for i in 0..j {
+            // The product of the square roots does not overflow where Pᵢᵢ Pⱼⱼ would.
+            let bound = m[(i, i)].sqrt() * m[(j, j)].sqrt();
+            let value = m[(i, j)];
+            if value.abs() > bound * (1.0 + PSD_TOL) {
+                return Err(EkfError::CorrelationAboveOne {
+                    what: what.to_owned(),
+                    row: i,
+                    col: j,
+                    value,
+                    bound,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Checks that a (symmetric, finite) covariance is positive semidefinite by its
+/// eigenvalues: the smallest must be ≥ −1e-9 × the largest. O(dim³); for the inputs that
+/// enter once (the initial covariance, a new landmark's added covariance), not the
+/// per-step noise.
+pub(crate) fn check_psd(what: &str, m: MatRef<'_, f64>) -> Result<()> {
+    let dim = m.nrows();
+    let mut scale = 0.0f64;
+    for j in 0..dim {
+        for i in 0..dim {
+            scale = scale.max(m[(i, j)].abs());
+        }
+    }
+    if dim <= 1 || scale == 0.0 {
+        return Ok(()); // the diagonal check covers these
+    }
+    // Scaled to entries ≤ 1, so that the eigensolver cannot overflow.
+    let a = faer::Mat::from_fn(dim, dim, |i, j| {
+        0.5 * (m[(i, j)] / scale) + 0.5 * (m[(j, i)] / scale)
+    });
+    let bad = |eigenvalue: f64, largest: f64| {
+        Err(EkfError::NotPositiveSemidefinite {
+            what: what.to_owned(),
+            eigenvalue,
+            largest,
+        })
+    };
+    let Ok(ev) = a.as_ref().self_adjoint_eigenvalues(faer::Side::Lower) else {
+        return bad(f64::NAN, f64::NAN);
+    };
+    let (lo, hi) = (ev[0], ev[dim - 1]);
+    if lo < -PSD_TOL * hi.max(0.0) || !(lo.is_finite() && hi.is_finite()) {
+        return bad(lo * scale, hi * scale);
     }
     Ok(())
 }

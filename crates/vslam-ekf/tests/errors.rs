@@ -153,18 +153,18 @@ fn update_errors_leave_filter_unchanged() {
         assert_unchanged(&mut e, |e| e.update(&o)),
         EkfError::NegativeVariance { .. }
     ));
-    // An indefinite noise passes the cheap checks but makes S not positive definite.
+    // An indefinite noise (correlation 5) is refused before it reaches S.
     let mut o = good.clone();
     o.noise = mat![[1.0, 5.0], [5.0, 1.0]];
     o.h_robot = Mat::zeros(2, 3);
     o.h_landmark = Mat::zeros(2, 3);
     assert!(matches!(
         assert_unchanged(&mut e, |e| e.update(&o)),
-        EkfError::NotPositiveDefinite { .. }
+        EkfError::CorrelationAboveOne { row: 0, col: 1, .. }
     ));
     assert!(matches!(
         e.nis(&o),
-        Err(EkfError::NotPositiveDefinite { .. })
+        Err(EkfError::CorrelationAboveOne { .. })
     ));
     // A pose block that is unknown or the observed landmark itself.
     let o = good
@@ -350,7 +350,7 @@ fn constructor_keeps_entries_near_the_top_of_the_range() {
     }
     // Nearly symmetric huge entries are averaged without overflow.
     let (a, b) = (f64::MAX, f64::MAX * (1.0 - 1e-12));
-    let p = mat![[1.0, a], [b, 1.0]];
+    let p = mat![[f64::MAX, a], [b, f64::MAX]];
     let e = Ekf::new(&[0.0, 0.0], p.as_ref(), &[]).unwrap();
     let c = e.covariance();
     assert!(c[(0, 1)].is_finite() && c[(0, 1)] == c[(1, 0)]);
@@ -390,4 +390,63 @@ fn update_near_the_top_of_the_range_still_works() {
     // And again.
     near.update(&obs).unwrap();
     assert_eq!(near.covariance()[(0, 0)], big);
+}
+
+/// Indefinite covariances are refused where they enter: correlations above 1 everywhere
+/// (O(d²), as cheap as the symmetry check), and negative eigenvalues for the initial
+/// covariance and a new landmark's added covariance. Before, [[1, 1e200], [1e200, 1]]
+/// passed and an update then committed P₁₁ = −∞. Singular (fully correlated) covariances
+/// are valid.
+#[test]
+fn indefinite_covariances_are_refused_where_they_enter() {
+    let corr = mat![[1.0, 2.0, 0.0], [2.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    assert!(matches!(
+        Ekf::new(&[0.0; 3], corr.as_ref(), &[]),
+        Err(EkfError::CorrelationAboveOne { row: 0, col: 1, value, bound, .. })
+            if value == 2.0 && bound == 1.0
+    ));
+    let huge = mat![[1.0, 1e200], [1e200, 1.0]];
+    assert!(matches!(
+        Ekf::new(&[0.0; 2], huge.as_ref(), &[]),
+        Err(EkfError::CorrelationAboveOne { .. })
+    ));
+    // Every correlation −0.6: each 2×2 minor is fine, the matrix is not (eigenvalue −0.2).
+    let c = -0.6;
+    let tri = mat![[1.0, c, c], [c, 1.0, c], [c, c, 1.0]];
+    match Ekf::new(&[0.0; 3], tri.as_ref(), &[]) {
+        Err(EkfError::NotPositiveSemidefinite {
+            eigenvalue,
+            largest,
+            ..
+        }) => {
+            assert!((eigenvalue + 0.2).abs() < 1e-12, "{eigenvalue}");
+            assert!((largest - 1.6).abs() < 1e-12, "{largest}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // Valid edge cases: zero, fully correlated, and −0.5 (the limit of the equicorrelated
+    // 3×3, singular).
+    for ok in [
+        Mat::<f64>::zeros(3, 3),
+        mat![[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0]],
+        mat![[4.0, -2.0, -2.0], [-2.0, 4.0, -2.0], [-2.0, -2.0, 4.0]],
+    ] {
+        Ekf::new(&[0.0; 3], ok.as_ref(), &[]).unwrap();
+    }
+    // Inputs of a running filter: the filter is unchanged on error.
+    let (mut e, _) = filter();
+    let i3 = Mat::<f64>::identity(3, 3);
+    let err = assert_unchanged(&mut e, |e| e.predict(&[0.0; 3], i3.as_ref(), corr.as_ref()));
+    assert!(matches!(err, EkfError::CorrelationAboveOne { .. }));
+    let err = assert_unchanged(&mut e, |e| {
+        e.insert_landmark(&[0.0; 3], &[], &[], tri.as_ref())
+    });
+    assert!(matches!(err, EkfError::NotPositiveSemidefinite { .. }));
+    let err = assert_unchanged(&mut e, |e| {
+        e.insert_landmark(&[0.0; 3], &[], &[], corr.as_ref())
+    });
+    assert!(matches!(err, EkfError::CorrelationAboveOne { .. }));
+    let singular = mat![[1.0, 1.0, 0.0], [1.0, 1.0, 0.0], [0.0, 0.0, 0.0]];
+    e.insert_landmark(&[0.0; 3], &[], &[], singular.as_ref())
+        .unwrap();
 }
