@@ -1,6 +1,7 @@
 //! SLAM on the UTIAS MRCLAM dataset (Leung et al., IJRR 2011) with the planar
-//! range–bearing or bearing-only models (two-view triangulation, or inverse depth): the loader of `vslam-datasets`, the pipeline of
-//! `vslam-map`, and the metrics, files and figures of `vslam-sim`.
+//! range–bearing or bearing-only models (two-view triangulation, or inverse depth): the
+//! loader of `vslam-datasets`, the pipeline of `vslam-map`, and the metrics, files and
+//! figures of `vslam-sim`.
 //!
 //! The run starts from the ground-truth pose at the first odometry time (so no alignment
 //! is needed) and is evaluated, every `record_every_s`, wherever ground truth exists.
@@ -154,7 +155,8 @@ impl MrclamOptions {
     /// Checks the options this module uses itself (the models and the pipeline check
     /// theirs when they are built): a finite odometry delay, finite scales > 0, a finite
     /// evaluation interval ≥ 0, a finite duration > 0 and a finite parallax ≥ 0. The error
-    /// names the option.
+    /// names the option. The inverse-depth prior (finite, > 0) is checked for every model,
+    /// like the parallax, so that a bad value never reaches `summary.json` unnoticed.
     pub fn validate(&self) -> Result<(), MrclamError> {
         let bad = |name, value, reason| {
             Err(MrclamError::InvalidOption {
@@ -185,6 +187,11 @@ impl MrclamOptions {
         }
         if !(self.parallax_deg.is_finite() && self.parallax_deg >= 0.0) {
             return bad("parallax_deg", self.parallax_deg, "must be finite and ≥ 0");
+        }
+        for (name, v) in [("rho_prior", self.rho_prior), ("sigma_rho", self.sigma_rho)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(name, v, "must be finite and > 0");
+            }
         }
         Ok(())
     }
@@ -510,7 +517,7 @@ where
         "evaluated_records": records.len(),
         "duration_s": records[last].t - steps.first().map_or(records[0].t, |s| s.t),
         "landmarks_true": world.landmarks.len(),
-        "landmarks_mapped": landmarks.len(),
+        "landmarks_mapped": slam.num_landmarks(),
         "ate_odometry_m": ate_rmse(&odo, &truth),
         "ate_estimate_m": ate_rmse(&est, &truth),
         "ate_aligned_estimate_m": aligned_ate_rmse(&est, &truth),
@@ -554,6 +561,9 @@ where
     // Added after the literal, which is at serde_json's macro recursion limit.
     summary["observations_replayed"] = replayed.into();
     summary["observations_replay_gated"] = replay_gated.into();
+    // Landmarks in the map with no Euclidean point (an inverse depth ≤ 0): left out of
+    // map.csv and of landmark_rmse_m, counted here.
+    summary["landmarks_without_position"] = (slam.num_landmarks() - landmarks.len()).into();
     summary["options"]["rho_prior_per_m"] = options.rho_prior.into();
     summary["options"]["sigma_rho_per_m"] = options.sigma_rho.into();
     Ok(MrclamRun {

@@ -87,19 +87,26 @@ fn out_of_range_options_are_refused_by_name() {
         run(&robot, &zero),
         Err(MrclamError::Map(_) | MrclamError::Sensor(_))
     ));
-    // The inverse-depth prior is the model's own parameter: its error names it.
-    for (rho_prior, sigma_rho, field) in [(0.0, 0.4, "rho_prior"), (0.4, f64::NAN, "sigma_rho")] {
-        let bad = MrclamOptions {
-            rho_prior,
-            sigma_rho,
-            ..MrclamOptions {
+    // The inverse-depth prior is checked for every model (so that a bad value never
+    // reaches summary.json), and again by the model itself.
+    for model in [PlanarModel::BearingInverseDepth, PlanarModel::RangeBearing] {
+        for (rho_prior, sigma_rho, field) in [(0.0, 0.4, "rho_prior"), (0.4, f64::NAN, "sigma_rho")]
+        {
+            let bad = MrclamOptions {
+                rho_prior,
+                sigma_rho,
                 duration_s: Some(5.0),
-                ..MrclamOptions::for_model(PlanarModel::BearingInverseDepth)
+                ..MrclamOptions::for_model(model)
+            };
+            match run(&robot, &bad) {
+                Err(MrclamError::InvalidOption { name, .. }) => assert_eq!(name, field),
+                other => panic!("{field}: {:?}", other.map(|r| r.steps)),
             }
-        };
-        let e = run(&robot, &bad).map(|r| r.steps).unwrap_err();
-        assert!(e.to_string().contains(field), "{field}: {e}");
+        }
     }
+    let sensor = vslam_sensors::InverseDepthBearing::new(0.02, -1.0, 0.4);
+    let e = vslam_sensors::ObservationModel::validate(&sensor).unwrap_err();
+    assert!(e.to_string().contains("rho_prior"), "{e}");
 }
 
 /// Odometry delayed so far back that every step ends before the first raw odometry time,

@@ -69,9 +69,13 @@ fn bearing_only_beats_three_quarters_of_odometry_on_all_five_robots() {
 }
 
 /// Bearing-only over inverse-depth landmarks (one-view initialization) meets the per-robot
-/// target and the aligned median (≤ 0.3 m); its median ATE is missed (0.56 m against
-/// ≤ 0.5 m; see the README), so that one is not asserted. Every landmark is mapped: none
-/// waits for parallax.
+/// target and the aligned median (≤ 0.3 m) at the default settings; its median ATE is
+/// missed (0.56 m against ≤ 0.5 m; see the README), so that one is not asserted. Every
+/// landmark is mapped: none waits for parallax.
+///
+/// Fragile by nature, and the README says so: robot 1's ATE swings from 0.56 to 2.5 m
+/// with the gate moved from 0.99999 to 0.99998 (ratio 0.21 → 0.94). A numerical change
+/// that fails this test has changed a reported result; re-measure the README rows.
 #[test]
 fn inverse_depth_bearing_meets_the_per_robot_and_aligned_targets() {
     let options = MrclamOptions::for_model(PlanarModel::BearingInverseDepth);

@@ -1486,6 +1486,57 @@ mod tests {
     /// The unobservable directions follow the filter's blocks exactly: one entry per
     /// landmark and live clone, none left behind when clones are marginalized.
     #[test]
+    fn inverse_depth_landmarks_get_their_true_unobservable_directions() {
+        // A one-view inverse-depth landmark's gauge block is J·N_robot; the model is blind
+        // to it exactly (H_r N_r + H_l N_l = 0 at the insertion point, from anywhere),
+        // so the OC-EKF needs nothing model-specific for it.
+        use vslam_sensors::{InverseDepthBearing, InverseModel, View};
+        let s = InverseDepthBearing::new(0.01, 0.4, 0.4);
+        for (pose, b, rho, from) in [
+            (
+                Pose2::new(1.0, -2.0, 0.3),
+                0.4,
+                0.4,
+                Pose2::new(3.0, 1.0, -1.0),
+            ),
+            (
+                Pose2::new(-4.0, 5.0, 2.9),
+                -1.2,
+                0.05,
+                Pose2::new(-4.5, 4.0, 0.5),
+            ),
+            (
+                Pose2::new(0.0, 0.0, 0.0),
+                2.0,
+                1.5,
+                Pose2::new(0.2, -0.1, 3.0),
+            ),
+        ] {
+            let mut gauge = Gauge::new(&pose);
+            let view = View {
+                pose,
+                setting: (),
+                z: nalgebra::Vector1::new(b),
+            };
+            let init = s.initialize(&[view]).unwrap();
+            let id = LandmarkId(7);
+            gauge.insert(id, &[(Block::Robot, mat_from(&init.d_poses[0]))]);
+            let mut m = init.landmark;
+            m[3] = rho;
+            // A second pose, moved with the world like the first one.
+            let mut g2 = Gauge::new(&from);
+            g2.blocks = gauge.blocks.clone();
+            let lin = s.linearize(&(), &from, &m).unwrap();
+            let nl = gauge.blocks[&id].fixed_view::<4, 3>(0, 0).into_owned();
+            let hn = lin.d_robot * g2.robot + lin.d_landmark * nl;
+            assert!(hn.norm() < 1e-12, "H N = {hn}");
+            // And the projection leaves such a Jacobian unchanged.
+            let (hr, hl) = g2.constrain(id, &lin.d_robot, &lin.d_landmark);
+            assert!((hr - lin.d_robot).norm() < 1e-12 && (hl - lin.d_landmark).norm() < 1e-12);
+        }
+    }
+
+    #[test]
     fn gauge_tracks_every_block_through_a_bearing_only_run() {
         use vslam_sensors::{BearingOnly, Unicycle, UnicycleNoise};
         let config = SlamConfig {

@@ -151,15 +151,29 @@ fn inverse_depth_landmarks_enter_at_once_and_converge() {
             "nothing waits for a second view"
         );
         if first {
+            // Nothing was mapped before this step, so nothing updated the pose: each new
+            // landmark's block is exactly the pose's (x₀, y₀, φ = θ + b) plus σ_b² on φ,
+            // and σ_ρ² on an uncorrelated ρ.
             assert_eq!(report.initialized.len(), obs.len());
-            let pose_var = slam.pose_covariance()[(2, 2)];
+            let p = slam.pose_covariance();
             for &(_, id) in &report.initialized {
                 let l = slam.landmark(id).unwrap();
                 assert_eq!(l.mean[3], 0.4);
-                // Inserted after this step's updates by the other new landmarks, which
-                // cannot inform its own depth.
-                assert!((l.cov[(3, 3)] - 0.16).abs() < 1e-12, "{}", l.cov[(3, 3)]);
-                assert!(l.cov[(2, 2)] >= 1e-4 + pose_var - 1e-12);
+                let mut want = nalgebra::Matrix4::zeros();
+                want.fixed_view_mut::<3, 3>(0, 0).copy_from(&p);
+                want[(2, 2)] += 0.01f64.powi(2);
+                want[(3, 3)] = 0.4f64.powi(2);
+                assert!((l.cov - want).norm() < 1e-15, "{} vs {want}", l.cov);
+                let cross = slam
+                    .ekf()
+                    .cov_block(vslam_ekf::Block::Robot, vslam_ekf::Block::Landmark(id))
+                    .unwrap();
+                for r in 0..3 {
+                    for c in 0..3 {
+                        assert!((cross[(r, c)] - p[(r, c)]).abs() < 1e-15);
+                    }
+                    assert_eq!(cross[(r, 3)], 0.0);
+                }
             }
             first = false;
         }
@@ -222,6 +236,52 @@ fn three_sigma_fraction(form: InitForm) -> (f64, usize) {
     }
     assert!(total >= 60, "too few well-seen landmarks: {total}");
     (inside as f64 / total as f64, total)
+}
+
+/// Fraction of inverse-depth landmarks (seen ≥ 20 times) whose Euclidean point lies inside
+/// its 3σ ellipse (χ²₂ ≤ 11.83), over seeded noisy runs (odometry σ = 0.01 per step,
+/// bearings σ = 0.01 rad), with the prior ρ₀ = `rho` ± `sigma_rho`; and their mean NEES.
+fn inverse_depth_three_sigma_fraction(rho: f64, sigma_rho: f64) -> (f64, f64, usize) {
+    let world = ring2(16, 5.0);
+    let noise = per_step_noise(0.01, 0.01);
+    let s = InverseDepthBearing::new(0.01, rho, sigma_rho);
+    let bo = BearingOnly::new(0.01);
+    let (mut inside, mut total, mut nees) = (0usize, 0usize, 0.0);
+    for seed in 0..8 {
+        let mut slam = slam_at_origin(noise, s, SlamConfig::default());
+        let mut rng = ChaCha8Rng::seed_from_u64(200 + seed);
+        for st in &circle(300, 0.1, 0.5, 2.0, noise, seed) {
+            let obs = observe(&bo, (), &st.truth, &world, &[0.01], &mut rng);
+            slam.step(&st.control, st.dt, &obs).unwrap();
+        }
+        for l in slam.landmarks().iter().filter(|l| l.info.times_seen >= 20) {
+            let (p, j) = InverseDepthBearing::point(&l.mean).unwrap();
+            let cov = j * l.cov * j.transpose();
+            let e = p - world[l.info.feature.unwrap().0 as usize];
+            total += 1;
+            let d2 = e.dot(&(cov.try_inverse().unwrap() * e));
+            nees += d2;
+            inside += usize::from(d2 <= 11.83);
+        }
+    }
+    assert!(total >= 60, "too few well-seen landmarks: {total}");
+    (inside as f64 / total as f64, nees / total as f64, total)
+}
+
+/// With noise, inverse-depth landmarks are consistent: their points are inside the 3σ
+/// ellipse in ≥ 95 % of cases, and their mean NEES is near its expected 2 (2.01 measured
+/// over 128 landmarks). A prior that claims to know the depth (ρ₀ = 0.5 ± 0.01, i.e. 2 m,
+/// for landmarks 3–7 m away) fails the same check.
+#[test]
+fn inverse_depth_landmarks_within_three_sigma() {
+    let (wide, nees, n) = inverse_depth_three_sigma_fraction(0.4, 0.4);
+    assert!(wide >= 0.95, "ρ₀ = 0.4 ± 0.4: {wide:.3} of {n} inside 3σ");
+    assert!((1.2..=3.0).contains(&nees), "mean NEES {nees:.2} over {n}");
+    let (tight, _, n) = inverse_depth_three_sigma_fraction(0.5, 0.01);
+    assert!(
+        tight < 0.6,
+        "an over-confident prior is expected to fail: {tight:.3} of {n}"
+    );
 }
 
 /// Nearest neighbour without identities on a map of nearby landmarks: no wrong match.

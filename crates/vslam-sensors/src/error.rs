@@ -82,6 +82,16 @@ pub enum SensorError {
         /// Its depth along the view's ray.
         depth: f64,
     },
+    /// An inverse-depth landmark whose inverse depth is not > 0: a point at infinity, or
+    /// on the backward extension of its first ray, with no Euclidean position in front of
+    /// the view it was first seen from.
+    #[error(
+        "inverse depth {inverse_depth} 1/m is not > 0: the point is not in front of its first view"
+    )]
+    BehindFirstView {
+        /// The inverse depth ρ.
+        inverse_depth: f64,
+    },
     /// A geometric check (e.g. a Jacobian check) failed.
     #[error(transparent)]
     Geometry(#[from] GeometryError),

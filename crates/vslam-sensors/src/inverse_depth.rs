@@ -15,17 +15,17 @@
 //! (see [`BearingOnly`](crate::BearingOnly)).
 
 use nalgebra::{SMatrix, SVector, Vector1, Vector2};
-use vslam_geometry::{Pose2, angle_diff, wrap_angle};
+use vslam_geometry::{Pose2, wrap_angle};
 
-use crate::error::{finite, finite_pose, finite_slice, positive};
-use crate::planar::in_fov;
+use crate::error::{finite_pose, finite_slice, positive};
+use crate::planar::{bearing_noise, bearing_residual, in_fov, validate_bearing};
 use crate::{
     Initialization, InverseModel, ObservationLinearization, ObservationModel, PlanarFov,
     SensorError, View,
 };
 
 /// An inverse-depth landmark (x₀, y₀, φ, ρ).
-pub type InverseDepthPoint = SVector<f64, 4>;
+pub type InverseDepthLandmark = SVector<f64, 4>;
 
 /// Bearing-only sensor over inverse-depth landmarks: z = b with noise σ_b²,
 /// initialized from one view.
@@ -34,7 +34,7 @@ pub type InverseDepthPoint = SVector<f64, 4>;
 /// use vslam_sensors::{InverseDepthBearing, InverseModel, ObservationModel, View};
 /// use vslam_geometry::Pose2;
 /// use nalgebra::{Vector2, Vector4};
-/// let s = InverseDepthBearing::new(0.01, 0.5, 0.5);
+/// let s = InverseDepthBearing::new(0.01, 0.4, 0.3); // σ_b, ρ₀, σ_ρ
 /// let robot = Pose2::new(1.0, 0.0, 0.3);
 /// // The point (3, 2), seen from (1, 0) at depth √8, as an inverse-depth landmark:
 /// let phi = 1f64.atan2(1.0);
@@ -45,7 +45,7 @@ pub type InverseDepthPoint = SVector<f64, 4>;
 /// let z = s.observe(&(), &robot, &m).unwrap();
 /// let init = s.initialize(&[View { pose: robot, setting: (), z }]).unwrap();
 /// assert!((init.landmark[2] - phi).abs() < 1e-12);
-/// assert_eq!(init.landmark[3], 0.5);
+/// assert_eq!(init.landmark[3], 0.4);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct InverseDepthBearing {
@@ -75,18 +75,16 @@ impl InverseDepthBearing {
     /// a covariance over: Σ_p = J Σ_m Jᵀ).
     ///
     /// # Errors
-    /// [`SensorError::NonFinite`] on non-finite input, and
-    /// [`SensorError::InvalidParameter`] naming `inverse_depth` when ρ ≤ 0: the point is
-    /// at infinity or behind the first view, and has no Euclidean position.
-    pub fn point(m: &InverseDepthPoint) -> Result<(Vector2<f64>, SMatrix<f64, 2, 4>), SensorError> {
+    /// [`SensorError::NonFinite`] on non-finite input, and [`SensorError::BehindFirstView`]
+    /// when ρ ≤ 0: the point is at infinity or behind its first view, and has no
+    /// Euclidean position.
+    pub fn point(
+        m: &InverseDepthLandmark,
+    ) -> Result<(Vector2<f64>, SMatrix<f64, 2, 4>), SensorError> {
         finite_slice("inverse-depth landmark", m.as_slice())?;
         let (x0, y0, phi, rho) = (m[0], m[1], m[2], m[3]);
         if !(rho > 0.0) {
-            return Err(SensorError::InvalidParameter {
-                name: "inverse_depth",
-                value: rho,
-                reason: "must be > 0 for a point at finite depth in front of its first view",
-            });
+            return Err(SensorError::BehindFirstView { inverse_depth: rho });
         }
         let (s, c) = phi.sin_cos();
         let d = 1.0 / rho;
@@ -100,7 +98,7 @@ impl InverseDepthBearing {
     }
 
     /// The unnormalized direction (u, w) = ρ (p − robot) and its squared norm.
-    fn direction(robot: &Pose2, m: &InverseDepthPoint) -> Result<(f64, f64, f64), SensorError> {
+    fn direction(robot: &Pose2, m: &InverseDepthLandmark) -> Result<(f64, f64, f64), SensorError> {
         finite_pose(robot)?;
         finite_slice("inverse-depth landmark", m.as_slice())?;
         let (s, c) = m[2].sin_cos();
@@ -108,7 +106,11 @@ impl InverseDepthBearing {
         let w = m[3] * (m[1] - robot.y) + s;
         let q = u * u + w * w;
         if !(q > 1e-18) {
-            return Err(SensorError::ZeroRange { range: q.sqrt() });
+            // |(cos φ, sin φ)| = 1, so the direction only vanishes for ρ ≠ 0, where
+            // |p − robot| = √q / |ρ|.
+            return Err(SensorError::ZeroRange {
+                range: q.sqrt() / m[3].abs(),
+            });
         }
         Ok((u, w, q))
     }
@@ -131,7 +133,7 @@ impl ObservationModel<1, 4> for InverseDepthBearing {
         &self,
         _: &(),
         robot: &Pose2,
-        m: &InverseDepthPoint,
+        m: &InverseDepthLandmark,
     ) -> Result<ObservationLinearization<1, 4>, SensorError> {
         let (u, w, q) = Self::direction(robot, m)?;
         let (s, c) = m[2].sin_cos();
@@ -155,7 +157,7 @@ impl ObservationModel<1, 4> for InverseDepthBearing {
         &self,
         s: &(),
         robot: &Pose2,
-        m: &InverseDepthPoint,
+        m: &InverseDepthLandmark,
     ) -> Result<Vector1<f64>, SensorError> {
         let z = self.linearize(s, robot, m)?.z;
         let range = match Self::point(m) {
@@ -167,15 +169,15 @@ impl ObservationModel<1, 4> for InverseDepthBearing {
     }
 
     fn noise(&self) -> SMatrix<f64, 1, 1> {
-        SMatrix::<f64, 1, 1>::new(self.sigma_bearing.powi(2))
+        bearing_noise(self.sigma_bearing)
     }
 
     fn residual(&self, a: &Vector1<f64>, b: &Vector1<f64>) -> Vector1<f64> {
-        Vector1::new(angle_diff(a[0], b[0]))
+        bearing_residual(a, b)
     }
 
     fn validate_measurement(&self, z: &Vector1<f64>) -> Result<(), SensorError> {
-        finite("bearing", z[0]).map(|_| ())
+        validate_bearing(z)
     }
 }
 
@@ -186,14 +188,12 @@ impl InverseModel<1, 4> for InverseDepthBearing {
         None
     }
 
-    /// m = (x, y, θ + b, ρ₀) from one view. φ is not wrapped, so that m is smooth in the
-    /// view; the observation model only uses sin φ and cos φ.
+    /// m = (x, y, θ + b, ρ₀) from the last view (earlier ones get zero Jacobians, as for
+    /// [`RangeBearing`](crate::RangeBearing)). φ is not wrapped, so that m is smooth in
+    /// the view; the observation model only uses sin φ and cos φ.
     fn initialize(&self, views: &[View<(), 1>]) -> Result<Initialization<1, 4>, SensorError> {
-        let [v] = views else {
-            return Err(SensorError::NotEnoughViews {
-                needed: 1,
-                got: views.len(),
-            });
+        let Some(v) = views.last() else {
+            return Err(SensorError::NotEnoughViews { needed: 1, got: 0 });
         };
         finite_pose(&v.pose)?;
         self.validate_measurement(&v.z)?;
@@ -204,6 +204,11 @@ impl InverseModel<1, 4> for InverseDepthBearing {
             0.0, 0.0, 1.0,
             0.0, 0.0, 0.0,
         );
+        let n = views.len();
+        let mut d_poses = vec![SMatrix::<f64, 4, 3>::zeros(); n];
+        let mut d_measurements = vec![SMatrix::<f64, 4, 1>::zeros(); n];
+        d_poses[n - 1] = d_pose;
+        d_measurements[n - 1] = SMatrix::<f64, 4, 1>::new(0.0, 0.0, 1.0, 0.0);
         Ok(Initialization {
             landmark: SVector::<f64, 4>::new(
                 v.pose.x,
@@ -211,8 +216,8 @@ impl InverseModel<1, 4> for InverseDepthBearing {
                 v.pose.theta + v.z[0],
                 self.rho_prior,
             ),
-            d_poses: vec![d_pose],
-            d_measurements: vec![SMatrix::<f64, 4, 1>::new(0.0, 0.0, 1.0, 0.0)],
+            d_poses,
+            d_measurements,
         })
     }
 

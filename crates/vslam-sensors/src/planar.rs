@@ -81,6 +81,21 @@ fn bearing(robot: &Pose2, dx: f64, dy: f64, q: f64) -> ObservationLinearization<
     }
 }
 
+/// The bearing sensors' R = σ_b².
+pub(crate) fn bearing_noise(sigma_bearing: f64) -> SMatrix<f64, 1, 1> {
+    SMatrix::<f64, 1, 1>::new(sigma_bearing.powi(2))
+}
+
+/// The bearing sensors' residual a ⊖ b (wrapped).
+pub(crate) fn bearing_residual(a: &Vector1<f64>, b: &Vector1<f64>) -> Vector1<f64> {
+    Vector1::new(angle_diff(a[0], b[0]))
+}
+
+/// The bearing sensors' measurement check: a finite bearing.
+pub(crate) fn validate_bearing(z: &Vector1<f64>) -> Result<(), SensorError> {
+    finite("bearing", z[0]).map(|_| ())
+}
+
 /// Errors when a bearing or range lies outside the field of view.
 pub(crate) fn in_fov(fov: &PlanarFov, range: f64, bearing: f64) -> Result<(), SensorError> {
     if bearing.abs() > fov.max_bearing {
@@ -328,15 +343,15 @@ impl ObservationModel<1, 2> for BearingOnly {
     }
 
     fn noise(&self) -> SMatrix<f64, 1, 1> {
-        SMatrix::<f64, 1, 1>::new(self.sigma_bearing.powi(2))
+        bearing_noise(self.sigma_bearing)
     }
 
     fn residual(&self, a: &Vector1<f64>, b: &Vector1<f64>) -> Vector1<f64> {
-        Vector1::new(angle_diff(a[0], b[0]))
+        bearing_residual(a, b)
     }
 
     fn validate_measurement(&self, z: &Vector1<f64>) -> Result<(), SensorError> {
-        finite("bearing", z[0]).map(|_| ())
+        validate_bearing(z)
     }
 }
 

@@ -112,13 +112,10 @@ fn a_point_at_infinity_has_the_same_bearing_from_everywhere() {
         assert!(vslam_geometry::angle_diff(z, 0.7 - robot.theta).abs() < 1e-12);
     }
     // It has no Euclidean position, and is at infinite range for the field of view.
-    assert!(matches!(
+    assert_eq!(
         InverseDepthBearing::point(&m),
-        Err(SensorError::InvalidParameter {
-            name: "inverse_depth",
-            ..
-        })
-    ));
+        Err(SensorError::BehindFirstView { inverse_depth: 0.0 })
+    );
     let mut limited = s;
     limited.fov.max_range = 10.0;
     assert!(matches!(
@@ -178,20 +175,21 @@ fn bad_input_is_refused_by_name() {
         s.linearize(&(), &robot, &Vector4::new(1.0, 1.0, f64::INFINITY, 0.5)),
         Err(SensorError::NonFinite { .. })
     ));
-    // The robot at the point: the bearing is undefined.
-    let at = Vector4::new(-1.0, 0.0, 0.0, 1.0);
-    assert!(matches!(
-        s.linearize(&(), &robot, &at),
-        Err(SensorError::ZeroRange { .. })
-    ));
-    // A negative inverse depth is behind the first view: no Euclidean point.
-    match InverseDepthBearing::point(&Vector4::new(0.0, 0.0, 0.0, -0.2)) {
-        Err(SensorError::InvalidParameter { name, value, .. }) => {
-            assert_eq!((name, value), ("inverse_depth", -0.2));
-        }
+    // The robot at the point: the bearing is undefined; the range is reported in metres
+    // (here the robot is 1e-10 m from the point at depth 0.5 m).
+    let at = Vector4::new(-0.5 + 1e-10, 0.0, 0.0, 2.0);
+    match s.linearize(&(), &robot, &at) {
+        Err(SensorError::ZeroRange { range }) => assert!((range - 1e-10).abs() < 1e-15),
         other => panic!("{other:?}"),
     }
-    // One view, exactly.
+    // A negative inverse depth is behind the first view: no Euclidean point.
+    assert_eq!(
+        InverseDepthBearing::point(&Vector4::new(0.0, 0.0, 0.0, -0.2)),
+        Err(SensorError::BehindFirstView {
+            inverse_depth: -0.2
+        })
+    );
+    // At least one view; with several, the last one (earlier views get zero Jacobians).
     let v = View {
         pose: robot,
         setting: (),
@@ -201,10 +199,18 @@ fn bad_input_is_refused_by_name() {
         s.initialize(&[]),
         Err(SensorError::NotEnoughViews { needed: 1, got: 0 })
     ));
-    assert!(matches!(
-        s.initialize(&[v, v]),
-        Err(SensorError::NotEnoughViews { needed: 1, got: 2 })
-    ));
+    let later = View {
+        pose: Pose2::new(1.0, 2.0, 0.3),
+        ..v
+    };
+    let two = s.initialize(&[v, later]).unwrap();
+    assert_eq!(two.landmark, s.initialize(&[later]).unwrap().landmark);
+    assert_eq!(two.d_poses.len(), 2);
+    assert_eq!(two.d_poses[0], nalgebra::SMatrix::<f64, 4, 3>::zeros());
+    assert_eq!(
+        two.d_measurements[0],
+        nalgebra::SMatrix::<f64, 4, 1>::zeros()
+    );
     assert!(matches!(
         s.initialize(&[View {
             z: Vector1::new(f64::NAN),
