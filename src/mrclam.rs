@@ -38,9 +38,10 @@
 //! - the inverse-depth model ([`PlanarModel::BearingInverseDepth`]): a new landmark's
 //!   inverse depth starts at ρ₀ = 0.4 ± 0.4 m⁻¹. Its 95 % region, −0.4 to 1.2 m⁻¹, holds
 //!   every depth from 0.83 m to infinity; the nearest landmark sighting in the data is at
-//!   0.94 m (0.5th percentile 1.14 m, median 3.6 m). This is the
-//!   recipe of Civera et al. (a prior that holds infinity and the nearest depth), not a
-//!   fit: the README gives what other priors do.
+//!   0.94 m (0.5th percentile 1.14 m, median 3.6 m). This is the recipe of Civera et al.
+//!   (a prior that holds infinity and the nearest depth), not a fit: the README gives
+//!   what other priors do. Landmarks are dropped after 5 gated observations, as for the
+//!   two-view model.
 //!
 //! The odometry baseline (`ate_odometry_m`) is dead reckoning of the *raw* odometry, as in
 //! the data README.
