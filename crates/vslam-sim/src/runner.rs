@@ -162,9 +162,11 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(u64, u64)) -> Result<Ru
         .faults()
         .iter()
         .map(|f| TimeSpan {
-            // A fault from t = 0 (first_step 0) starts at the first record, t = 0.
-            start: f.first_step.saturating_sub(1) as f64 * scenario.dt,
-            end: f.end_step.saturating_sub(1) as f64 * scenario.dt,
+            // Motion step m runs from m·dt to (m + 1)·dt, so steps [first, end) span
+            // [first·dt, end·dt]: the records they move are those at (first + 1)·dt to
+            // end·dt.
+            start: f.first_step as f64 * scenario.dt,
+            end: f.end_step as f64 * scenario.dt,
             label: match f.kind {
                 FaultKind::Slip => "slip".into(),
                 FaultKind::Lift => "lift".into(),

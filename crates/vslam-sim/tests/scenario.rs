@@ -331,9 +331,41 @@ fn a_fault_at_time_zero_runs_and_its_span_starts_at_zero() {
     let r = vslam_sim::run(&s, |_, _| {}).unwrap();
     assert_eq!(r.events.len(), 1);
     assert_eq!(r.events[0].start, 0.0);
-    assert!((r.events[0].end - 0.4).abs() < 1e-12, "{:?}", r.events[0]);
+    assert!((r.events[0].end - 0.5).abs() < 1e-12, "{:?}", r.events[0]);
     assert_eq!(r.recoveries[0].start_s, 0.0);
     assert_eq!(r.records.len(), 31);
+}
+
+/// An event's span is the fault as configured, [at, at + duration]; the steps it moves are
+/// the records inside (at, at + duration]. (It used to start and end one step early.)
+#[test]
+fn a_fault_span_is_the_configured_interval() {
+    let mut s = Scenario::default_scenario();
+    s.duration = Some(3.0);
+    s.faults = vec![FaultConfig::Lift(vslam_sim::scenario::LiftConfig {
+        at: 1.0,
+        duration: 0.5,
+        dx: 0.1,
+        dy: 0.0,
+        dtheta_deg: 0.0,
+    })];
+    s.validate().unwrap();
+    let lifted: Vec<f64> = vslam_sim::Simulator::new(&s)
+        .unwrap()
+        .filter(|step| step.fault.is_some())
+        .map(|step| step.t)
+        .collect();
+    let r = vslam_sim::run(&s, |_, _| {}).unwrap();
+    let e = &r.events[0];
+    assert!(
+        (e.start - 1.0).abs() < 1e-12 && (e.end - 1.5).abs() < 1e-12,
+        "{e:?}"
+    );
+    assert_eq!(lifted.len(), 5);
+    assert!(
+        lifted.iter().all(|&t| t > e.start && t <= e.end + 1e-12),
+        "{lifted:?} vs {e:?}"
+    );
 }
 
 /// `at` or `duration` of 10³⁰ s made the fault window's `first + n` overflow inside
