@@ -390,15 +390,10 @@ where
             .iter()
             .take_while(|s| s.t <= t_end + 1.0)
             .map(|s| {
-                (
-                    s.t,
-                    dr.update(
-                        &vslam_sensors::Odometry::new(s.control.v, s.control.omega),
-                        s.dt,
-                    ),
-                )
+                let odometry = vslam_sensors::Odometry::new(s.control.v, s.control.omega);
+                Ok((s.t, dr.update(&odometry, s.dt)?))
             })
-            .collect()
+            .collect::<Result<_, MrclamError>>()?
     };
     // (With no raw step up to the end, dead reckoning stays at the start pose.)
     let raw_at = |t: f64| {

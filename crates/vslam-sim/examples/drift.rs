@@ -36,7 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut last_moving = 0.0;
         let mut few = 0usize;
         while let Some(step) = sim.next_step() {
-            let odometry = dr.update(&step.odometry, step.dt);
+            let odometry = dr.update(&step.odometry, step.dt)?;
             obs_sum += step.observations.len();
             if step.true_velocity.v.abs() > 1e-9 || step.true_velocity.omega.abs() > 1e-9 {
                 last_moving = step.t;

@@ -24,7 +24,7 @@
 //!         assert!(sim.world().get(obs.feature_id).is_some());
 //!         assert!((0.0..=640.0).contains(&obs.pixel.x) && (0.0..=480.0).contains(&obs.pixel.y));
 //!     }
-//!     let odometry = dead_reckoning.update(&step.odometry, step.dt);
+//!     let odometry = dead_reckoning.update(&step.odometry, step.dt).unwrap();
 //!     records.push(StepRecord {
 //!         t: step.t,
 //!         truth: step.true_pose,

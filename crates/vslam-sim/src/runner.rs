@@ -141,7 +141,7 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(u64, u64)) -> Result<Ru
         if report.fault_suspected {
             fault_detections.push(step.t);
         }
-        let odometry = dead_reckoning.update(&step.odometry, step.dt);
+        let odometry = dead_reckoning.update(&step.odometry, step.dt)?;
         records.push(StepRecord {
             t: step.t,
             truth: step.true_pose,

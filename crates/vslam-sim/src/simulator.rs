@@ -19,7 +19,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use vslam_geometry::{PanTilt, Pose2, wrap_angle};
-use vslam_sensors::{MotionModel, Odometry, PtzCamera, Unicycle};
+use vslam_sensors::{MotionModel, Odometry, PtzCamera, SensorError, Unicycle};
 
 use crate::SimError;
 use crate::pantilt::PanTiltSchedule;
@@ -405,7 +405,7 @@ impl ExactSizeIterator for Simulator {}
 /// use vslam_geometry::Pose2;
 /// use vslam_sensors::Odometry;
 /// let mut dr = DeadReckoning::new(Pose2::identity());
-/// let p = dr.update(&Odometry::new(1.0, 0.0), 0.5);
+/// let p = dr.update(&Odometry::new(1.0, 0.0), 0.5).unwrap();
 /// assert!((p.x - 0.5).abs() < 1e-12);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -428,17 +428,17 @@ impl DeadReckoning {
         self.pose
     }
 
-    /// Integrates one odometry reading over `dt` and returns the new pose.
+    /// Integrates one odometry reading over `dt` and returns the new pose (`dt = 0`: the
+    /// pose unchanged).
     ///
-    /// Bad input is **ignored, not reported**: if `odometry.v` or `odometry.omega` is NaN
-    /// or infinite, or `dt` is NaN, infinite or negative, the reading is skipped and the
-    /// current pose is returned unchanged (the unicycle model refuses it; no error is
-    /// returned and nothing panics). `dt = 0` also returns the pose unchanged. Callers
-    /// that need to detect such readings must check them before calling.
-    pub fn update(&mut self, odometry: &Odometry, dt: f64) -> Pose2 {
-        if let Ok(p) = self.model.propagate(&self.pose, &odometry.to_vector(), dt) {
-            self.pose = p;
-        }
-        self.pose
+    /// # Errors
+    /// The unicycle model's error, naming the value, when `odometry.v` or `odometry.omega`
+    /// is NaN or infinite, or `dt` is NaN, infinite or negative; the pose is then
+    /// unchanged.
+    pub fn update(&mut self, odometry: &Odometry, dt: f64) -> Result<Pose2, SensorError> {
+        self.pose = self
+            .model
+            .propagate(&self.pose, &odometry.to_vector(), dt)?;
+        Ok(self.pose)
     }
 }

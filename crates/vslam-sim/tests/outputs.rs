@@ -32,7 +32,7 @@ fn records(s: &Scenario) -> (Simulator, Vec<StepRecord>, Vec<TimeSpan>) {
     let mut records = Vec::new();
     let mut events: Vec<TimeSpan> = Vec::new();
     while let Some(step) = sim.next_step() {
-        let odometry = dr.update(&step.odometry, step.dt);
+        let odometry = dr.update(&step.odometry, step.dt).unwrap();
         if let Some(kind) = step.fault {
             let start = step.t - step.dt;
             match events.last_mut() {

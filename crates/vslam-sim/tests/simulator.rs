@@ -114,7 +114,7 @@ fn faults_happen_at_their_steps() {
     for s in &steps[751..=760] {
         assert_eq!(s.true_velocity.v, 0.0);
         assert!(s.odometry.v.abs() < 0.2, "wheels still: {:?}", s.odometry);
-        dr.update(&s.odometry, s.dt);
+        dr.update(&s.odometry, s.dt).unwrap();
     }
     let moved = dr.pose();
     assert!((moved.x - before.x).hypot(moved.y - before.y) < 0.05);
@@ -318,7 +318,7 @@ fn dead_reckoning_drifts_by_metres_on_the_default_scenario() {
     let mut dr = DeadReckoning::new(Pose2::identity());
     let mut sq = 0.0;
     for s in &steps {
-        let p = dr.update(&s.odometry, s.dt);
+        let p = dr.update(&s.odometry, s.dt).unwrap();
         sq += (p.x - s.true_pose.x).powi(2) + (p.y - s.true_pose.y).powi(2);
     }
     let ate = (sq / steps.len() as f64).sqrt();
@@ -346,22 +346,29 @@ fn noise_density_form_scales_the_odometry_variance() {
     assert!((var / want - 1.0).abs() < 0.1, "{var} vs {want}");
 }
 
-/// `DeadReckoning::update` keeps its signature (callers outside this crate use it) and
-/// skips bad readings, as its documentation says: the pose is returned unchanged.
+/// `DeadReckoning::update` refuses bad readings with the unicycle's error, naming the
+/// value, and leaves the pose unchanged; `dt = 0` is not an error.
 #[test]
-fn dead_reckoning_skips_bad_readings_unchanged() {
+fn dead_reckoning_refuses_bad_readings_unchanged() {
+    use vslam_sensors::{Odometry, SensorError};
     let mut dr = DeadReckoning::new(Pose2::identity());
-    let moved = dr.update(&vslam_sensors::Odometry::new(1.0, 0.5), 0.5);
-    for (odometry, dt) in [
-        (vslam_sensors::Odometry::new(f64::NAN, 0.0), 0.1),
-        (vslam_sensors::Odometry::new(1.0, f64::INFINITY), 0.1),
-        (vslam_sensors::Odometry::new(1.0, 0.0), -0.1),
-        (vslam_sensors::Odometry::new(1.0, 0.0), f64::NAN),
-        (vslam_sensors::Odometry::new(1.0, 0.0), 0.0),
+    let moved = dr.update(&Odometry::new(1.0, 0.5), 0.5).unwrap();
+    for (odometry, dt, what) in [
+        (Odometry::new(f64::NAN, 0.0), 0.1, "odometry v"),
+        (Odometry::new(1.0, f64::INFINITY), 0.1, "odometry omega"),
+        (Odometry::new(1.0, 0.0), -0.1, "dt"),
+        (Odometry::new(1.0, 0.0), f64::NAN, "dt"),
     ] {
-        assert_eq!(dr.update(&odometry, dt), moved);
+        let e = dr.update(&odometry, dt).unwrap_err();
+        let named = match &e {
+            SensorError::NonFinite { what, .. } => *what,
+            SensorError::InvalidParameter { name, .. } => *name,
+            other => panic!("{other:?}"),
+        };
+        assert_eq!(named, what, "{e}");
         assert_eq!(dr.pose(), moved);
     }
+    assert_eq!(dr.update(&Odometry::new(1.0, 0.0), 0.0), Ok(moved));
 }
 
 /// `step_with` returns no `Result`; a non-finite pan–tilt is taken as given and sees
