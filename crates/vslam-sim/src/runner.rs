@@ -118,7 +118,7 @@ pub fn run(scenario: &Scenario, mut progress: impl FnMut(u64, u64)) -> Result<Ru
         } else {
             None
         };
-        let Some(step) = sim.step_with(choice) else {
+        let Some(step) = sim.step_with(choice)? else {
             break;
         };
         let measurements: Vec<Measurement<_, 2>> = step

@@ -257,17 +257,29 @@ impl Simulator {
 
     /// The next step with the schedule's open-loop pan–tilt setting; `None` after the last.
     pub fn next_step(&mut self) -> Option<SimStep> {
-        self.step_with(None)
+        self.take_step(None)
     }
 
     /// The next step, its image taken at `pan_tilt` if given (e.g. from
     /// [`PanTiltSchedule::choose`] with the estimator's state) or else at the schedule's
-    /// open-loop setting; `None` after the last step.
+    /// open-loop setting; `Ok(None)` after the last step.
     ///
-    /// A NaN or infinite `pan_tilt` is not refused (this method returns no `Result`): the
-    /// step is taken as usual, reports that setting as [`SimStep::pan_tilt`], and sees no
-    /// landmark. Pass finite angles.
-    pub fn step_with(&mut self, pan_tilt: Option<PanTilt>) -> Option<SimStep> {
+    /// # Errors
+    /// [`SimError::Sensor`] naming `pan` or `tilt` when `pan_tilt` is NaN or infinite; the
+    /// simulator is unchanged (the step is not taken).
+    pub fn step_with(&mut self, pan_tilt: Option<PanTilt>) -> Result<Option<SimStep>, SimError> {
+        if let Some(pt) = pan_tilt {
+            for (what, value) in [("pan", pt.pan), ("tilt", pt.tilt)] {
+                if !value.is_finite() {
+                    return Err(SensorError::NonFinite { what, value }.into());
+                }
+            }
+        }
+        Ok(self.take_step(pan_tilt))
+    }
+
+    /// The next step at a (finite) setting, or the open-loop one.
+    fn take_step(&mut self, pan_tilt: Option<PanTilt>) -> Option<SimStep> {
         if self.index > self.total_steps {
             return None;
         }

@@ -300,7 +300,7 @@ fn given_pan_tilt_is_used_and_other_worlds_run() {
     let a = sim.next_step().unwrap();
     assert!((a.pan_tilt.pan - 30f64.to_radians()).abs() < 1e-12);
     let chosen = PanTilt::new(-0.5, 0.2);
-    let b = sim.step_with(Some(chosen)).unwrap();
+    let b = sim.step_with(Some(chosen)).unwrap().unwrap();
     assert_eq!(b.pan_tilt, chosen);
     for o in &b.observations {
         let l = sim.world().get(o.feature_id).unwrap().position;
@@ -371,17 +371,23 @@ fn dead_reckoning_refuses_bad_readings_unchanged() {
     assert_eq!(dr.update(&Odometry::new(1.0, 0.0), 0.0), Ok(moved));
 }
 
-/// `step_with` returns no `Result`; a non-finite pan–tilt is taken as given and sees
-/// nothing (documented), and the run goes on.
+/// A non-finite pan–tilt is refused, naming the angle, and the step is not taken: the
+/// next step is the same as without the bad call.
 #[test]
-fn non_finite_pan_tilt_sees_nothing() {
+fn non_finite_pan_tilt_is_refused_and_takes_no_step() {
     let mut sim = Simulator::new(&Scenario::default_scenario()).unwrap();
-    let step = sim.step_with(Some(PanTilt::new(f64::NAN, 0.0))).unwrap();
-    assert!(step.pan_tilt.pan.is_nan());
-    assert!(step.observations.is_empty());
-    let step = sim
-        .step_with(Some(PanTilt::new(0.0, f64::INFINITY)))
-        .unwrap();
-    assert!(step.observations.is_empty());
-    assert!(!sim.next_step().unwrap().observations.is_empty());
+    let mut reference = Simulator::new(&Scenario::default_scenario()).unwrap();
+    for (pt, what) in [
+        (PanTilt::new(f64::NAN, 0.0), "pan"),
+        (PanTilt::new(0.0, f64::INFINITY), "tilt"),
+    ] {
+        match sim.step_with(Some(pt)) {
+            Err(vslam_sim::SimError::Sensor(vslam_sensors::SensorError::NonFinite {
+                what: w,
+                ..
+            })) => assert_eq!(w, what),
+            other => panic!("{other:?}"),
+        }
+    }
+    assert_eq!(sim.next_step(), reference.next_step());
 }
