@@ -26,6 +26,28 @@ fn ates(s: &serde_json::Value) -> (f64, f64) {
     )
 }
 
+/// The summaries of robots 1–5, each asserted to have an estimate ATE of at most
+/// `max_ratio` × its odometry ATE.
+fn five_robots(options: &MrclamOptions, max_ratio: f64) -> Vec<serde_json::Value> {
+    (1..=5)
+        .map(|robot| {
+            let s = summary(robot, options);
+            let (odo, est) = ates(&s);
+            assert!(
+                est <= max_ratio * odo,
+                "robot {robot}: estimate ATE {est:.3} m vs odometry {odo:.3} m"
+            );
+            s
+        })
+        .collect()
+}
+
+/// The median of a summary key over the robots.
+fn median_of(summaries: &[serde_json::Value], key: &str) -> (f64, Vec<f64>) {
+    let v: Vec<f64> = summaries.iter().map(|s| s[key].as_f64().unwrap()).collect();
+    (median(v.clone()), v)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -35,19 +57,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn range_bearing_meets_the_dataset_targets_on_all_five_robots() {
     let options = MrclamOptions::default();
     assert_eq!(options.model, PlanarModel::RangeBearing);
-    let (mut ate, mut aligned) = (Vec::new(), Vec::new());
-    for robot in 1..=5 {
-        let s = summary(robot, &options);
-        let (odo, est) = ates(&s);
-        assert!(
-            est <= 0.5 * odo,
-            "robot {robot}: estimate ATE {est:.3} m vs odometry {odo:.3} m"
-        );
-        assert_eq!(s["landmarks_mapped"], 15, "robot {robot}");
-        ate.push(est);
-        aligned.push(s["ate_aligned_estimate_m"].as_f64().unwrap());
+    let runs = five_robots(&options, 0.5);
+    for s in &runs {
+        assert_eq!(s["landmarks_mapped"], 15, "robot {}", s["robot"]);
     }
-    let (m, ma) = (median(ate.clone()), median(aligned.clone()));
+    let (m, ate) = median_of(&runs, "ate_estimate_m");
+    let (ma, aligned) = median_of(&runs, "ate_aligned_estimate_m");
     assert!(m <= 0.35, "median ATE {m:.3} m over {ate:?}");
     assert!(ma <= 0.25, "median aligned ATE {ma:.3} m over {aligned:?}");
 }
@@ -57,14 +72,12 @@ fn range_bearing_meets_the_dataset_targets_on_all_five_robots() {
 #[test]
 fn bearing_only_beats_three_quarters_of_odometry_on_all_five_robots() {
     let options = MrclamOptions::for_model(PlanarModel::Bearing);
-    for robot in 1..=5 {
-        let s = summary(robot, &options);
-        let (odo, est) = ates(&s);
+    for s in five_robots(&options, 0.75) {
         assert!(
-            est <= 0.75 * odo,
-            "robot {robot}: estimate ATE {est:.3} m vs odometry {odo:.3} m"
+            s["landmarks_mapped"].as_u64().unwrap() > 0,
+            "robot {}",
+            s["robot"]
         );
-        assert!(s["landmarks_mapped"].as_u64().unwrap() > 0, "robot {robot}");
     }
 }
 
@@ -80,18 +93,11 @@ fn bearing_only_beats_three_quarters_of_odometry_on_all_five_robots() {
 fn inverse_depth_bearing_meets_the_per_robot_and_aligned_targets() {
     let options = MrclamOptions::for_model(PlanarModel::BearingInverseDepth);
     assert_eq!(options.drop_after_gated, Some(5));
-    let mut aligned = Vec::new();
-    for robot in 1..=5 {
-        let s = summary(robot, &options);
-        let (odo, est) = ates(&s);
-        assert!(
-            est <= 0.75 * odo,
-            "robot {robot}: estimate ATE {est:.3} m vs odometry {odo:.3} m"
-        );
-        assert_eq!(s["landmarks_mapped"], 15, "robot {robot}");
-        aligned.push(s["ate_aligned_estimate_m"].as_f64().unwrap());
+    let runs = five_robots(&options, 0.75);
+    for s in &runs {
+        assert_eq!(s["landmarks_mapped"], 15, "robot {}", s["robot"]);
     }
-    let ma = median(aligned.clone());
+    let (ma, aligned) = median_of(&runs, "ate_aligned_estimate_m");
     assert!(ma <= 0.3, "median aligned ATE {ma:.3} m over {aligned:?}");
 }
 

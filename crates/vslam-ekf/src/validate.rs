@@ -97,20 +97,15 @@ pub(crate) fn check_covariance(
                     lower,
                 });
             }
-        }
-    }
-    // (After the loop above, so that a negative variance is reported as such.)
-    for j in 0..dim {
-        for i in 0..j {
-            // The product of the square roots does not overflow where Pᵢᵢ Pⱼⱼ would.
-            let bound = m[(i, i)].sqrt() * m[(j, j)].sqrt();
-            let value = m[(i, j)];
-            if value.abs() > bound * (1.0 + PSD_TOL) {
+            // Both variances are known to be ≥ 0 here. The product of the square roots
+            // does not overflow where Pᵢᵢ Pⱼⱼ would.
+            let bound = m[(i, i)].sqrt() * d.sqrt();
+            if upper.abs() > bound * (1.0 + PSD_TOL) {
                 return Err(EkfError::CorrelationAboveOne {
                     what: what.to_owned(),
                     row: i,
                     col: j,
-                    value,
+                    value: upper,
                     bound,
                 });
             }

@@ -307,65 +307,53 @@ fn replay_with_the_seed_form_is_refused() {
     Scenario::from_toml_str(&edited("replay_views = 0\n", "replay_views = 4\n")).unwrap();
 }
 
-/// A fault at t = 0 starts at motion step 0; the runner's event span used to compute
-/// `(first_step − 1)·dt` and underflow (a panic in debug, a start of ~1.8·10¹⁸ s in
-/// release).
-#[test]
-fn a_fault_at_time_zero_runs_and_its_span_starts_at_zero() {
+/// The default scenario, 3 s long, with one 0.5 s lift from `at`.
+fn lift_from(at: f64) -> Scenario {
     let mut s = Scenario::default_scenario();
     s.duration = Some(3.0);
     s.faults = vec![FaultConfig::Lift(vslam_sim::scenario::LiftConfig {
-        at: 0.0,
+        at,
         duration: 0.5,
         dx: 0.1,
         dy: 0.0,
         dtheta_deg: 0.0,
     })];
     s.validate().unwrap();
-    let lifted: Vec<u64> = vslam_sim::Simulator::new(&s)
-        .unwrap()
-        .filter(|step| step.fault.is_some())
-        .map(|step| step.index)
-        .collect();
-    assert_eq!(lifted, vec![1, 2, 3, 4, 5]);
-    let r = vslam_sim::run(&s, |_, _| {}).unwrap();
-    assert_eq!(r.events.len(), 1);
-    assert_eq!(r.events[0].start, 0.0);
-    assert!((r.events[0].end - 0.5).abs() < 1e-12, "{:?}", r.events[0]);
-    assert_eq!(r.recoveries[0].start_s, 0.0);
-    assert_eq!(r.records.len(), 31);
+    s
 }
 
-/// An event's span is the fault as configured, [at, at + duration]; the steps it moves are
-/// the records inside (at, at + duration]. (It used to start and end one step early.)
+/// An event's span is the fault as configured, [at, at + duration], and the steps it
+/// moves are the records inside (at, at + duration]. (It used to start and end one step
+/// early, and for a fault at t = 0 its start `(first_step − 1)·dt` underflowed: a panic in
+/// debug, a start of ~1.8·10¹⁸ s in release.)
 #[test]
 fn a_fault_span_is_the_configured_interval() {
-    let mut s = Scenario::default_scenario();
-    s.duration = Some(3.0);
-    s.faults = vec![FaultConfig::Lift(vslam_sim::scenario::LiftConfig {
-        at: 1.0,
-        duration: 0.5,
-        dx: 0.1,
-        dy: 0.0,
-        dtheta_deg: 0.0,
-    })];
-    s.validate().unwrap();
-    let lifted: Vec<f64> = vslam_sim::Simulator::new(&s)
-        .unwrap()
-        .filter(|step| step.fault.is_some())
-        .map(|step| step.t)
-        .collect();
-    let r = vslam_sim::run(&s, |_, _| {}).unwrap();
-    let e = &r.events[0];
-    assert!(
-        (e.start - 1.0).abs() < 1e-12 && (e.end - 1.5).abs() < 1e-12,
-        "{e:?}"
-    );
-    assert_eq!(lifted.len(), 5);
-    assert!(
-        lifted.iter().all(|&t| t > e.start && t <= e.end + 1e-12),
-        "{lifted:?} vs {e:?}"
-    );
+    for at in [0.0, 1.0] {
+        let s = lift_from(at);
+        let lifted: Vec<(u64, f64)> = vslam_sim::Simulator::new(&s)
+            .unwrap()
+            .filter(|step| step.fault.is_some())
+            .map(|step| (step.index, step.t))
+            .collect();
+        let first = (at / s.dt).round() as u64 + 1;
+        let indices: Vec<u64> = lifted.iter().map(|l| l.0).collect();
+        assert_eq!(indices, (first..first + 5).collect::<Vec<_>>(), "at {at}");
+        let r = vslam_sim::run(&s, |_, _| {}).unwrap();
+        assert_eq!(r.events.len(), 1);
+        let e = &r.events[0];
+        assert!(
+            (e.start - at).abs() < 1e-12 && (e.end - (at + 0.5)).abs() < 1e-12,
+            "{e:?}"
+        );
+        assert_eq!(r.recoveries[0].start_s, e.start);
+        assert!(
+            lifted
+                .iter()
+                .all(|&(_, t)| t > e.start && t <= e.end + 1e-12),
+            "{lifted:?} vs {e:?}"
+        );
+        assert_eq!(r.records.len(), 31);
+    }
 }
 
 /// `at` or `duration` of 10³⁰ s made the fault window's `first + n` overflow inside
