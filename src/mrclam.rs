@@ -53,8 +53,8 @@ use vslam_datasets::{MeasurementRow, MrclamRobot, aligned_ate_rmse, ate_rmse};
 use vslam_geometry::Pose2;
 use vslam_map::{Association, BufferConfig, FeatureId, Measurement, Slam, SlamConfig};
 use vslam_sensors::{
-    BearingOnly, InverseDepthBearing, InverseModel, PlanarFov, RangeBearing, Unicycle,
-    UnicycleNoise,
+    BearingOnly, InverseDepthBearing, InverseModel, PlanarFov, RangeBearing, TwoViewInverseDepth,
+    Unicycle, UnicycleNoise,
 };
 use vslam_sim::{DeadReckoning, EstimatedLandmark, StepRecord, World, WorldLandmark};
 
@@ -69,6 +69,11 @@ pub enum PlanarModel {
     /// map at its first sighting with its inverse depth from a prior, and every later
     /// sighting refines it (`vslam_sensors::InverseDepthBearing`).
     BearingInverseDepth,
+    /// Bearing only over inverse-depth landmarks anchored at the first of two views with
+    /// enough parallax, the depth from where the second view's ray crosses the first
+    /// (`vslam_sensors::TwoViewInverseDepth`): delayed two-view initialization, with a
+    /// parametrization that stays near-linear at small parallax.
+    BearingTwoViewInverseDepth,
 }
 
 /// Options of a MRCLAM run.
@@ -197,17 +202,29 @@ impl MrclamOptions {
         Ok(())
     }
 
-    /// The defaults for one model: [`MrclamOptions::default`] with `model` set, for both
-    /// bearing-only models `drop_after_gated = Some(5)`, and for the two-view one
-    /// `replay_views = 16` (the inverse-depth model has no views waiting).
+    /// The defaults for one model: [`MrclamOptions::default`] with `model` set, for every
+    /// bearing-only model `drop_after_gated = Some(5)`, for the two two-view ones
+    /// `replay_views = 16` (the one-view inverse-depth model has no views waiting), and
+    /// for the two-view inverse-depth one `parallax_deg = 4` and `iterations = 3`.
     pub fn for_model(model: PlanarModel) -> Self {
-        let bearing = model == PlanarModel::Bearing;
+        let bearing = matches!(
+            model,
+            PlanarModel::Bearing | PlanarModel::BearingTwoViewInverseDepth
+        );
         let bearing_only = bearing || model == PlanarModel::BearingInverseDepth;
         Self {
             model,
             drop_after_gated: bearing_only.then_some(5),
             replay_views: if bearing { 16 } else { 0 },
-            ..Self::default()
+            ..if model == PlanarModel::BearingTwoViewInverseDepth {
+                Self {
+                    parallax_deg: 4.0,
+                    iterations: 3,
+                    ..Self::default()
+                }
+            } else {
+                Self::default()
+            }
         }
     }
 }
@@ -287,14 +304,18 @@ fn map_config(o: &MrclamOptions) -> SlamConfig {
 /// [`MrclamError::NothingEvaluated`] when no step has ground truth.
 pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, MrclamError> {
     options.validate()?;
-    let start = robot.start_pose().ok_or(MrclamError::NoStartPose)?;
     let mut shifted = robot.clone();
     for r in &mut shifted.odometry {
         r.t += options.odometry_delay_s;
         r.v *= options.scale_v;
         r.omega *= options.scale_omega;
     }
-    // The estimate starts at the first (undelayed) odometry time, from the true pose.
+    // The estimate starts from the true pose at the first odometry time of the odometry it
+    // runs on, the delayed one: a row stamped t describes the motion from t + delay, so
+    // the true pose at the stamp would leave out the motion of the first `delay` seconds,
+    // which no row covers (0.06 rad of heading on robot 2, which starts turning). The
+    // raw dead-reckoning baseline starts at its own first stamp.
+    let start = shifted.start_pose().ok_or(MrclamError::NoStartPose)?;
     let t0 = robot
         .first_odometry_time()
         .ok_or(MrclamError::NoStartPose)?;
@@ -338,6 +359,21 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
                 euclidean,
             )
         }
+        PlanarModel::BearingTwoViewInverseDepth => {
+            let sensor = TwoViewInverseDepth {
+                fov,
+                ..TwoViewInverseDepth::new(options.sigma_bearing)
+            };
+            let slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
+            drive(
+                robot,
+                &steps,
+                slam,
+                options,
+                |m| Vector1::new(m.bearing),
+                inverse_depth_position,
+            )
+        }
         PlanarModel::BearingInverseDepth => {
             let sensor = InverseDepthBearing {
                 fov,
@@ -354,10 +390,7 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
                 slam,
                 options,
                 |m| Vector1::new(m.bearing),
-                |m, c| {
-                    let (p, j) = InverseDepthBearing::point(m).ok()?;
-                    Some((p, j * c * j.transpose()))
-                },
+                inverse_depth_position,
             )
         }
     }
@@ -366,6 +399,15 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
 /// The position and covariance of a Euclidean planar landmark: itself.
 fn euclidean(m: &Vector2<f64>, c: &Matrix2<f64>) -> Option<(Vector2<f64>, Matrix2<f64>)> {
     Some((*m, *c))
+}
+
+/// The position and covariance of an inverse-depth landmark; none when ρ ≤ 0.
+fn inverse_depth_position(
+    m: &SVector<f64, 4>,
+    c: &SMatrix<f64, 4, 4>,
+) -> Option<(Vector2<f64>, Matrix2<f64>)> {
+    let (p, j) = InverseDepthBearing::point(m).ok()?;
+    Some((p, j * c * j.transpose()))
 }
 
 fn drive<O, const Z: usize, const L: usize>(
@@ -379,9 +421,9 @@ fn drive<O, const Z: usize, const L: usize>(
 where
     O: InverseModel<Z, L, Setting = ()>,
 {
-    let start = slam.pose();
-    // The baseline: dead reckoning of the raw (unshifted, unscaled) odometry, sampled at
-    // the record times.
+    // The baseline: dead reckoning of the raw (unshifted, unscaled) odometry from the true
+    // pose at its first stamp, sampled at the record times.
+    let start = robot.start_pose().ok_or(MrclamError::NoStartPose)?;
     let raw: Vec<(f64, Pose2)> = {
         let mut dr = DeadReckoning::new(start);
         let t_end = steps.last().map_or(f64::NEG_INFINITY, |s| s.t);
@@ -579,5 +621,6 @@ fn options_model_name(o: &MrclamOptions) -> &'static str {
         PlanarModel::RangeBearing => "range-bearing",
         PlanarModel::Bearing => "bearing",
         PlanarModel::BearingInverseDepth => "bearing-inverse-depth",
+        PlanarModel::BearingTwoViewInverseDepth => "bearing-two-view-inverse-depth",
     }
 }

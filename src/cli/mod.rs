@@ -62,6 +62,8 @@ pub enum ModelKind {
     Bearing,
     /// Bearing only over inverse-depth landmarks, one-view initialization.
     BearingInverseDepth,
+    /// Bearing only over inverse-depth landmarks, two-view initialization.
+    BearingTwoViewInverseDepth,
 }
 
 /// Association for real data.

@@ -45,18 +45,20 @@ pub struct MrclamArgs {
     /// χ² gate probability.
     #[arg(long, default_value_t = MrclamOptions::default().gate_probability)]
     pub gate: f64,
-    /// Minimum parallax of a bearing-only initialization \[deg\].
-    #[arg(long, default_value_t = MrclamOptions::default().parallax_deg)]
-    pub parallax: f64,
+    /// Minimum parallax of a two-view initialization \[deg\] (default: 4 for
+    /// bearing-two-view-inverse-depth, 10 for bearing).
+    #[arg(long)]
+    pub parallax: Option<f64>,
     /// Prior inverse depth of a new inverse-depth landmark \[1/m\].
     #[arg(long, default_value_t = MrclamOptions::default().rho_prior)]
     pub rho_prior: f64,
     /// Prior σ of the inverse depth \[1/m\].
     #[arg(long, default_value_t = MrclamOptions::default().sigma_rho)]
     pub sigma_rho: f64,
-    /// Linearizations per update (1: plain EKF; more: iterated EKF).
-    #[arg(long, default_value_t = MrclamOptions::default().iterations)]
-    pub iterations: usize,
+    /// Linearizations per update (1: plain EKF; more: iterated EKF; default: 3 for
+    /// bearing-two-view-inverse-depth, 1 otherwise).
+    #[arg(long)]
+    pub iterations: Option<usize>,
     /// Observation Jacobians: observability-constrained (default) or the standard EKF's.
     #[arg(long, value_enum, default_value_t = JacobianKind::ObservabilityConstrained)]
     pub jacobians: JacobianKind,
@@ -91,6 +93,7 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
         ModelKind::RangeBearing => PlanarModel::RangeBearing,
         ModelKind::Bearing => PlanarModel::Bearing,
         ModelKind::BearingInverseDepth => PlanarModel::BearingInverseDepth,
+        ModelKind::BearingTwoViewInverseDepth => PlanarModel::BearingTwoViewInverseDepth,
     };
     let base = MrclamOptions::for_model(model);
     let options = MrclamOptions {
@@ -102,11 +105,11 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
         sigma_bearing: args.sigma_bearing,
         odometry_delay_s: args.odometry_delay,
         gate_probability: args.gate,
-        parallax_deg: args.parallax,
+        parallax_deg: args.parallax.unwrap_or(base.parallax_deg),
         rho_prior: args.rho_prior,
         sigma_rho: args.sigma_rho,
         duration_s: args.duration,
-        iterations: args.iterations,
+        iterations: args.iterations.unwrap_or(base.iterations),
         range_fraction: args.range_fraction,
         drop_after_gated: match args.drop_after_gated {
             Some(0) => None,

@@ -15,9 +15,9 @@
 //! (see [`BearingOnly`](crate::BearingOnly)).
 
 use nalgebra::{SMatrix, SVector, Vector1, Vector2};
-use vslam_geometry::{Pose2, wrap_angle};
+use vslam_geometry::{Pose2, angle_diff, wrap_angle};
 
-use crate::error::{finite_pose, finite_slice, positive};
+use crate::error::{finite_pose, finite_slice, non_negative, positive};
 use crate::planar::{bearing_noise, bearing_residual, in_fov, validate_bearing};
 use crate::{
     Initialization, InverseModel, ObservationLinearization, ObservationModel, PlanarFov,
@@ -96,24 +96,61 @@ impl InverseDepthBearing {
         );
         Ok((p, j))
     }
+}
 
-    /// The unnormalized direction (u, w) = ρ (p − robot) and its squared norm.
-    fn direction(robot: &Pose2, m: &InverseDepthLandmark) -> Result<(f64, f64, f64), SensorError> {
-        finite_pose(robot)?;
-        finite_slice("inverse-depth landmark", m.as_slice())?;
-        let (s, c) = m[2].sin_cos();
-        let u = m[3] * (m[0] - robot.x) + c;
-        let w = m[3] * (m[1] - robot.y) + s;
-        let q = u * u + w * w;
-        if !(q > 1e-18) {
-            // |(cos φ, sin φ)| = 1, so the direction only vanishes for ρ ≠ 0, where
-            // |p − robot| = √q / |ρ|.
-            return Err(SensorError::ZeroRange {
-                range: q.sqrt() / m[3].abs(),
-            });
-        }
-        Ok((u, w, q))
+/// The unnormalized direction (u, w) = ρ (p − robot) and its squared norm.
+fn direction(robot: &Pose2, m: &InverseDepthLandmark) -> Result<(f64, f64, f64), SensorError> {
+    finite_pose(robot)?;
+    finite_slice("inverse-depth landmark", m.as_slice())?;
+    let (s, c) = m[2].sin_cos();
+    let u = m[3] * (m[0] - robot.x) + c;
+    let w = m[3] * (m[1] - robot.y) + s;
+    let q = u * u + w * w;
+    if !(q > 1e-18) {
+        // |(cos φ, sin φ)| = 1, so the direction only vanishes for ρ ≠ 0, where
+        // |p − robot| = √q / |ρ|.
+        return Err(SensorError::ZeroRange {
+            range: q.sqrt() / m[3].abs(),
+        });
     }
+    Ok((u, w, q))
+}
+
+/// The bearing of an inverse-depth landmark and its Jacobians (both inverse-depth models).
+fn linearize_bearing(
+    robot: &Pose2,
+    m: &InverseDepthLandmark,
+) -> Result<ObservationLinearization<1, 4>, SensorError> {
+    let (u, w, q) = direction(robot, m)?;
+    let (s, c) = m[2].sin_cos();
+    let rho = m[3];
+    let (dx0, dy0) = (m[0] - robot.x, m[1] - robot.y);
+    Ok(ObservationLinearization {
+        z: Vector1::new(wrap_angle(w.atan2(u) - robot.theta)),
+        d_robot: SMatrix::<f64, 1, 3>::new(w * rho / q, -u * rho / q, -1.0),
+        d_landmark: SMatrix::<f64, 1, 4>::new(
+            -w * rho / q,
+            u * rho / q,
+            (u * c + w * s) / q,
+            (u * dy0 - w * dx0) / q,
+        ),
+    })
+}
+
+/// The bearing with the field of view enforced (both inverse-depth models); ρ ≤ 0 is at
+/// infinite range.
+fn observe_bearing(
+    fov: &PlanarFov,
+    robot: &Pose2,
+    m: &InverseDepthLandmark,
+) -> Result<Vector1<f64>, SensorError> {
+    let z = linearize_bearing(robot, m)?.z;
+    let range = match InverseDepthBearing::point(m) {
+        Ok((p, _)) => ((p.x - robot.x).powi(2) + (p.y - robot.y).powi(2)).sqrt(),
+        Err(_) => f64::INFINITY,
+    };
+    in_fov(fov, range, z[0])?;
+    Ok(z)
 }
 
 impl ObservationModel<1, 4> for InverseDepthBearing {
@@ -135,37 +172,18 @@ impl ObservationModel<1, 4> for InverseDepthBearing {
         robot: &Pose2,
         m: &InverseDepthLandmark,
     ) -> Result<ObservationLinearization<1, 4>, SensorError> {
-        let (u, w, q) = Self::direction(robot, m)?;
-        let (s, c) = m[2].sin_cos();
-        let rho = m[3];
-        let (dx0, dy0) = (m[0] - robot.x, m[1] - robot.y);
-        Ok(ObservationLinearization {
-            z: Vector1::new(wrap_angle(w.atan2(u) - robot.theta)),
-            d_robot: SMatrix::<f64, 1, 3>::new(w * rho / q, -u * rho / q, -1.0),
-            d_landmark: SMatrix::<f64, 1, 4>::new(
-                -w * rho / q,
-                u * rho / q,
-                (u * c + w * s) / q,
-                (u * dy0 - w * dx0) / q,
-            ),
-        })
+        linearize_bearing(robot, m)
     }
 
     /// The bearing, with the field of view enforced; a landmark with ρ ≤ 0 (at infinity or
     /// behind its first view) is at infinite range.
     fn observe(
         &self,
-        s: &(),
+        _: &(),
         robot: &Pose2,
         m: &InverseDepthLandmark,
     ) -> Result<Vector1<f64>, SensorError> {
-        let z = self.linearize(s, robot, m)?.z;
-        let range = match Self::point(m) {
-            Ok((p, _)) => ((p.x - robot.x).powi(2) + (p.y - robot.y).powi(2)).sqrt(),
-            Err(_) => f64::INFINITY,
-        };
-        in_fov(&self.fov, range, z[0])?;
-        Ok(z)
+        observe_bearing(&self.fov, robot, m)
     }
 
     fn noise(&self) -> SMatrix<f64, 1, 1> {
@@ -226,5 +244,193 @@ impl InverseModel<1, 4> for InverseDepthBearing {
         let mut p = SMatrix::<f64, 4, 4>::zeros();
         p[(3, 3)] = self.sigma_rho.powi(2);
         p
+    }
+}
+
+/// Bearing-only sensor over inverse-depth landmarks, initialized from **two views**
+/// (delayed, like [`BearingOnly`](crate::BearingOnly)): z = b with noise σ_b².
+///
+/// The landmark is anchored at the first view: (x₀, y₀) is its position, φ = θ₁ + b₁ its
+/// ray, and ρ the inverse of the depth along that ray where the second view's ray crosses
+/// it. With cᵢ the view positions and uᵢ = (cos φᵢ, sin φᵢ),
+///
+/// ρ = (u₁ × u₂) / ((c₂ − c₁) × u₂) = sin(φ₂ − φ₁) / ((x₂ − x₁) sin φ₂ − (y₂ − y₁) cos φ₂),
+///
+/// which is nearly linear in the bearings when the parallax is small. So the pair needs
+/// far less parallax than a Euclidean triangulation before its Gaussian is a fair
+/// description: the depth may be poorly known, its inverse is not badly linearized.
+/// The observation model is [`InverseDepthBearing`]'s.
+///
+/// ```
+/// use vslam_sensors::{InverseDepthBearing, InverseModel, ObservationModel, TwoViewInverseDepth, View};
+/// use vslam_geometry::Pose2;
+/// use nalgebra::{Vector2, Vector4};
+/// let s = TwoViewInverseDepth::new(0.01);
+/// // The point (4, 3) seen from (0, 0) and from (2, 0):
+/// let m = Vector4::new(0.0, 0.0, 3f64.atan2(4.0), 0.2);
+/// let views: Vec<View<(), 1>> = [Pose2::new(0.0, 0.0, 0.1), Pose2::new(2.0, 0.0, 0.4)]
+///     .iter()
+///     .map(|&pose| View { pose, setting: (), z: s.observe(&(), &pose, &m).unwrap() })
+///     .collect();
+/// let init = s.initialize(&views).unwrap();
+/// let (p, _) = InverseDepthBearing::point(&init.landmark).unwrap();
+/// assert!((p - Vector2::new(4.0, 3.0)).norm() < 1e-9);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TwoViewInverseDepth {
+    /// σ_b \[rad\].
+    pub sigma_bearing: f64,
+    /// Field of view (the range limits apply to simulated observations only).
+    pub fov: PlanarFov,
+    /// The smallest parallax \[rad\] [`InverseModel::initialize`] accepts (the map manager's
+    /// own threshold decides when to try).
+    pub min_parallax_rad: f64,
+    /// The smallest depth \[m\] along either view's ray; a crossing nearer than this (or
+    /// behind a view) is refused.
+    pub min_range: f64,
+}
+
+impl TwoViewInverseDepth {
+    /// A sensor with the given bearing noise, unlimited field of view, 0.5° minimum
+    /// parallax and 0.05 m minimum depth.
+    pub fn new(sigma_bearing: f64) -> Self {
+        Self {
+            sigma_bearing,
+            fov: PlanarFov::default(),
+            min_parallax_rad: 0.5f64.to_radians(),
+            min_range: 0.05,
+        }
+    }
+}
+
+impl ObservationModel<1, 4> for TwoViewInverseDepth {
+    type Setting = ();
+
+    /// σ_bearing finite and > 0, the thresholds finite and ≥ 0, a valid field of view.
+    fn validate(&self) -> Result<(), SensorError> {
+        positive("sigma_bearing", self.sigma_bearing)?;
+        non_negative("min_parallax_rad", self.min_parallax_rad)?;
+        non_negative("min_range", self.min_range)?;
+        self.fov.validate()
+    }
+
+    /// As [`InverseDepthBearing`]'s.
+    fn linearize(
+        &self,
+        _: &(),
+        robot: &Pose2,
+        m: &InverseDepthLandmark,
+    ) -> Result<ObservationLinearization<1, 4>, SensorError> {
+        linearize_bearing(robot, m)
+    }
+
+    /// As [`InverseDepthBearing`]'s.
+    fn observe(
+        &self,
+        _: &(),
+        robot: &Pose2,
+        m: &InverseDepthLandmark,
+    ) -> Result<Vector1<f64>, SensorError> {
+        observe_bearing(&self.fov, robot, m)
+    }
+
+    fn noise(&self) -> SMatrix<f64, 1, 1> {
+        bearing_noise(self.sigma_bearing)
+    }
+
+    fn residual(&self, a: &Vector1<f64>, b: &Vector1<f64>) -> Vector1<f64> {
+        bearing_residual(a, b)
+    }
+
+    fn validate_measurement(&self, z: &Vector1<f64>) -> Result<(), SensorError> {
+        validate_bearing(z)
+    }
+}
+
+impl InverseModel<1, 4> for TwoViewInverseDepth {
+    const MIN_VIEWS: usize = 2;
+
+    /// The angle between the two world rays θᵢ + bᵢ.
+    fn parallax(&self, views: &[View<(), 1>]) -> Option<f64> {
+        let [a, b] = views else { return None };
+        Some(angle_diff(a.pose.theta + a.z[0], b.pose.theta + b.z[0]).abs())
+    }
+
+    /// m = (x₁, y₁, θ₁ + b₁, ρ) from views \[first, second\] (see the type's docs), with
+    /// the Jacobians of ρ = N / D by the quotient rule.
+    ///
+    /// # Errors
+    /// [`SensorError::NotEnoughViews`] unless exactly two views, [`SensorError::NonFinite`],
+    /// [`SensorError::InsufficientParallax`] below `min_parallax_rad` (or rays within it
+    /// of anti-parallel), and [`SensorError::TriangulatedBehind`] when the rays cross
+    /// behind a view or nearer than `min_range`.
+    fn initialize(&self, views: &[View<(), 1>]) -> Result<Initialization<1, 4>, SensorError> {
+        let [v1, v2] = views else {
+            return Err(SensorError::NotEnoughViews {
+                needed: 2,
+                got: views.len(),
+            });
+        };
+        for v in views {
+            finite_pose(&v.pose)?;
+            self.validate_measurement(&v.z)?;
+        }
+        let parallax = self.parallax(views).unwrap_or(0.0);
+        let par = parallax.min(std::f64::consts::PI - parallax);
+        if !(par >= self.min_parallax_rad) {
+            return Err(SensorError::InsufficientParallax {
+                parallax_rad: par,
+                min_rad: self.min_parallax_rad,
+            });
+        }
+        let phi1 = v1.pose.theta + v1.z[0];
+        let phi2 = v2.pose.theta + v2.z[0];
+        let (s1, c1) = phi1.sin_cos();
+        let (s2, c2) = phi2.sin_cos();
+        let (dx, dy) = (v2.pose.x - v1.pose.x, v2.pose.y - v1.pose.y);
+        // u₁ × u₂, (c₂ − c₁) × u₂ and (c₂ − c₁) × u₁: the depths along the two rays are
+        // d₁ = D / N and d₂ = D₂ / N.
+        let n = c1 * s2 - s1 * c2;
+        let d = dx * s2 - dy * c2;
+        let d2 = dx * s1 - dy * c1;
+        for (view, num) in [(0, d), (1, d2)] {
+            let depth = num / n;
+            if !(depth >= self.min_range) {
+                return Err(SensorError::TriangulatedBehind { view, depth });
+            }
+        }
+        let rho = n / d;
+        // ∂N/∂φ₁ = −cos(φ₂ − φ₁), ∂N/∂φ₂ = cos(φ₂ − φ₁); D depends on x₁, y₁, x₂, y₂, φ₂.
+        let cn = c1 * c2 + s1 * s2;
+        let dd_dphi2 = dx * c2 + dy * s2;
+        let quot = |dn: f64, dd: f64| (dn * d - n * dd) / (d * d);
+        let d_rho_dx1 = quot(0.0, -s2);
+        let d_rho_dy1 = quot(0.0, c2);
+        let d_rho_dphi1 = quot(-cn, 0.0);
+        let d_rho_dx2 = quot(0.0, s2);
+        let d_rho_dy2 = quot(0.0, -c2);
+        let d_rho_dphi2 = quot(cn, dd_dphi2);
+        #[rustfmt::skip]
+        let d_pose1 = SMatrix::<f64, 4, 3>::new(
+            1.0, 0.0, 0.0,
+            0.0, 1.0, 0.0,
+            0.0, 0.0, 1.0,
+            d_rho_dx1, d_rho_dy1, d_rho_dphi1,
+        );
+        #[rustfmt::skip]
+        let d_pose2 = SMatrix::<f64, 4, 3>::new(
+            0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0,
+            d_rho_dx2, d_rho_dy2, d_rho_dphi2,
+        );
+        Ok(Initialization {
+            landmark: SVector::<f64, 4>::new(v1.pose.x, v1.pose.y, phi1, rho),
+            d_poses: vec![d_pose1, d_pose2],
+            d_measurements: vec![
+                SMatrix::<f64, 4, 1>::new(0.0, 0.0, 1.0, d_rho_dphi1),
+                SMatrix::<f64, 4, 1>::new(0.0, 0.0, 0.0, d_rho_dphi2),
+            ],
+        })
     }
 }

@@ -36,7 +36,7 @@ mod traits;
 mod unicycle;
 
 pub use error::SensorError;
-pub use inverse_depth::{InverseDepthBearing, InverseDepthLandmark};
+pub use inverse_depth::{InverseDepthBearing, InverseDepthLandmark, TwoViewInverseDepth};
 pub use planar::{BearingOnly, PlanarFov, RangeBearing};
 pub use ptz::{
     ImageSize, Intrinsics, Matrix2x3, PixelNoise, Projection, PtzCamera, TriangulationConfig,
