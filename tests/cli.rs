@@ -204,7 +204,12 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
         "/../shared/data/mrclam/MRCLAM_Dataset6"
     );
     let dir = temp_dir("mrclam");
-    for model in ["range-bearing", "bearing", "bearing-inverse-depth"] {
+    for model in [
+        "range-bearing",
+        "bearing",
+        "bearing-inverse-depth",
+        "bearing-two-view-inverse-depth",
+    ] {
         let out = dir.join(model);
         let o = bin()
             .args([
@@ -229,11 +234,19 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
             s["ate_odometry_m"].as_f64().unwrap(),
             s["ate_estimate_m"].as_f64().unwrap(),
         );
-        // Range–bearing beats odometry on this slice (0.16 m against 0.38 m). Two-view
-        // bearing-only does not (0.46 m), and the inverse-depth model only just does
-        // (0.376 m), so for those only the end-to-end path is checked.
+        // Range–bearing beats odometry on this slice (0.15 m against 0.38 m). The two-view
+        // bearing-only models do not (0.45 m), and the one-view inverse-depth model only
+        // just does (0.37 m), so for those only the end-to-end path is checked.
         if model == "range-bearing" {
             assert!(est < odo, "{model}: estimate ATE {est} vs odometry {odo}");
+        }
+        // The model's own defaults reach the run when no option overrides them.
+        if model == "bearing-two-view-inverse-depth" {
+            assert_eq!(s["options"]["parallax_deg"], 4.0);
+            assert_eq!(s["options"]["iterations"], 3);
+        } else {
+            assert_eq!(s["options"]["parallax_deg"], 10.0);
+            assert_eq!(s["options"]["iterations"], 1);
         }
         assert!(est.is_finite() && odo > 0.0);
         assert!(s["landmarks_mapped"].as_u64().unwrap() > 0);

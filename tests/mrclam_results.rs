@@ -1,8 +1,9 @@
 //! The README's MRCLAM Dataset 6 results, re-measured: full runs of all five robots with the
 //! default options (0.2–0.3 s per robot in release mode). These pin the targets
 //! for range–bearing with known association, bearing-only's per-robot target (two-view
-//! triangulation), the inverse-depth model's per-robot and aligned targets, and the
-//! nearest-neighbour run's "no duplicate landmarks".
+//! triangulation), the one-view inverse-depth model's per-robot and aligned targets, every
+//! bearing-only target for the two-view inverse-depth model, and the nearest-neighbour
+//! run's "no duplicate landmarks".
 
 use vslam::mrclam::{MrclamOptions, PlanarModel, run};
 use vslam_datasets::Mrclam;
@@ -98,6 +99,31 @@ fn inverse_depth_bearing_meets_the_per_robot_and_aligned_targets() {
         assert_eq!(s["landmarks_mapped"], 15, "robot {}", s["robot"]);
     }
     let (ma, aligned) = median_of(&runs, "ate_aligned_estimate_m");
+    assert!(ma <= 0.3, "median aligned ATE {ma:.3} m over {aligned:?}");
+}
+
+/// Bearing-only with two-view initialization over inverse-depth landmarks meets every
+/// bearing-only target: ≤ 0.75 × odometry on each robot (worst 0.58), median ATE ≤ 0.5 m
+/// (0.39) and aligned median ≤ 0.3 m (0.22).
+///
+/// Less fragile than the one-view model, but not robust either (the README lists the
+/// variants): 8 of 12 variants of the settings still meet every target. A numerical
+/// change that fails this test has changed a reported result; re-measure the README rows.
+#[test]
+fn two_view_inverse_depth_bearing_meets_every_bearing_only_target() {
+    let options = MrclamOptions::for_model(PlanarModel::BearingTwoViewInverseDepth);
+    assert_eq!(
+        (
+            options.parallax_deg,
+            options.iterations,
+            options.replay_views
+        ),
+        (4.0, 3, 16)
+    );
+    let runs = five_robots(&options, 0.75);
+    let (m, ate) = median_of(&runs, "ate_estimate_m");
+    let (ma, aligned) = median_of(&runs, "ate_aligned_estimate_m");
+    assert!(m <= 0.5, "median ATE {m:.3} m over {ate:?}");
     assert!(ma <= 0.3, "median aligned ATE {ma:.3} m over {aligned:?}");
 }
 

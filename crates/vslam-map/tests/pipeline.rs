@@ -1,5 +1,5 @@
-//! The SLAM pipeline end to end on synthetic worlds: noise-free convergence for all three
-//! sensor models and both initialization forms, consistency with noise, association
+//! The SLAM pipeline end to end on synthetic worlds: noise-free convergence for every
+//! sensor model and both initialization forms, consistency with noise, association
 //! without identities (NN and JCBB), bounded buffer and map, and bad input.
 
 mod common;
@@ -14,8 +14,8 @@ use vslam_map::{
     Slam, SlamConfig,
 };
 use vslam_sensors::{
-    BearingOnly, InverseDepthBearing, ObservationModel, PtzCamera, RangeBearing, SensorError,
-    Unicycle, UnicycleNoise,
+    BearingOnly, InverseDepthBearing, InverseModel, ObservationModel, PtzCamera, RangeBearing,
+    SensorError, TwoViewInverseDepth, Unicycle, UnicycleNoise,
 };
 
 /// Odometry noise with these σ per step (no velocity-proportional part, no density).
@@ -108,12 +108,18 @@ fn noise_free_planar_models() {
     let mut s1 = slam_at_origin(filter_noise(), rb, SlamConfig::default());
     let bo = BearingOnly::new(0.01);
     let mut s2 = slam_at_origin(filter_noise(), bo, SlamConfig::default());
+    let mut s3 = slam_at_origin(
+        filter_noise(),
+        TwoViewInverseDepth::new(0.01),
+        SlamConfig::default(),
+    );
     for s in &traj {
         let o1 = observe(&rb, (), &s.truth, &world, &[0.0, 0.0], &mut rng);
         let o2 = observe(&bo, (), &s.truth, &world, &[0.0], &mut rng);
         s1.step(&s.control, s.dt, &o1).unwrap();
         s2.step(&s.control, s.dt, &o2).unwrap();
-        for p in [s1.pose(), s2.pose()] {
+        s3.step(&s.control, s.dt, &o2).unwrap();
+        for p in [s1.pose(), s2.pose(), s3.pose()] {
             assert!((p.x - s.truth.x).abs() < 1e-6 && (p.y - s.truth.y).abs() < 1e-6);
         }
     }
@@ -128,6 +134,12 @@ fn noise_free_planar_models() {
     }
     for l in s2.landmarks() {
         assert!((l.mean - world[l.info.feature.unwrap().0 as usize]).norm() <= 1e-6);
+    }
+    // The two-view inverse-depth model sees the same bearings and maps the same points.
+    assert_eq!(s3.num_landmarks(), s2.num_landmarks());
+    for l in s3.landmarks() {
+        let (p, _) = InverseDepthBearing::point(&l.mean).unwrap();
+        assert!((p - world[l.info.feature.unwrap().0 as usize]).norm() <= 1e-6);
     }
 }
 
@@ -240,15 +252,17 @@ fn three_sigma_fraction(form: InitForm) -> (f64, usize) {
 
 /// Fraction of inverse-depth landmarks (seen ≥ 20 times) whose Euclidean point lies inside
 /// its 3σ ellipse (χ²₂ ≤ 11.83), over seeded noisy runs (odometry σ = 0.01 per step,
-/// bearings σ = 0.01 rad), with the prior ρ₀ = `rho` ± `sigma_rho`; and their mean NEES.
-fn inverse_depth_three_sigma_fraction(rho: f64, sigma_rho: f64) -> (f64, f64, usize) {
+/// bearings σ = 0.01 rad) of `sensor` under `config`; and their mean NEES.
+fn inverse_depth_three_sigma_fraction<O>(sensor: O, config: SlamConfig) -> (f64, f64, usize)
+where
+    O: InverseModel<1, 4, Setting = ()> + Copy,
+{
     let world = ring2(16, 5.0);
     let noise = per_step_noise(0.01, 0.01);
-    let s = InverseDepthBearing::new(0.01, rho, sigma_rho);
     let bo = BearingOnly::new(0.01);
     let (mut inside, mut total, mut nees) = (0usize, 0usize, 0.0);
     for seed in 0..8 {
-        let mut slam = slam_at_origin(noise, s, SlamConfig::default());
+        let mut slam = slam_at_origin(noise, sensor, config);
         let mut rng = ChaCha8Rng::seed_from_u64(200 + seed);
         for st in &circle(300, 0.1, 0.5, 2.0, noise, seed) {
             let obs = observe(&bo, (), &st.truth, &world, &[0.01], &mut rng);
@@ -274,14 +288,38 @@ fn inverse_depth_three_sigma_fraction(rho: f64, sigma_rho: f64) -> (f64, f64, us
 /// for landmarks 3–7 m away) fails the same check.
 #[test]
 fn inverse_depth_landmarks_within_three_sigma() {
-    let (wide, nees, n) = inverse_depth_three_sigma_fraction(0.4, 0.4);
+    let one_view = |rho, sigma_rho| {
+        inverse_depth_three_sigma_fraction(
+            InverseDepthBearing::new(0.01, rho, sigma_rho),
+            SlamConfig::default(),
+        )
+    };
+    let (wide, nees, n) = one_view(0.4, 0.4);
     assert!(wide >= 0.95, "ρ₀ = 0.4 ± 0.4: {wide:.3} of {n} inside 3σ");
     assert!((1.2..=3.0).contains(&nees), "mean NEES {nees:.2} over {n}");
-    let (tight, _, n) = inverse_depth_three_sigma_fraction(0.5, 0.01);
+    let (tight, _, n) = one_view(0.5, 0.01);
     assert!(
         tight < 0.6,
         "an over-confident prior is expected to fail: {tight:.3} of {n}"
     );
+}
+
+/// Two-view inverse-depth landmarks, initialized at only 4° of parallax from a cloned
+/// pose and the current one (with the sightings taken meanwhile replayed, and iterated
+/// updates, as on MRCLAM), are as consistent: ≥ 95 % inside 3σ and a mean NEES near 2
+/// (measured: 100 % and 1.79 over 128 landmarks).
+#[test]
+fn two_view_inverse_depth_landmarks_within_three_sigma() {
+    let config = SlamConfig {
+        min_parallax_rad: 4f64.to_radians(),
+        replay_views: 16,
+        iterations: 3,
+        ..SlamConfig::default()
+    };
+    let (inside, nees, n) =
+        inverse_depth_three_sigma_fraction(TwoViewInverseDepth::new(0.01), config);
+    assert!(inside >= 0.95, "{inside:.3} of {n} inside 3σ");
+    assert!((1.2..=3.0).contains(&nees), "mean NEES {nees:.2} over {n}");
 }
 
 /// Nearest neighbour without identities on a map of nearby landmarks: no wrong match.
