@@ -259,8 +259,10 @@ pub enum MrclamError {
     /// The model refused its parameters.
     #[error("model: {0}")]
     Sensor(#[from] vslam_sensors::SensorError),
-    /// Ground truth does not cover the first odometry time.
-    #[error("no ground truth at the first odometry time: cannot start from the true pose")]
+    /// Ground truth does not cover the first odometry time (raw, or shifted by the delay).
+    #[error(
+        "no ground truth at the first odometry time (raw or delayed): cannot start from the true pose"
+    )]
     NoStartPose,
     /// Nothing to evaluate.
     #[error("no step has ground truth to evaluate against")]
@@ -300,7 +302,8 @@ fn map_config(o: &MrclamOptions) -> SlamConfig {
 /// # Errors
 /// [`MrclamError::InvalidOption`] for options out of range, [`MrclamError::Sensor`] and
 /// [`MrclamError::Map`] when a model or the pipeline refuses its parameters,
-/// [`MrclamError::NoStartPose`] without ground truth at the first odometry time, and
+/// [`MrclamError::NoStartPose`] without ground truth at the first odometry time (raw, or
+/// shifted by the delay), and
 /// [`MrclamError::NothingEvaluated`] when no step has ground truth.
 pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, MrclamError> {
     options.validate()?;

@@ -1,5 +1,5 @@
-//! MRCLAM run options out of range are refused by name before any work, and odd but
-//! finite options (a huge odometry delay) never panic.
+//! MRCLAM run options out of range are refused by name before any work, odd but finite
+//! options (a huge odometry delay) never panic, and the start pose follows the delay.
 
 use vslam::mrclam::{MrclamError, MrclamOptions, PlanarModel, run};
 use vslam_datasets::Mrclam;
@@ -109,17 +109,18 @@ fn out_of_range_options_are_refused_by_name() {
     assert!(e.to_string().contains("rho_prior"), "{e}");
 }
 
-/// Odometry delayed so far back that every step ends before the first raw odometry time,
-/// while ground truth (which starts earlier) still covers some of them: the raw dead-reckoning baseline then has
-/// no sample yet and stays at the start pose (this indexed an empty list before).
+/// Odometry delayed back (a negative delay) so that every step ends before the first raw
+/// odometry time, while ground truth (which starts 12 s earlier) still covers them: the
+/// raw dead-reckoning baseline then has no sample yet and stays at its start pose (this
+/// indexed an empty list before). Delayed back past the start of ground truth, there is
+/// no true pose to start from, and the run says so.
 #[test]
 fn a_delay_past_the_whole_run_keeps_the_baseline_at_the_start() {
     let robot = Mrclam::load(std::path::Path::new(DATA), 1).unwrap();
     let t0 = robot.first_odometry_time().unwrap();
-    let t_last = robot.odometry.last().unwrap().t;
     // A 1 ms run: no sighting falls in it, so every step is a shifted odometry row.
     let options = MrclamOptions {
-        odometry_delay_s: -(t_last - t0) - 2.0,
+        odometry_delay_s: -5.0,
         duration_s: Some(1e-3),
         ..MrclamOptions::default()
     };
@@ -131,4 +132,44 @@ fn a_delay_past_the_whole_run_keeps_the_baseline_at_the_start() {
             .iter()
             .all(|rec| rec.odometry == start && rec.t < t0)
     );
+    let t_last = robot.odometry.last().unwrap().t;
+    let before_truth = MrclamOptions {
+        odometry_delay_s: -(t_last - t0) - 2.0,
+        ..options
+    };
+    assert!(matches!(
+        run(&robot, &before_truth),
+        Err(MrclamError::NoStartPose)
+    ));
+}
+
+/// The estimate starts from the true pose at the first odometry time of the odometry it
+/// runs on, which the delay shifts: its first record (at the first stamp + delay) is the
+/// truth there. Robot 2 starts turning at 0.4 rad/s, so starting from the pose at the raw
+/// first stamp would leave the estimate 0.06 rad off before any motion.
+#[test]
+fn the_estimate_starts_at_the_truth_of_the_delayed_first_odometry_time() {
+    let robot = Mrclam::load(std::path::Path::new(DATA), 2).unwrap();
+    let first = robot.first_odometry_time().unwrap();
+    for delay in [0.0, 0.2, 0.35] {
+        let options = MrclamOptions {
+            odometry_delay_s: delay,
+            duration_s: Some(3.0),
+            ..MrclamOptions::default()
+        };
+        let r = run(&robot, &options).unwrap();
+        let rec = &r.records[0];
+        assert!(
+            (rec.t - (first + delay)).abs() < 1e-9,
+            "delay {delay}: t {}",
+            rec.t
+        );
+        let (e, t) = (rec.estimate, rec.truth);
+        assert!(
+            (e.x - t.x).abs() < 1e-9
+                && (e.y - t.y).abs() < 1e-9
+                && (e.theta - t.theta).abs() < 1e-9,
+            "delay {delay}: estimate {e:?} vs truth {t:?}"
+        );
+    }
 }
