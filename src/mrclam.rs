@@ -1,10 +1,11 @@
 //! SLAM on the UTIAS MRCLAM dataset (Leung et al., IJRR 2011) with the planar
-//! range–bearing or bearing-only models (two-view triangulation, or inverse depth): the
-//! loader of `vslam-datasets`, the pipeline of `vslam-map`, and the metrics, files and
-//! figures of `vslam-sim`.
+//! range–bearing or bearing-only models (two-view triangulation into Euclidean or
+//! inverse-depth landmarks, or one-view inverse depth): the loader of `vslam-datasets`,
+//! the pipeline of `vslam-map`, and the metrics, files and figures of `vslam-sim`.
 //!
-//! The run starts from the ground-truth pose at the first odometry time (so no alignment
-//! is needed) and is evaluated, every `record_every_s`, wherever ground truth exists.
+//! The run starts from the ground-truth pose at the first odometry time of the delayed
+//! odometry (so no alignment is needed) and is evaluated, every `record_every_s`,
+//! wherever ground truth exists.
 //!
 //! Default noise parameters, chosen from the data (the data README's measured properties,
 //! and residuals of the odometry and the measurements against the motion-capture truth,
@@ -42,6 +43,12 @@
 //!   (a prior that holds infinity and the nearest depth), not a fit: the README gives
 //!   what other priors do. Landmarks are dropped after 5 gated observations, as for the
 //!   two-view model.
+//! - the two-view inverse-depth model ([`PlanarModel::BearingTwoViewInverseDepth`]):
+//!   initialization at 4° of parallax and 3 iterations per update, with the replay and
+//!   dropping of the Euclidean two-view model. The inverse depth of a pair of views is
+//!   nearly linear in its bearings, so it needs far less parallax than a Euclidean point;
+//!   iterating deals with bearings taken while the position σ is as large as the range.
+//!   Both were chosen on the five robots; the README gives the grid around them.
 //!
 //! The odometry baseline (`ate_odometry_m`) is dead reckoning of the *raw* odometry, as in
 //! the data README.
