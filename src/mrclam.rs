@@ -44,7 +44,7 @@
 //!   what other priors do. Landmarks are dropped after 5 gated observations, as for the
 //!   two-view model.
 //! - the two-view inverse-depth model ([`PlanarModel::BearingTwoViewInverseDepth`]):
-//!   initialization at 4° of parallax and 3 iterations per update, with the replay and
+//!   initialization at 5° of parallax and 3 iterations per update, with the replay and
 //!   dropping of the Euclidean two-view model. The inverse depth of a pair of views is
 //!   nearly linear in its bearings, so it needs far less parallax than a Euclidean point;
 //!   iterating deals with bearings taken while the position σ is as large as the range.
@@ -212,7 +212,7 @@ impl MrclamOptions {
     /// The defaults for one model: [`MrclamOptions::default`] with `model` set, for every
     /// bearing-only model `drop_after_gated = Some(5)`, for the two two-view ones
     /// `replay_views = 16` (the one-view inverse-depth model has no views waiting), and
-    /// for the two-view inverse-depth one `parallax_deg = 4` and `iterations = 3`.
+    /// for the two-view inverse-depth one `parallax_deg = 5` and `iterations = 3`.
     pub fn for_model(model: PlanarModel) -> Self {
         let bearing = matches!(
             model,
@@ -225,7 +225,7 @@ impl MrclamOptions {
             replay_views: if bearing { 16 } else { 0 },
             ..if model == PlanarModel::BearingTwoViewInverseDepth {
                 Self {
-                    parallax_deg: 4.0,
+                    parallax_deg: 5.0,
                     iterations: 3,
                     ..Self::default()
                 }

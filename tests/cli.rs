@@ -242,7 +242,7 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
         }
         // The model's own defaults reach the run when no option overrides them.
         if model == "bearing-two-view-inverse-depth" {
-            assert_eq!(s["options"]["parallax_deg"], 4.0);
+            assert_eq!(s["options"]["parallax_deg"], 5.0);
             assert_eq!(s["options"]["iterations"], 3);
         } else {
             assert_eq!(s["options"]["parallax_deg"], 10.0);

@@ -118,7 +118,7 @@ fn two_view_inverse_depth_bearing_meets_every_bearing_only_target() {
             options.iterations,
             options.replay_views
         ),
-        (4.0, 3, 16)
+        (5.0, 3, 16)
     );
     let runs = five_robots(&options, 0.75);
     let (m, ate) = median_of(&runs, "ate_estimate_m");

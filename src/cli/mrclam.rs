@@ -45,7 +45,7 @@ pub struct MrclamArgs {
     /// χ² gate probability.
     #[arg(long, default_value_t = MrclamOptions::default().gate_probability)]
     pub gate: f64,
-    /// Minimum parallax of a two-view initialization \[deg\] (default: 4 for
+    /// Minimum parallax of a two-view initialization \[deg\] (default: 5 for
     /// bearing-two-view-inverse-depth, 10 for bearing).
     #[arg(long)]
     pub parallax: Option<f64>,

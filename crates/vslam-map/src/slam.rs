@@ -114,9 +114,18 @@ pub struct SlamConfig {
     pub jcbb: JcbbConfig,
     /// Odometry-failure recovery (slip, lift): `None` disables it.
     pub fault_recovery: Option<FaultRecovery>,
-    /// Iterations of the block update: 1 is the plain EKF; more relinearize at the
+    /// Linearizations of the block update: 1 is the plain EKF; more relinearize at the
     /// updated estimate (iterated EKF), which helps when the prior is far off (a long
     /// stretch without observations).
+    ///
+    /// The iterated EKF is Gauss–Newton on the MAP cost
+    /// J(x) = ‖x − x₀‖²_P⁻¹ + Σ ‖z ⊖ h(x)‖²_R⁻¹ (x₀, P: the prior). Each iterate after
+    /// the plain EKF step is kept only if it lowers J; the first that does not ends the
+    /// iterations. Without that check Gauss–Newton can overshoot far: on MRCLAM a bearing
+    /// seen while the position σ was about the range to the landmark turned the heading
+    /// 1.7 rad, ending at an NIS of 1106. [`StepReport::iterations`] and
+    /// [`StepReport::iterated_cost`] tell what happened. The check costs one small solve
+    /// per iterate (the prior term is wᵀ (S − R) w, in measurement space).
     pub iterations: usize,
     /// Observability-constrained Jacobians (the OC-EKF of Huang, Mourikis & Roumeliotis,
     /// IJRR 2010). Relative measurements cannot tell where the whole map sits: a planar
@@ -338,6 +347,13 @@ pub struct StepReport {
     /// Buffered later views applied to the landmarks initialized in this step (see
     /// [`SlamConfig::replay_views`]).
     pub replayed: usize,
+    /// Relinearizations of the iterated update that lowered its cost and were kept (at
+    /// most [`SlamConfig::iterations`] − 1; see there).
+    pub iterations: usize,
+    /// The iterated update's cost (prior term plus measurement residuals, see
+    /// [`SlamConfig::iterations`]) after its first, plain EKF step and after the last kept
+    /// iterate; `None` without iterations or when the cost could not be formed.
+    pub iterated_cost: Option<(f64, f64)>,
     /// Buffered later views that failed the gate when replayed (not applied).
     pub replay_gated: usize,
     /// An update the filter refused (state unchanged by it).
@@ -763,6 +779,22 @@ where
 
     /// Joint NIS of several observation blocks (robot + the landmarks involved).
     fn joint_nis(&self, blocks: &[&Observation]) -> Option<f64> {
+        let (s, _, y) = self.joint_terms(blocks)?;
+        let chol = s.cholesky()?;
+        Some(y.dot(&chol.solve(&y)))
+    }
+
+    /// The stacked innovation covariance S = H P Hᵀ + R, noise R and innovation y of
+    /// several observation blocks, from the covariance blocks of the robot and the
+    /// landmarks involved (no pass over P).
+    fn joint_terms(
+        &self,
+        blocks: &[&Observation],
+    ) -> Option<(
+        nalgebra::DMatrix<f64>,
+        nalgebra::DMatrix<f64>,
+        nalgebra::DVector<f64>,
+    )> {
         let c = self.ekf.covariance();
         let mut idx: Vec<usize> = self.ekf.block_range(Block::Robot).ok()?.collect();
         let mut offset = HashMap::new();
@@ -796,9 +828,40 @@ where
             }
             row += k;
         }
-        let s = &h * p * h.transpose() + r;
-        let chol = s.cholesky()?;
-        Some(y.dot(&chol.solve(&y)))
+        let s = &h * p * h.transpose() + &r;
+        Some((s, r, y))
+    }
+
+    /// The iterated EKF's cost at the estimate that `blocks` (linearized at some iterate)
+    /// lead to from the prior, x⁺ = x₀ + P Hᵀ w with w = S⁻¹ y:
+    ///
+    /// J(x⁺) = ‖x⁺ − x₀‖²_P⁻¹ + Σ ‖z ⊖ h(x⁺)‖²_R⁻¹,
+    ///
+    /// the MAP cost the iterations minimize (Gauss–Newton). The prior term is wᵀ H P Hᵀ w
+    /// = wᵀ (S − R) w, in measurement space; `at` holds x⁺. `None` when a term cannot be
+    /// formed (a singular S or R, or a measurement undefined at x⁺).
+    fn iterated_cost(
+        &self,
+        at: &Ekf,
+        observations: &[Measurement<O::Setting, Z>],
+        pairs: &[(usize, Observation)],
+        blocks: &[Observation],
+    ) -> Option<f64> {
+        let refs: Vec<&Observation> = blocks.iter().collect();
+        let (s, r, y) = self.joint_terms(&refs)?;
+        let w = s.clone().cholesky()?.solve(&y);
+        let prior = w.dot(&((&s - &r) * &w));
+        let mut measurements = 0.0;
+        for (i, b) in pairs {
+            let o = self
+                .observation_block_at(at, &observations[*i], b.landmark, None)
+                .ok()?;
+            let k = o.innovation.len();
+            let r = nalgebra::DMatrix::from_fn(k, k, |a, c| o.noise[(a, c)]);
+            let e = nalgebra::DVector::from_column_slice(&o.innovation);
+            measurements += e.dot(&r.cholesky()?.solve(&e));
+        }
+        Some(prior + measurements)
     }
 
     /// Matches usable observations to landmarks; returns (observation index, block).
@@ -895,28 +958,47 @@ where
         match self.config.update {
             UpdateMode::Block => {
                 let mut blocks: Vec<Observation> = pairs.iter().map(|p| p.1.clone()).collect();
-                // Iterated EKF: relinearize at the updated estimate and redo the update
-                // from the prior, `iterations − 1` times.
-                for _ in 1..self.config.iterations {
+                // Iterated EKF (Gauss–Newton on the MAP cost): relinearize at the updated
+                // estimate and redo the update from the prior, up to `iterations − 1`
+                // times. An iterate is kept only if it lowers the cost; Gauss–Newton
+                // without that check can overshoot far (a bearing seen while the position
+                // σ is as large as the range), and the plain EKF step is the fallback.
+                if self.config.iterations > 1 {
                     let mut trial = self.ekf.clone();
-                    if trial.update_block(&blocks).is_err() {
-                        break;
+                    let mut cost = match trial.update_block(&blocks) {
+                        Ok(_) => self.iterated_cost(&trial, observations, pairs, &blocks),
+                        Err(_) => None,
+                    };
+                    let plain = cost;
+                    for _ in 1..self.config.iterations {
+                        let Some(current) = cost else { break };
+                        let next: Result<Vec<Observation>, MapError> = pairs
+                            .iter()
+                            .map(|(i, b)| {
+                                self.observation_block_at(
+                                    &trial,
+                                    &observations[*i],
+                                    b.landmark,
+                                    Some(&self.ekf),
+                                )
+                            })
+                            .collect();
+                        let Ok(next) = next else { break };
+                        let mut candidate = self.ekf.clone();
+                        if candidate.update_block(&next).is_err() {
+                            break;
+                        }
+                        match self.iterated_cost(&candidate, observations, pairs, &next) {
+                            Some(c) if c < current => {
+                                blocks = next;
+                                trial = candidate;
+                                cost = Some(c);
+                                report.iterations += 1;
+                            }
+                            _ => break,
+                        }
                     }
-                    let next: Result<Vec<Observation>, MapError> = pairs
-                        .iter()
-                        .map(|(i, b)| {
-                            self.observation_block_at(
-                                &trial,
-                                &observations[*i],
-                                b.landmark,
-                                Some(&self.ekf),
-                            )
-                        })
-                        .collect();
-                    match next {
-                        Ok(n) => blocks = n,
-                        Err(_) => break,
-                    }
+                    report.iterated_cost = plain.zip(cost);
                 }
                 match self.ekf.update_block(&blocks) {
                     Ok(r) => {
@@ -1579,5 +1661,86 @@ mod tests {
             assert_eq!(slam.gauge.blocks.len(), slam.ekf.num_landmarks());
         }
         assert_eq!(slam.num_landmarks(), 12);
+    }
+
+    /// The iterated update's cost, computed in measurement space, against a naive
+    /// reference: the prior term wᵀ (S − R) w equals (x⁺ − x₀)ᵀ P⁻¹ (x⁺ − x₀) with P
+    /// inverted densely, and the measurement term is Σ eᵀ R⁻¹ e of the residuals at x⁺.
+    /// For the standard and the constrained Jacobians, at the plain step and at a
+    /// relinearized one.
+    #[test]
+    fn iterated_cost_matches_the_dense_map_cost() {
+        use vslam_sensors::Unicycle;
+        let rb = RangeBearing::new(0.1, 0.02);
+        let world = [
+            Vector2::new(3.0, 1.0),
+            Vector2::new(2.0, -2.0),
+            Vector2::new(-1.0, 2.5),
+        ];
+        let obs_at = |pose: &Pose2| -> Vec<Measurement<(), 2>> {
+            world
+                .iter()
+                .enumerate()
+                .map(|(k, l)| Measurement {
+                    feature: Some(FeatureId(k as u64)),
+                    setting: (),
+                    z: rb.observe(&(), pose, l).unwrap(),
+                })
+                .collect()
+        };
+        for oc in [false, true] {
+            let config = SlamConfig {
+                observability_constrained: oc,
+                fault_recovery: None,
+                gate_probability: 0.999999,
+                ..SlamConfig::default()
+            };
+            let start = Pose2::new(0.2, -0.1, 0.3);
+            let p0 = Matrix3::from_diagonal(&nalgebra::Vector3::new(0.04, 0.03, 0.01));
+            let mut slam = Slam::new(Unicycle::default(), rb, config, start, p0).unwrap();
+            slam.step(&Vector2::zeros(), 0.0, &obs_at(&start)).unwrap();
+            assert_eq!(slam.num_landmarks(), 3);
+            // Odometry says 0.5 m and 0.2 rad; the robot went elsewhere.
+            slam.step(&Vector2::new(0.5, 0.2), 1.0, &[]).unwrap();
+            let obs = obs_at(&Pose2::new(0.8, 0.05, 0.55));
+            let mut report = StepReport::default();
+            let pairs = slam.associate(&obs, &[0, 1, 2], &mut report);
+            assert_eq!(pairs.len(), 3, "{:?}", report.gated_out);
+            let prior = slam.ekf.clone();
+            let n = prior.dim();
+            let c = prior.covariance();
+            let p_inv = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)])
+                .try_inverse()
+                .unwrap();
+            let mut blocks: Vec<Observation> = pairs.iter().map(|p| p.1.clone()).collect();
+            for iterate in 0..2 {
+                let mut at = prior.clone();
+                at.update_block(&blocks).unwrap();
+                let cost = slam.iterated_cost(&at, &obs, &pairs, &blocks).unwrap();
+                let mut dx = nalgebra::DVector::from_fn(n, |i, _| at.mean()[i] - prior.mean()[i]);
+                dx[2] = vslam_geometry::angle_diff(at.mean()[2], prior.mean()[2]);
+                let mut want = dx.dot(&(&p_inv * &dx));
+                let r = at.robot_mean();
+                let pose = Pose2::new(r[0], r[1], r[2]);
+                for (i, b) in &pairs {
+                    let l = Vector2::from_column_slice(at.landmark_mean(b.landmark).unwrap());
+                    let e = rb.residual(&obs[*i].z, &rb.linearize(&(), &pose, &l).unwrap().z);
+                    want += e.dot(&(rb.noise_for(&obs[*i].z).try_inverse().unwrap() * e));
+                }
+                assert!(
+                    (cost - want).abs() <= 1e-9 * (1.0 + want),
+                    "oc {oc}, iterate {iterate}: {cost} vs dense {want}"
+                );
+                assert!(want > 1e-3, "the step must have something to fit");
+                // The next linearization, at x⁺, from the prior.
+                blocks = pairs
+                    .iter()
+                    .map(|(i, b)| {
+                        slam.observation_block_at(&at, &obs[*i], b.landmark, Some(&prior))
+                            .unwrap()
+                    })
+                    .collect();
+            }
+        }
     }
 }
