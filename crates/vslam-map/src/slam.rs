@@ -963,44 +963,55 @@ where
                 // times. An iterate is kept only if it lowers the cost; Gauss–Newton
                 // without that check can overshoot far (a bearing seen while the position
                 // σ is as large as the range), and the plain EKF step is the fallback.
+                // The kept iterate's filter becomes the state (no update is redone).
+                let mut done = None;
                 if self.config.iterations > 1 {
                     let mut trial = self.ekf.clone();
-                    let mut cost = match trial.update_block(&blocks) {
-                        Ok(_) => self.iterated_cost(&trial, observations, pairs, &blocks),
-                        Err(_) => None,
-                    };
-                    let plain = cost;
-                    for _ in 1..self.config.iterations {
-                        let Some(current) = cost else { break };
-                        let next: Result<Vec<Observation>, MapError> = pairs
-                            .iter()
-                            .map(|(i, b)| {
-                                self.observation_block_at(
-                                    &trial,
-                                    &observations[*i],
-                                    b.landmark,
-                                    Some(&self.ekf),
-                                )
-                            })
-                            .collect();
-                        let Ok(next) = next else { break };
-                        let mut candidate = self.ekf.clone();
-                        if candidate.update_block(&next).is_err() {
-                            break;
-                        }
-                        match self.iterated_cost(&candidate, observations, pairs, &next) {
-                            Some(c) if c < current => {
-                                blocks = next;
-                                trial = candidate;
-                                cost = Some(c);
-                                report.iterations += 1;
+                    if let Ok(first) = trial.update_block(&blocks) {
+                        let mut kept = first;
+                        let mut cost = self.iterated_cost(&trial, observations, pairs, &blocks);
+                        let plain = cost;
+                        for _ in 1..self.config.iterations {
+                            let Some(current) = cost else { break };
+                            let next: Result<Vec<Observation>, MapError> = pairs
+                                .iter()
+                                .map(|(i, b)| {
+                                    self.observation_block_at(
+                                        &trial,
+                                        &observations[*i],
+                                        b.landmark,
+                                        Some(&self.ekf),
+                                    )
+                                })
+                                .collect();
+                            let Ok(next) = next else { break };
+                            let mut candidate = self.ekf.clone();
+                            let Ok(r) = candidate.update_block(&next) else {
+                                break;
+                            };
+                            match self.iterated_cost(&candidate, observations, pairs, &next) {
+                                Some(c) if c < current => {
+                                    blocks = next;
+                                    trial = candidate;
+                                    kept = r;
+                                    cost = Some(c);
+                                    report.iterations += 1;
+                                }
+                                _ => break,
                             }
-                            _ => break,
                         }
+                        report.iterated_cost = plain.zip(cost);
+                        done = Some((trial, kept));
                     }
-                    report.iterated_cost = plain.zip(cost);
                 }
-                match self.ekf.update_block(&blocks) {
+                let result = match done {
+                    Some((filter, r)) => {
+                        self.ekf = filter;
+                        Ok(r)
+                    }
+                    None => self.ekf.update_block(&blocks),
+                };
+                match result {
                     Ok(r) => {
                         report.nis = r.nis.clone();
                         report.step_nis = Some((r.step_nis, Z * blocks.len()));

@@ -585,6 +585,16 @@ fn iterated_update_corrects_a_large_heading_error_better() {
         let truth = Pose2::new(0.8, 0.0, 0.5);
         let r = slam.step(&Vector2::zeros(), 1.0, &at(&truth)).unwrap();
         assert!(r.matched.len() >= 6, "{} matched", r.matched.len());
+        // The kept iterates lowered the MAP cost below the plain step's; without
+        // iterations nothing is reported.
+        assert!(r.iterations < iterations.max(1));
+        match r.iterated_cost {
+            Some((plain, last)) => {
+                assert!(iterations > 1 && r.iterations >= 1, "{r:?}");
+                assert!(last < plain, "cost {last} vs the plain step's {plain}");
+            }
+            None => assert_eq!(iterations, 1),
+        }
         let p = slam.pose();
         (p.theta - truth.theta).abs() + ((p.x - truth.x).powi(2) + (p.y - truth.y).powi(2)).sqrt()
     };
