@@ -1754,4 +1754,122 @@ mod tests {
             }
         }
     }
+
+    /// The iterated update converges to the MAP estimate of its step: with a camera
+    /// (3-D landmarks, pixels), the gradient of the dense MAP cost,
+    /// P⁻¹ (x − x₀) − Σ Hᵀ R⁻¹ (z − h(x)), computed with P inverted, shrinks towards 0
+    /// over the iterates, the cost falls at every iterate, and the measurement-space cost
+    /// agrees with the dense one.
+    #[test]
+    fn iterated_update_converges_to_the_map_estimate() {
+        use vslam_geometry::PanTilt;
+        use vslam_sensors::{PtzCamera, Unicycle};
+        let cam = PtzCamera::default();
+        let setting = PanTilt {
+            pan: std::f64::consts::FRAC_PI_2,
+            tilt: 0.1,
+        };
+        let config = SlamConfig {
+            fault_recovery: None,
+            min_parallax_rad: 3f64.to_radians(),
+            ..SlamConfig::default()
+        };
+        let p0 = Matrix3::from_diagonal(&nalgebra::Vector3::new(4e-4, 4e-4, 1e-4));
+        let mut slam = Slam::new(Unicycle::default(), cam, config, Pose2::identity(), p0).unwrap();
+        let world: Vec<nalgebra::Vector3<f64>> = (0..6)
+            .map(|k| nalgebra::Vector3::new(-1.0 + 0.7 * k as f64, -3.0, 0.8 + 0.1 * k as f64))
+            .collect();
+        let obs_at = |pose: &Pose2| -> Vec<Measurement<PanTilt, 2>> {
+            world
+                .iter()
+                .enumerate()
+                .filter_map(|(k, l)| {
+                    Some(Measurement {
+                        feature: Some(FeatureId(k as u64)),
+                        setting,
+                        z: cam.observe(&setting, pose, l).ok()?,
+                    })
+                })
+                .collect()
+        };
+        // Drive 1.2 m along x (odometry says 0.3 m/s, truth moves 0.03 m per step).
+        let mut pose = Pose2::identity();
+        for _ in 0..40 {
+            pose = Pose2::new(pose.x + 0.03, pose.y, pose.theta);
+            slam.step(&Vector2::new(0.3, 0.0), 0.1, &obs_at(&pose))
+                .unwrap();
+        }
+        assert_eq!(slam.num_landmarks(), 6);
+        slam.step(&Vector2::new(0.3, 0.0), 0.1, &[]).unwrap();
+        // The robot slipped a little more than odometry says.
+        let obs = obs_at(&Pose2::new(
+            pose.x + 0.04,
+            pose.y + 0.005,
+            pose.theta + 0.004,
+        ));
+        let mut report = StepReport::default();
+        let usable: Vec<usize> = (0..obs.len()).collect();
+        let pairs = slam.associate(&obs, &usable, &mut report);
+        assert!(pairs.len() >= 4, "{} pairs", pairs.len());
+        let prior = slam.ekf.clone();
+        let n = prior.dim();
+        let c = prior.covariance();
+        let p_inv = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)])
+            .try_inverse()
+            .unwrap();
+        let mut blocks: Vec<Observation> = pairs.iter().map(|p| p.1.clone()).collect();
+        let (mut first_grad, mut last_grad, mut last_cost) = (None, 0.0, f64::INFINITY);
+        for iterate in 0..8 {
+            let mut at = prior.clone();
+            at.update_block(&blocks).unwrap();
+            let mut dx = nalgebra::DVector::from_fn(n, |i, _| at.mean()[i] - prior.mean()[i]);
+            dx[2] = vslam_geometry::angle_diff(at.mean()[2], prior.mean()[2]);
+            let mut grad = &p_inv * &dx;
+            let mut cost = dx.dot(&(&p_inv * &dx));
+            let r = at.robot_mean();
+            let pose = Pose2::new(r[0], r[1], r[2]);
+            for (i, b) in &pairs {
+                let range = at.block_range(Block::Landmark(b.landmark)).unwrap();
+                let l = nalgebra::Vector3::from_column_slice(at.landmark_mean(b.landmark).unwrap());
+                let lin = cam.linearize(&obs[*i].setting, &pose, &l).unwrap();
+                let e = cam.residual(&obs[*i].z, &lin.z);
+                let r_inv = cam.noise_for(&obs[*i].z).try_inverse().unwrap();
+                cost += e.dot(&(r_inv * e));
+                let (gr, gl) = (
+                    lin.d_robot.transpose() * r_inv * e,
+                    lin.d_landmark.transpose() * r_inv * e,
+                );
+                for k in 0..3 {
+                    grad[k] -= gr[k];
+                }
+                for (k, idx) in range.enumerate() {
+                    grad[idx] -= gl[k];
+                }
+            }
+            let fast = slam.iterated_cost(&at, &obs, &pairs, &blocks).unwrap();
+            assert!(
+                (fast - cost).abs() <= 1e-9 * (1.0 + cost),
+                "iterate {iterate}: {fast} vs {cost}"
+            );
+            assert!(
+                cost < last_cost,
+                "iterate {iterate}: cost {cost} after {last_cost}"
+            );
+            last_cost = cost;
+            last_grad = grad.norm();
+            first_grad.get_or_insert(last_grad);
+            blocks = pairs
+                .iter()
+                .map(|(i, b)| {
+                    slam.observation_block_at(&at, &obs[*i], b.landmark, Some(&prior))
+                        .unwrap()
+                })
+                .collect();
+        }
+        let first_grad = first_grad.unwrap();
+        assert!(
+            last_grad < 1e-3 * first_grad,
+            "gradient {last_grad:.3e} after 8 iterates, {first_grad:.3e} after the plain step"
+        );
+    }
 }
