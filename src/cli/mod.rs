@@ -58,11 +58,12 @@ enum Command {
 pub enum ModelKind {
     /// Range and bearing, single-view initialization.
     RangeBearing,
-    /// Bearing only, two-view initialization.
+    /// Bearing only, two-view initialization into Euclidean points.
     Bearing,
     /// Bearing only over inverse-depth landmarks, one-view initialization.
     BearingInverseDepth,
-    /// Bearing only over inverse-depth landmarks, two-view initialization.
+    /// Bearing only, two-view initialization into inverse-depth landmarks (meets the
+    /// MRCLAM bearing-only targets).
     BearingTwoViewInverseDepth,
 }
 

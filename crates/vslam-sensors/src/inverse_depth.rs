@@ -1,6 +1,9 @@
-//! Bearing-only sensor with an inverse-depth landmark (Civera, Davison & Montiel, IEEE
-//! T-RO 2008, in the plane): the landmark enters the filter at its first sighting, with
-//! its depth unknown, and every later sighting refines it.
+//! Bearing-only sensors with inverse-depth landmarks (Civera, Davison & Montiel, IEEE
+//! T-RO 2008, in the plane), with two ways in: [`InverseDepthBearing`] enters a landmark
+//! at its first sighting, its depth from a prior, and every later sighting refines it;
+//! [`TwoViewInverseDepth`] waits, like the Euclidean [`BearingOnly`](crate::BearingOnly),
+//! for a second view with enough parallax, and takes the depth from the two rays. Both
+//! observe the same way.
 //!
 //! A landmark is m = (x₀, y₀, φ, ρ): the robot position (x₀, y₀) it was first seen from,
 //! the world direction φ of that ray, and the inverse depth ρ along it, so the point is
@@ -9,10 +12,10 @@
 //! b = wrap(atan2(ρ (y₀ − y) + sin φ, ρ (x₀ − x) + cos φ) − θ),
 //!
 //! which is the direction of ρ (p − robot) and stays smooth as ρ → 0 (a point at
-//! infinity). A single bearing fixes (x₀, y₀, φ); ρ starts from a prior ρ₀ ± σ_ρ wide
-//! enough to hold every depth the sensor can see. Two-view triangulation, by contrast,
-//! waits for enough parallax and leaves the sightings taken meanwhile out of the filter
-//! (see [`BearingOnly`](crate::BearingOnly)).
+//! infinity). A single bearing fixes (x₀, y₀, φ); in the one-view model ρ starts from a
+//! prior ρ₀ ± σ_ρ wide enough to hold every depth the sensor can see. A second view fixes
+//! ρ too, and ρ is nearly linear in the two bearings, so the two-view model needs far less
+//! parallax than a Euclidean triangulation.
 
 use nalgebra::{SMatrix, SVector, Vector1, Vector2};
 use vslam_geometry::{Pose2, angle_diff, wrap_angle};

@@ -4,8 +4,8 @@
 //! - [`PtzCamera`], a pinhole camera on a pan–tilt unit (eq. 6–11), an
 //!   [`ObservationModel`] with the two-view least-squares [`InverseModel`] (eq. 12–15);
 //! - [`RangeBearing`] and [`BearingOnly`], planar models that plug in through the same traits,
-//!   and [`InverseDepthBearing`], bearing-only over inverse-depth landmarks (one-view
-//!   initialization).
+//!   and bearing-only over inverse-depth landmarks, initialized from two views
+//!   ([`TwoViewInverseDepth`]) or from one with a depth prior ([`InverseDepthBearing`]).
 //!
 //! Every Jacobian is checked against central differences by [`testing`]'s one-line entry
 //! points, which a new model can call too.
