@@ -32,17 +32,17 @@
 //!   of views otherwise stay wrong and are gated thousands of times. Range–bearing
 //!   landmarks do not need it (it changes nothing there with known association), and with
 //!   nearest-neighbour association it drops good landmarks;
-//! - bearing-only only: up to 16 later sightings of a feature waiting for parallax are kept,
-//!   each with a clone of its pose, and applied once the landmark is initialized
-//!   (`vslam_map::SlamConfig::replay_views`). Without that, the sightings taken while the
-//!   parallax grows (often tens of them) are thrown away.
-//! - the inverse-depth model ([`PlanarModel::BearingInverseDepth`]): a new landmark's
+//! - both two-view bearing-only models: up to 16 later sightings of a feature waiting for
+//!   parallax are kept, each with a clone of its pose, and applied once the landmark is
+//!   initialized (`vslam_map::SlamConfig::replay_views`). Without that, the sightings
+//!   taken while the parallax grows (often tens of them) are thrown away.
+//! - the one-view inverse-depth model ([`PlanarModel::BearingInverseDepth`]): a new landmark's
 //!   inverse depth starts at ρ₀ = 0.4 ± 0.4 m⁻¹. Its 95 % region, −0.4 to 1.2 m⁻¹, holds
 //!   every depth from 0.83 m to infinity; the nearest landmark sighting in the data is at
 //!   0.94 m (0.5th percentile 1.14 m, median 3.6 m). This is the recipe of Civera et al.
 //!   (a prior that holds infinity and the nearest depth), not a fit: the README gives
 //!   what other priors do. Landmarks are dropped after 5 gated observations, as for the
-//!   two-view model.
+//!   two-view models.
 //! - the two-view inverse-depth model ([`PlanarModel::BearingTwoViewInverseDepth`]):
 //!   initialization at 5° of parallax and 3 iterations per update, with the replay and
 //!   dropping of the Euclidean two-view model. The inverse depth of a pair of views is
@@ -112,7 +112,8 @@ pub struct MrclamOptions {
     pub rho_prior: f64,
     /// Prior σ of the inverse depth \[1/m\].
     pub sigma_rho: f64,
-    /// Only the first `duration_s` seconds (None: the whole run).
+    /// Only the first `duration_s` seconds, counted from the estimate's start at the first
+    /// delayed odometry stamp (None: the whole run).
     pub duration_s: Option<f64>,
     /// Interval between evaluated records \[s\].
     pub record_every_s: f64,
@@ -326,7 +327,8 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
     // which no row covers (0.06 rad of heading on robot 2, which starts turning). The
     // raw dead-reckoning baseline starts at its own first stamp.
     let start = shifted.start_pose().ok_or(MrclamError::NoStartPose)?;
-    let t0 = robot
+    // `duration_s` counts from there too.
+    let t0 = shifted
         .first_odometry_time()
         .ok_or(MrclamError::NoStartPose)?;
     let steps = match options.duration_s {

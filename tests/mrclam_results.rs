@@ -1,5 +1,5 @@
 //! The README's MRCLAM Dataset 6 results, re-measured: full runs of all five robots with the
-//! default options (0.2–0.3 s per robot in release mode). These pin the targets
+//! default options (0.2–0.6 s per robot in release mode). These pin the targets
 //! for range–bearing with known association, bearing-only's per-robot target (two-view
 //! triangulation), the one-view inverse-depth model's per-robot and aligned targets, every
 //! bearing-only target for the two-view inverse-depth model, and the nearest-neighbour

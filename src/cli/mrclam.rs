@@ -27,7 +27,7 @@ pub struct MrclamArgs {
     /// Data association.
     #[arg(long, value_enum, default_value_t = AssociationKind::Known)]
     pub association: AssociationKind,
-    /// Only the first SECONDS of the run.
+    /// Only the first SECONDS of the run (from the first delayed odometry stamp).
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
     /// Range noise σ \[m\].

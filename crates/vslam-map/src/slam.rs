@@ -124,8 +124,9 @@ pub struct SlamConfig {
     /// iterations. Without that check Gauss–Newton can overshoot far: on MRCLAM a bearing
     /// seen while the position σ was about the range to the landmark turned the heading
     /// 1.7 rad, ending at an NIS of 1106. [`StepReport::iterations`] and
-    /// [`StepReport::iterated_cost`] tell what happened. The check costs one small solve
-    /// per iterate (the prior term is wᵀ (S − R) w, in measurement space).
+    /// [`StepReport::iterated_cost`] tell what happened. Each relinearization costs a copy
+    /// of the filter and one update (O(n²)), kept or not, plus small solves for the cost
+    /// (its prior term is wᵀ (S − R) w, in measurement space, so P⁻¹ is never formed).
     pub iterations: usize,
     /// Observability-constrained Jacobians (the OC-EKF of Huang, Mourikis & Roumeliotis,
     /// IJRR 2010). Relative measurements cannot tell where the whole map sits: a planar
@@ -1871,5 +1872,84 @@ mod tests {
             last_grad < 1e-3 * first_grad,
             "gradient {last_grad:.3e} after 8 iterates, {first_grad:.3e} after the plain step"
         );
+    }
+
+    /// An iterate that would raise the cost is not kept. Two-view inverse-depth
+    /// landmarks are mapped over a 0.5 m drive; then odometry reports 1.54 m and a 0.3 rad
+    /// turn with σ ≈ 0.3 m, about the range to the landmarks, while the robot went
+    /// elsewhere. The first relinearization raises the cost, so the step ends on the plain
+    /// EKF update: the same state as with `iterations = 1`.
+    #[test]
+    fn an_iterate_that_raises_the_cost_is_not_kept() {
+        use vslam_sensors::{BearingOnly, TwoViewInverseDepth, Unicycle, UnicycleNoise};
+        let bo = BearingOnly::new(0.005);
+        let world = [
+            Vector2::new(1.71, 1.08),
+            Vector2::new(-0.16, -1.93),
+            Vector2::new(2.47, 0.04),
+        ];
+        let obs_at = |pose: &Pose2| -> Vec<Measurement<(), 1>> {
+            world
+                .iter()
+                .enumerate()
+                .filter_map(|(i, l)| {
+                    Some(Measurement {
+                        feature: Some(FeatureId(i as u64)),
+                        setting: (),
+                        z: bo.observe(&(), pose, l).ok()?,
+                    })
+                })
+                .collect()
+        };
+        let run = |iterations: usize| {
+            let config = SlamConfig {
+                iterations,
+                fault_recovery: None,
+                gate_probability: 0.9999999,
+                min_parallax_rad: 5f64.to_radians(),
+                ..SlamConfig::default()
+            };
+            let noise = UnicycleNoise {
+                sigma_v: 0.0,
+                sigma_omega: 0.001,
+                k_v: 0.21,
+                k_omega: 0.077,
+                reference_dt: None,
+            };
+            let motion = Unicycle::new(noise).unwrap();
+            let sensor = TwoViewInverseDepth::new(0.005);
+            let mut slam =
+                Slam::new(motion, sensor, config, Pose2::identity(), Matrix3::zeros()).unwrap();
+            let mut pose = Pose2::identity();
+            slam.step(&Vector2::zeros(), 0.0, &obs_at(&pose)).unwrap();
+            for _ in 0..10 {
+                pose = Pose2::new(pose.x + 0.05, 0.0, 0.0);
+                slam.step(&Vector2::new(0.05, 0.0), 1.0, &obs_at(&pose))
+                    .unwrap();
+            }
+            assert!(slam.num_landmarks() >= 2);
+            let truth = Pose2::new(1.72, -0.65, 0.41);
+            let report = slam
+                .step(&Vector2::new(1.54, 0.3), 1.0, &obs_at(&truth))
+                .unwrap();
+            (slam, report)
+        };
+        let (iterated, report) = run(3);
+        assert!(report.matched.len() >= 2, "{report:?}");
+        assert_eq!(report.iterations, 0, "{report:?}");
+        let (plain, last) = report.iterated_cost.unwrap();
+        assert_eq!(plain, last);
+        // (The earlier steps iterate too, so the two runs agree to rounding only.)
+        let (reference, r1) = run(1);
+        assert_eq!(r1.iterated_cost, None);
+        for (a, b) in iterated.ekf.mean().iter().zip(reference.ekf.mean()) {
+            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+        }
+        let (a, b) = (iterated.ekf.covariance(), reference.ekf.covariance());
+        for i in 0..a.nrows() {
+            for j in 0..a.ncols() {
+                assert!((a[(i, j)] - b[(i, j)]).abs() < 1e-9, "P[{i}, {j}]");
+            }
+        }
     }
 }

@@ -304,9 +304,9 @@ fn inverse_depth_landmarks_within_three_sigma() {
     );
 }
 
-/// Two-view inverse-depth landmarks, initialized at only 4° of parallax from a cloned
-/// pose and the current one (with the sightings taken meanwhile replayed, and iterated
-/// updates, as on MRCLAM), are as consistent: ≥ 95 % inside 3σ and a mean NEES near 2
+/// Two-view inverse-depth landmarks, initialized at only 4° of parallax (MRCLAM uses 5°)
+/// from a cloned pose and the current one, with the sightings taken meanwhile replayed
+/// and iterated updates as on MRCLAM, are as consistent: ≥ 95 % inside 3σ and a mean NEES near 2
 /// (measured: 100 % and 1.79 over 128 landmarks).
 #[test]
 fn two_view_inverse_depth_landmarks_within_three_sigma() {

@@ -289,7 +289,7 @@ pub struct TwoViewInverseDepth {
     /// own threshold decides when to try).
     pub min_parallax_rad: f64,
     /// The smallest depth \[m\] along either view's ray; a crossing nearer than this (or
-    /// behind a view) is refused.
+    /// behind or at a view) is refused.
     pub min_range: f64,
 }
 
@@ -365,8 +365,8 @@ impl InverseModel<1, 4> for TwoViewInverseDepth {
     /// # Errors
     /// [`SensorError::NotEnoughViews`] unless exactly two views, [`SensorError::NonFinite`],
     /// [`SensorError::InsufficientParallax`] below `min_parallax_rad` (or rays within it
-    /// of anti-parallel), and [`SensorError::TriangulatedBehind`] when the rays cross
-    /// behind a view or nearer than `min_range`.
+    /// of anti-parallel) and for parallel rays, and [`SensorError::TriangulatedBehind`]
+    /// when the rays cross behind a view, at one, or nearer than `min_range`.
     fn initialize(&self, views: &[View<(), 1>]) -> Result<Initialization<1, 4>, SensorError> {
         let [v1, v2] = views else {
             return Err(SensorError::NotEnoughViews {
@@ -380,7 +380,8 @@ impl InverseModel<1, 4> for TwoViewInverseDepth {
         }
         let parallax = self.parallax(views).unwrap_or(0.0);
         let par = parallax.min(std::f64::consts::PI - parallax);
-        if !(par >= self.min_parallax_rad) {
+        // (Parallel rays never cross, whatever `min_parallax_rad` allows.)
+        if !(par > 0.0 && par >= self.min_parallax_rad) {
             return Err(SensorError::InsufficientParallax {
                 parallax_rad: par,
                 min_rad: self.min_parallax_rad,
@@ -396,9 +397,12 @@ impl InverseModel<1, 4> for TwoViewInverseDepth {
         let n = c1 * s2 - s1 * c2;
         let d = dx * s2 - dy * c2;
         let d2 = dx * s1 - dy * c1;
+        // A crossing at a view has no inverse depth, even with `min_range = 0`: depths
+        // within 1e-9 of the baseline (rounding of a crossing at 0) are refused too.
+        let at_view = 1e-9 * dx.hypot(dy);
         for (view, num) in [(0, d), (1, d2)] {
             let depth = num / n;
-            if !(depth >= self.min_range) {
+            if !(depth.is_finite() && depth > at_view && depth > 0.0 && depth >= self.min_range) {
                 return Err(SensorError::TriangulatedBehind { view, depth });
             }
         }

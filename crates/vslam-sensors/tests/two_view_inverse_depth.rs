@@ -194,6 +194,23 @@ fn bad_input_is_refused_by_name() {
         }
         other => panic!("{other:?}"),
     }
+    // With both thresholds at zero: parallel rays are still refused, and so is a second
+    // ray through the first view's position (depth 0 along the first ray, no inverse).
+    let lax = TwoViewInverseDepth {
+        min_parallax_rad: 0.0,
+        min_range: 0.0,
+        ..s
+    };
+    assert!(matches!(
+        lax.initialize(&[first, view(1.0, 1.0, 0.0, 0.0)]),
+        Err(SensorError::InsufficientParallax { parallax_rad, .. }) if parallax_rad == 0.0
+    ));
+    match lax.initialize(&[first, view(1.0, 1.0, 0.0, -0.75 * std::f64::consts::PI)]) {
+        Err(SensorError::TriangulatedBehind { view: 0, depth }) => {
+            assert!(depth.abs() < 1e-12, "depth {depth}");
+        }
+        other => panic!("{other:?}"),
+    }
     // Non-finite input is named.
     assert!(matches!(
         s.initialize(&[first, view(1.0, f64::NAN, 0.0, 0.3)]),
