@@ -335,7 +335,6 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
         Some(d) => shifted.steps_until(t0 + d),
         None => shifted.steps(),
     };
-    let motion = Unicycle::new(options.odometry)?;
     let fov = PlanarFov::default();
     match options.model {
         PlanarModel::RangeBearing => {
@@ -345,11 +344,11 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
                 sigma_bearing: options.sigma_bearing,
                 fov,
             };
-            let slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
             drive(
                 robot,
                 &steps,
-                slam,
+                sensor,
+                start,
                 options,
                 |m| Vector2::new(m.range, m.bearing),
                 euclidean,
@@ -361,28 +360,20 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
                 fov,
                 ..BearingOnly::new(options.sigma_bearing)
             };
-            let slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
-            drive(
-                robot,
-                &steps,
-                slam,
-                options,
-                |m| Vector1::new(m.bearing),
-                euclidean,
-            )
+            drive(robot, &steps, sensor, start, options, bearing_of, euclidean)
         }
         PlanarModel::BearingTwoViewInverseDepth => {
             let sensor = TwoViewInverseDepth {
                 fov,
                 ..TwoViewInverseDepth::new(options.sigma_bearing)
             };
-            let slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
             drive(
                 robot,
                 &steps,
-                slam,
+                sensor,
+                start,
                 options,
-                |m| Vector1::new(m.bearing),
+                bearing_of,
                 inverse_depth_position,
             )
         }
@@ -395,13 +386,13 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Mr
                     options.sigma_rho,
                 )
             };
-            let slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
             drive(
                 robot,
                 &steps,
-                slam,
+                sensor,
+                start,
                 options,
-                |m| Vector1::new(m.bearing),
+                bearing_of,
                 inverse_depth_position,
             )
         }
@@ -422,10 +413,17 @@ fn inverse_depth_position(
     Some((p, j * c * j.transpose()))
 }
 
+/// The bearing of a measurement row, for the bearing-only models.
+fn bearing_of(m: &MeasurementRow) -> Vector1<f64> {
+    Vector1::new(m.bearing)
+}
+
+/// Runs the pipeline with `sensor` from `start` over `steps`, and evaluates it.
 fn drive<O, const Z: usize, const L: usize>(
     robot: &MrclamRobot,
     steps: &[vslam_datasets::Step],
-    mut slam: Slam<Unicycle, O, 2, Z, L>,
+    sensor: O,
+    start: Pose2,
     options: &MrclamOptions,
     z_of: impl Fn(&MeasurementRow) -> SVector<f64, Z>,
     position: impl Fn(&SVector<f64, L>, &SMatrix<f64, L, L>) -> Option<(Vector2<f64>, Matrix2<f64>)>,
@@ -433,11 +431,13 @@ fn drive<O, const Z: usize, const L: usize>(
 where
     O: InverseModel<Z, L, Setting = ()>,
 {
+    let motion = Unicycle::new(options.odometry)?;
+    let mut slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
     // The baseline: dead reckoning of the raw (unshifted, unscaled) odometry from the true
     // pose at its first stamp, sampled at the record times.
-    let start = robot.start_pose().ok_or(MrclamError::NoStartPose)?;
+    let raw_start = robot.start_pose().ok_or(MrclamError::NoStartPose)?;
     let raw: Vec<(f64, Pose2)> = {
-        let mut dr = DeadReckoning::new(start);
+        let mut dr = DeadReckoning::new(raw_start);
         let t_end = steps.last().map_or(f64::NEG_INFINITY, |s| s.t);
         robot
             .steps()
@@ -452,7 +452,7 @@ where
     // (With no raw step up to the end, dead reckoning stays at the start pose.)
     let raw_at = |t: f64| {
         let i = raw.partition_point(|(rt, _)| *rt <= t);
-        raw.get(i.saturating_sub(1)).map_or(start, |r| r.1)
+        raw.get(i.saturating_sub(1)).map_or(raw_start, |r| r.1)
     };
     let mut records = Vec::new();
     let (mut matched, mut gated_out, mut rejected, mut wrong_matches) = (0, 0, 0, 0);

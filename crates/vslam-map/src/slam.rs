@@ -1675,6 +1675,53 @@ mod tests {
         assert_eq!(slam.num_landmarks(), 12);
     }
 
+    /// The naive reference of the iterated update's cost and its gradient, with P of
+    /// `prior` inverted densely: J(x) = (x − x₀)ᵀ P⁻¹ (x − x₀) + Σ eᵀ R⁻¹ e and
+    /// ∇J / 2 = P⁻¹ (x − x₀) − Σ Hᵀ R⁻¹ e, at the state of `at`, with the sensor's own
+    /// (unconstrained) Jacobians.
+    fn dense_map_cost<O, const Z: usize, const L: usize>(
+        sensor: &O,
+        prior: &Ekf,
+        at: &Ekf,
+        observations: &[Measurement<O::Setting, Z>],
+        pairs: &[(usize, Observation)],
+    ) -> (f64, nalgebra::DVector<f64>)
+    where
+        O: ObservationModel<Z, L>,
+    {
+        let n = prior.dim();
+        let c = prior.covariance();
+        let p_inv = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)])
+            .try_inverse()
+            .unwrap();
+        let mut dx = nalgebra::DVector::from_fn(n, |i, _| at.mean()[i] - prior.mean()[i]);
+        dx[2] = vslam_geometry::angle_diff(at.mean()[2], prior.mean()[2]);
+        let mut grad = &p_inv * &dx;
+        let mut cost = dx.dot(&grad);
+        let r = at.robot_mean();
+        let pose = Pose2::new(r[0], r[1], r[2]);
+        for (i, b) in pairs {
+            let m = &observations[*i];
+            let l = SVector::<f64, L>::from_column_slice(at.landmark_mean(b.landmark).unwrap());
+            let lin = sensor.linearize(&m.setting, &pose, &l).unwrap();
+            let e = sensor.residual(&m.z, &lin.z);
+            let r_inv = sensor.noise_for(&m.z).try_inverse().unwrap();
+            cost += e.dot(&(r_inv * e));
+            let (gr, gl) = (
+                lin.d_robot.transpose() * r_inv * e,
+                lin.d_landmark.transpose() * r_inv * e,
+            );
+            for k in 0..3 {
+                grad[k] -= gr[k];
+            }
+            let range = at.block_range(Block::Landmark(b.landmark)).unwrap();
+            for (k, idx) in range.enumerate() {
+                grad[idx] -= gl[k];
+            }
+        }
+        (cost, grad)
+    }
+
     /// The iterated update's cost, computed in measurement space, against a naive
     /// reference: the prior term wᵀ (S − R) w equals (x⁺ − x₀)ᵀ P⁻¹ (x⁺ − x₀) with P
     /// inverted densely, and the measurement term is Σ eᵀ R⁻¹ e of the residuals at x⁺.
@@ -1719,26 +1766,12 @@ mod tests {
             let pairs = slam.associate(&obs, &[0, 1, 2], &mut report);
             assert_eq!(pairs.len(), 3, "{:?}", report.gated_out);
             let prior = slam.ekf.clone();
-            let n = prior.dim();
-            let c = prior.covariance();
-            let p_inv = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)])
-                .try_inverse()
-                .unwrap();
             let mut blocks: Vec<Observation> = pairs.iter().map(|p| p.1.clone()).collect();
             for iterate in 0..2 {
                 let mut at = prior.clone();
                 at.update_block(&blocks).unwrap();
                 let cost = slam.iterated_cost(&at, &obs, &pairs, &blocks).unwrap();
-                let mut dx = nalgebra::DVector::from_fn(n, |i, _| at.mean()[i] - prior.mean()[i]);
-                dx[2] = vslam_geometry::angle_diff(at.mean()[2], prior.mean()[2]);
-                let mut want = dx.dot(&(&p_inv * &dx));
-                let r = at.robot_mean();
-                let pose = Pose2::new(r[0], r[1], r[2]);
-                for (i, b) in &pairs {
-                    let l = Vector2::from_column_slice(at.landmark_mean(b.landmark).unwrap());
-                    let e = rb.residual(&obs[*i].z, &rb.linearize(&(), &pose, &l).unwrap().z);
-                    want += e.dot(&(rb.noise_for(&obs[*i].z).try_inverse().unwrap() * e));
-                }
+                let (want, _) = dense_map_cost(&rb, &prior, &at, &obs, &pairs);
                 assert!(
                     (cost - want).abs() <= 1e-9 * (1.0 + want),
                     "oc {oc}, iterate {iterate}: {cost} vs dense {want}"
@@ -1813,40 +1846,12 @@ mod tests {
         let pairs = slam.associate(&obs, &usable, &mut report);
         assert!(pairs.len() >= 4, "{} pairs", pairs.len());
         let prior = slam.ekf.clone();
-        let n = prior.dim();
-        let c = prior.covariance();
-        let p_inv = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)])
-            .try_inverse()
-            .unwrap();
         let mut blocks: Vec<Observation> = pairs.iter().map(|p| p.1.clone()).collect();
         let (mut first_grad, mut last_grad, mut last_cost) = (None, 0.0, f64::INFINITY);
         for iterate in 0..8 {
             let mut at = prior.clone();
             at.update_block(&blocks).unwrap();
-            let mut dx = nalgebra::DVector::from_fn(n, |i, _| at.mean()[i] - prior.mean()[i]);
-            dx[2] = vslam_geometry::angle_diff(at.mean()[2], prior.mean()[2]);
-            let mut grad = &p_inv * &dx;
-            let mut cost = dx.dot(&(&p_inv * &dx));
-            let r = at.robot_mean();
-            let pose = Pose2::new(r[0], r[1], r[2]);
-            for (i, b) in &pairs {
-                let range = at.block_range(Block::Landmark(b.landmark)).unwrap();
-                let l = nalgebra::Vector3::from_column_slice(at.landmark_mean(b.landmark).unwrap());
-                let lin = cam.linearize(&obs[*i].setting, &pose, &l).unwrap();
-                let e = cam.residual(&obs[*i].z, &lin.z);
-                let r_inv = cam.noise_for(&obs[*i].z).try_inverse().unwrap();
-                cost += e.dot(&(r_inv * e));
-                let (gr, gl) = (
-                    lin.d_robot.transpose() * r_inv * e,
-                    lin.d_landmark.transpose() * r_inv * e,
-                );
-                for k in 0..3 {
-                    grad[k] -= gr[k];
-                }
-                for (k, idx) in range.enumerate() {
-                    grad[idx] -= gl[k];
-                }
-            }
+            let (cost, grad) = dense_map_cost(&cam, &prior, &at, &obs, &pairs);
             let fast = slam.iterated_cost(&at, &obs, &pairs, &blocks).unwrap();
             assert!(
                 (fast - cost).abs() <= 1e-9 * (1.0 + cost),

@@ -18,10 +18,12 @@
 //! parallax than a Euclidean triangulation.
 
 use nalgebra::{SMatrix, SVector, Vector1, Vector2};
-use vslam_geometry::{Pose2, angle_diff, wrap_angle};
+use vslam_geometry::{Pose2, wrap_angle};
 
 use crate::error::{finite_pose, finite_slice, non_negative, positive};
-use crate::planar::{bearing_noise, bearing_residual, in_fov, validate_bearing};
+use crate::planar::{
+    bearing_noise, bearing_residual, check_bearing_pair, in_fov, ray_parallax, validate_bearing,
+};
 use crate::{
     Initialization, InverseModel, ObservationLinearization, ObservationModel, PlanarFov,
     SensorError, View,
@@ -355,8 +357,7 @@ impl InverseModel<1, 4> for TwoViewInverseDepth {
 
     /// The angle between the two world rays θᵢ + bᵢ.
     fn parallax(&self, views: &[View<(), 1>]) -> Option<f64> {
-        let [a, b] = views else { return None };
-        Some(angle_diff(a.pose.theta + a.z[0], b.pose.theta + b.z[0]).abs())
+        ray_parallax(views)
     }
 
     /// m = (x₁, y₁, θ₁ + b₁, ρ) from views \[first, second\] (see the type's docs), with
@@ -368,25 +369,7 @@ impl InverseModel<1, 4> for TwoViewInverseDepth {
     /// of anti-parallel) and for parallel rays, and [`SensorError::TriangulatedBehind`]
     /// when the rays cross behind a view, at one, or nearer than `min_range`.
     fn initialize(&self, views: &[View<(), 1>]) -> Result<Initialization<1, 4>, SensorError> {
-        let [v1, v2] = views else {
-            return Err(SensorError::NotEnoughViews {
-                needed: 2,
-                got: views.len(),
-            });
-        };
-        for v in views {
-            finite_pose(&v.pose)?;
-            self.validate_measurement(&v.z)?;
-        }
-        let parallax = self.parallax(views).unwrap_or(0.0);
-        let par = parallax.min(std::f64::consts::PI - parallax);
-        // (Parallel rays never cross, whatever `min_parallax_rad` allows.)
-        if !(par > 0.0 && par >= self.min_parallax_rad) {
-            return Err(SensorError::InsufficientParallax {
-                parallax_rad: par,
-                min_rad: self.min_parallax_rad,
-            });
-        }
+        let (v1, v2) = check_bearing_pair(views, self.min_parallax_rad)?;
         let phi1 = v1.pose.theta + v1.z[0];
         let phi2 = v2.pose.theta + v2.z[0];
         let (s1, c1) = phi1.sin_cos();

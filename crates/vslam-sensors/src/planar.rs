@@ -115,6 +115,42 @@ pub(crate) fn in_fov(fov: &PlanarFov, range: f64, bearing: f64) -> Result<(), Se
     Ok(())
 }
 
+/// The angle between the world rays θᵢ + bᵢ of two bearing views; `None` unless exactly
+/// two (both two-view bearing models' [`InverseModel::parallax`]).
+pub(crate) fn ray_parallax(views: &[View<(), 1>]) -> Option<f64> {
+    let [a, b] = views else { return None };
+    Some(angle_diff(a.pose.theta + a.z[0], b.pose.theta + b.z[0]).abs())
+}
+
+/// The checks both two-view bearing models make before triangulating: exactly two views,
+/// finite poses and bearings, and rays at least `min_rad` (and more than 0) away from
+/// parallel or anti-parallel. Returns the two views.
+pub(crate) fn check_bearing_pair(
+    views: &[View<(), 1>],
+    min_rad: f64,
+) -> Result<(&View<(), 1>, &View<(), 1>), SensorError> {
+    let [v1, v2] = views else {
+        return Err(SensorError::NotEnoughViews {
+            needed: 2,
+            got: views.len(),
+        });
+    };
+    for v in views {
+        finite_pose(&v.pose)?;
+        validate_bearing(&v.z)?;
+    }
+    let parallax = ray_parallax(views).unwrap_or(0.0);
+    let par = parallax.min(std::f64::consts::PI - parallax);
+    // (Parallel rays never cross, whatever `min_rad` allows.)
+    if !(par > 0.0 && par >= min_rad) {
+        return Err(SensorError::InsufficientParallax {
+            parallax_rad: par,
+            min_rad,
+        });
+    }
+    Ok((v1, v2))
+}
+
 /// Range–bearing sensor: z = (r, b) with noise diag(σ_r², σ_b²).
 ///
 /// ```
@@ -359,31 +395,13 @@ impl InverseModel<1, 2> for BearingOnly {
     const MIN_VIEWS: usize = 2;
 
     fn parallax(&self, views: &[View<(), 1>]) -> Option<f64> {
-        let [a, b] = views else { return None };
-        Some(angle_diff(a.pose.theta + a.z[0], b.pose.theta + b.z[0]).abs())
+        ray_parallax(views)
     }
 
     /// Intersects the two rays by least squares: each view gives nᵢ·L = nᵢ·pᵢ with
     /// nᵢ = (−sin φᵢ, cos φᵢ), φᵢ = θᵢ + bᵢ.
     fn initialize(&self, views: &[View<(), 1>]) -> Result<Initialization<1, 2>, SensorError> {
-        if views.len() != 2 {
-            return Err(SensorError::NotEnoughViews {
-                needed: 2,
-                got: views.len(),
-            });
-        }
-        for v in views {
-            finite_pose(&v.pose)?;
-            self.validate_measurement(&v.z)?;
-        }
-        let parallax = self.parallax(views).unwrap_or(0.0);
-        let par = parallax.min(std::f64::consts::PI - parallax);
-        if !(par >= self.min_parallax_rad) {
-            return Err(SensorError::InsufficientParallax {
-                parallax_rad: par,
-                min_rad: self.min_parallax_rad,
-            });
-        }
+        check_bearing_pair(views, self.min_parallax_rad)?;
         let mut e = DMatrix::zeros(2, 2);
         let mut b = DVector::zeros(2);
         // Parameters: (x1, y1, θ1, x2, y2, θ2, b1, b2).

@@ -91,6 +91,15 @@ fn singular_and_bad_inputs() {
         bo.initialize(&[v1, v2]),
         Err(SensorError::InsufficientParallax { .. })
     ));
+    // Even when the threshold allows any parallax, parallel rays do not cross.
+    let lax = BearingOnly {
+        min_parallax_rad: 0.0,
+        ..bo
+    };
+    assert!(matches!(
+        lax.initialize(&[v1, v2]),
+        Err(SensorError::InsufficientParallax { parallax_rad, .. }) if parallax_rad == 0.0
+    ));
     // Rays diverging: intersection behind.
     let v3 = View {
         pose: Pose2::new(0.0, 1.0, 0.0),
