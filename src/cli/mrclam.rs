@@ -67,7 +67,8 @@ pub struct MrclamArgs {
     #[arg(long, value_name = "N")]
     pub drop_after_gated: Option<u32>,
     /// Later sightings of a not-yet-mapped feature kept (each with a clone of its pose) and
-    /// applied once its landmark is initialized (0: none; default: 16 for bearing-only).
+    /// applied once its landmark is initialized (0: none; default: 16 for the two-view
+    /// bearing-only models).
     #[arg(long, value_name = "N")]
     pub replay_views: Option<usize>,
     /// Output directory.
