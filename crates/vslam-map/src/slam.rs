@@ -755,6 +755,23 @@ where
         )?)
     }
 
+    /// The matched observations linearized at the iterate in `at`, with the iterated
+    /// EKF's innovation against the prior (the current filter): an update of the prior
+    /// with them lands on the next Gauss–Newton iterate.
+    fn relinearize(
+        &self,
+        at: &Ekf,
+        observations: &[Measurement<O::Setting, Z>],
+        pairs: &[(usize, Observation)],
+    ) -> Result<Vec<Observation>, MapError> {
+        pairs
+            .iter()
+            .map(|(i, b)| {
+                self.observation_block_at(at, &observations[*i], b.landmark, Some(&self.ekf))
+            })
+            .collect()
+    }
+
     /// Individual NIS from the small blocks of P (O(1) per pair, no pass over P).
     fn individual_nis(&self, obs: &Observation) -> Option<f64> {
         let c = self.ekf.covariance();
@@ -974,18 +991,9 @@ where
                         let plain = cost;
                         for _ in 1..self.config.iterations {
                             let Some(current) = cost else { break };
-                            let next: Result<Vec<Observation>, MapError> = pairs
-                                .iter()
-                                .map(|(i, b)| {
-                                    self.observation_block_at(
-                                        &trial,
-                                        &observations[*i],
-                                        b.landmark,
-                                        Some(&self.ekf),
-                                    )
-                                })
-                                .collect();
-                            let Ok(next) = next else { break };
+                            let Ok(next) = self.relinearize(&trial, observations, pairs) else {
+                                break;
+                            };
                             let mut candidate = self.ekf.clone();
                             let Ok(r) = candidate.update_block(&next) else {
                                 break;
@@ -1014,8 +1022,8 @@ where
                 };
                 match result {
                     Ok(r) => {
-                        report.nis = r.nis.clone();
                         report.step_nis = Some((r.step_nis, Z * blocks.len()));
+                        report.nis = r.nis;
                         for (i, b) in pairs {
                             report.matched.push((*i, b.landmark));
                             seen.push(b.landmark);
@@ -1778,13 +1786,7 @@ mod tests {
                 );
                 assert!(want > 1e-3, "the step must have something to fit");
                 // The next linearization, at x⁺, from the prior.
-                blocks = pairs
-                    .iter()
-                    .map(|(i, b)| {
-                        slam.observation_block_at(&at, &obs[*i], b.landmark, Some(&prior))
-                            .unwrap()
-                    })
-                    .collect();
+                blocks = slam.relinearize(&at, &obs, &pairs).unwrap();
             }
         }
     }
@@ -1864,13 +1866,7 @@ mod tests {
             last_cost = cost;
             last_grad = grad.norm();
             first_grad.get_or_insert(last_grad);
-            blocks = pairs
-                .iter()
-                .map(|(i, b)| {
-                    slam.observation_block_at(&at, &obs[*i], b.landmark, Some(&prior))
-                        .unwrap()
-                })
-                .collect();
+            blocks = slam.relinearize(&at, &obs, &pairs).unwrap();
         }
         let first_grad = first_grad.unwrap();
         assert!(
