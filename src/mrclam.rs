@@ -9,7 +9,7 @@
 //!
 //! Default noise parameters, chosen from the data (the data README's measured properties,
 //! and residuals of the odometry and the measurements against the motion-capture truth,
-//! pooled over the five robots; the derivation is in the README):
+//! pooled over the five robots; the derivation is in docs/mrclam-notes.md):
 //! - bearing σ 0.02 rad (robust σ 0.006–0.018 rad plus a small per-robot bias);
 //! - range σ 0.15 m (robust σ 0.05 m at 1–2 m growing to ≈ 0.2 m beyond 4 m; the
 //!   optional `range_fraction` models that growth, and is off by default because it did
@@ -40,15 +40,15 @@
 //!   inverse depth starts at ρ₀ = 0.4 ± 0.4 m⁻¹. Its 95 % region, −0.4 to 1.2 m⁻¹, holds
 //!   every depth from 0.83 m to infinity; the nearest landmark sighting in the data is at
 //!   0.94 m (0.5th percentile 1.14 m, median 3.6 m). This is the recipe of Civera et al.
-//!   (a prior that holds infinity and the nearest depth), not a fit: the README gives
-//!   what other priors do. Landmarks are dropped after 5 gated observations, as for the
-//!   two-view models.
+//!   (a prior that holds infinity and the nearest depth), not a fit:
+//!   docs/mrclam-notes.md gives what other priors do. Landmarks are dropped after 5 gated
+//!   observations, as for the two-view models.
 //! - the two-view inverse-depth model ([`PlanarModel::BearingTwoViewInverseDepth`]):
 //!   initialization at 5° of parallax and 3 iterations per update, with the replay and
 //!   dropping of the Euclidean two-view model. The inverse depth of a pair of views is
 //!   nearly linear in its bearings, so it needs far less parallax than a Euclidean point;
 //!   iterating deals with bearings taken while the position σ is as large as the range.
-//!   Both were chosen on the five robots; the README gives the grid around them.
+//!   Both were chosen on the five robots; docs/mrclam-notes.md gives the grid around them.
 //!
 //! The odometry baseline (`ate_odometry_m`) is dead reckoning of the *raw* odometry, as in
 //! the data README.

@@ -1,8 +1,8 @@
 //! The viewing geometry of MRCLAM Dataset 6 that limits bearing-only initialization
-//! (the README's diagnosis), measured from the motion-capture truth rather than from any
-//! estimate: each robot sees a landmark in short bursts, and within a burst the true
-//! parallax almost never reaches the 10° that a two-view initialization asks for, so nearly
-//! every bearing-only landmark is triangulated across a stretch of dead reckoning.
+//! (the diagnosis in docs/mrclam-notes.md), measured from the motion-capture truth rather
+//! than from any estimate: each robot sees a landmark in short bursts, and within a burst
+//! the true parallax almost never reaches the 10° that a two-view initialization asks for,
+//! so nearly every bearing-only landmark is triangulated across a stretch of dead reckoning.
 
 use vslam_datasets::{Mrclam, MrclamRobot};
 use vslam_geometry::angle_diff;

@@ -106,10 +106,10 @@ fn inverse_depth_bearing_meets_the_per_robot_and_aligned_targets() {
 /// bearing-only target: ≤ 0.75 × odometry on each robot (worst 0.37), median ATE ≤ 0.5 m
 /// (0.38) and aligned median ≤ 0.3 m (0.22).
 ///
-/// Less fragile than the one-view model, but not robust either (the README lists the
-/// grid and the variants): 7 of 10 variants of the settings still meet every target, and
-/// robot 4 misses "≤ 0.75 × odometry" at 3–4° of parallax. A numerical
-/// change that fails this test has changed a reported result; re-measure the README rows.
+/// Less fragile than the one-view model, but not robust either (docs/mrclam-notes.md lists
+/// the grid and the variants): 7 of 10 variants of the settings still meet every target,
+/// and robot 4 misses "≤ 0.75 × odometry" at 3–4° of parallax. A numerical change that
+/// fails this test has changed a reported result; re-measure the README rows.
 #[test]
 fn two_view_inverse_depth_bearing_meets_every_bearing_only_target() {
     let options = MrclamOptions::for_model(PlanarModel::BearingTwoViewInverseDepth);
