@@ -1,6 +1,6 @@
 //! End-to-end tests of the `vslam` binary: the whole CLI path on a short scenario (every
 //! file written, TUM files parse, figures are valid SVG, a snapshot of the rounded
-//! summary), bad input, and a slice of the real MRCLAM data.
+//! summary), bad input, and the committed slice of the real MRCLAM data (testdata/).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -199,10 +199,11 @@ fn bad_input_fails_with_one_line_naming_the_problem() {
 
 #[test]
 fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
-    let data = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../shared/data/mrclam/MRCLAM_Dataset6"
-    );
+    // Robot 1's first 125 s, committed (testdata/README.md): every run below uses robot 1
+    // for at most 120 s after the 0.2 s odometry delay, and gives the same summary.json
+    // as on the full Dataset 6 (apart from timings and the whole-file drop counts).
+    let data = vslam_testdata::fixture("mrclam/MRCLAM_Dataset6_robot1_120s");
+    let data = data.to_str().expect("a UTF-8 path");
     let dir = temp_dir("mrclam");
     for model in [
         "range-bearing",

@@ -7,10 +7,10 @@
 use vslam_datasets::{Mrclam, MrclamRobot};
 use vslam_geometry::angle_diff;
 
-const DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/mrclam/MRCLAM_Dataset6"
-);
+/// The full MRCLAM Dataset 6 directory, or `None` (after one skip line) when it is absent.
+fn dataset6(what: &str) -> Option<std::path::PathBuf> {
+    vslam_testdata::shared_data("mrclam/MRCLAM_Dataset6", what)
+}
 
 /// Sightings of one landmark more than this apart start a new burst \[s\].
 const BURST_GAP_S: f64 = 5.0;
@@ -53,10 +53,15 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 #[test]
 fn within_a_burst_the_true_parallax_rarely_reaches_ten_degrees() {
+    let Some(data) =
+        dataset6("mrclam_geometry::within_a_burst_the_true_parallax_rarely_reaches_ten_degrees")
+    else {
+        return;
+    };
     let ten = 10f64.to_radians();
     let mut share = Vec::new();
     for k in 1..=5 {
-        let robot = Mrclam::load(std::path::Path::new(DATA), k).unwrap();
+        let robot = Mrclam::load(&data, k).unwrap();
         let p = burst_parallaxes(&robot);
         assert!(p.len() >= 100, "robot {k}: only {} bursts", p.len());
         let wide = p.iter().filter(|&&a| a >= ten).count() as f64 / p.len() as f64;

@@ -4,10 +4,10 @@
 use vslam::mrclam::{MrclamOptions, PlanarModel, run};
 use vslam_datasets::Mrclam;
 
-const DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/mrclam/MRCLAM_Dataset6"
-);
+/// The full MRCLAM Dataset 6 directory, or `None` (after one skip line) when it is absent.
+fn dataset6(what: &str) -> Option<std::path::PathBuf> {
+    vslam_testdata::shared_data("mrclam/MRCLAM_Dataset6", what)
+}
 
 /// Robot 5, two-view inverse-depth bearing-only with bearing σ 0.03 rad, 4° parallax and 3
 /// iterations. At 298.1 s a bearing is taken while the position σ is about the range to
@@ -17,7 +17,11 @@ const DATA: &str = concat!(
 /// 0.32 rad of the truth over the first 310 s.
 #[test]
 fn iterated_updates_do_not_overshoot_on_robot_5() {
-    let robot = Mrclam::load(std::path::Path::new(DATA), 5).unwrap();
+    let Some(data) = dataset6("mrclam_iterated::iterated_updates_do_not_overshoot_on_robot_5")
+    else {
+        return;
+    };
+    let robot = Mrclam::load(&data, 5).unwrap();
     let options = MrclamOptions {
         sigma_bearing: 0.03,
         parallax_deg: 4.0,

@@ -4,14 +4,22 @@
 use vslam::mrclam::{MrclamError, MrclamOptions, PlanarModel, run};
 use vslam_datasets::Mrclam;
 
-const DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/mrclam/MRCLAM_Dataset6"
-);
+/// Robot 1's first 125 s, committed (see testdata/README.md): enough for the checks that
+/// need only the start of a run.
+fn slice() -> std::path::PathBuf {
+    vslam_testdata::fixture("mrclam/MRCLAM_Dataset6_robot1_120s")
+}
+
+/// The full MRCLAM Dataset 6 directory, or `None` (after one skip line) when it is absent.
+fn dataset6(what: &str) -> Option<std::path::PathBuf> {
+    vslam_testdata::shared_data("mrclam/MRCLAM_Dataset6", what)
+}
 
 #[test]
 fn out_of_range_options_are_refused_by_name() {
-    let robot = Mrclam::load(std::path::Path::new(DATA), 1).unwrap();
+    // Every case is refused, and the base run would stop after 5 s: the committed slice
+    // of robot 1 serves as well as the full data, so this test always runs.
+    let robot = Mrclam::load(&slice(), 1).unwrap();
     let base = MrclamOptions {
         duration_s: Some(5.0),
         ..MrclamOptions::for_model(PlanarModel::Bearing)
@@ -116,7 +124,12 @@ fn out_of_range_options_are_refused_by_name() {
 /// no true pose to start from, and the run says so.
 #[test]
 fn a_delay_past_the_whole_run_keeps_the_baseline_at_the_start() {
-    let robot = Mrclam::load(std::path::Path::new(DATA), 1).unwrap();
+    let Some(data) =
+        dataset6("mrclam_options::a_delay_past_the_whole_run_keeps_the_baseline_at_the_start")
+    else {
+        return;
+    };
+    let robot = Mrclam::load(&data, 1).unwrap();
     let t0 = robot.first_odometry_time().unwrap();
     // A 1 ms run: no sighting falls in it, so every step is a shifted odometry row.
     let options = MrclamOptions {
@@ -149,7 +162,12 @@ fn a_delay_past_the_whole_run_keeps_the_baseline_at_the_start() {
 /// first stamp would leave the estimate 0.06 rad off before any motion.
 #[test]
 fn the_estimate_starts_at_the_truth_of_the_delayed_first_odometry_time() {
-    let robot = Mrclam::load(std::path::Path::new(DATA), 2).unwrap();
+    let Some(data) = dataset6(
+        "mrclam_options::the_estimate_starts_at_the_truth_of_the_delayed_first_odometry_time",
+    ) else {
+        return;
+    };
+    let robot = Mrclam::load(&data, 2).unwrap();
     let first = robot.first_odometry_time().unwrap();
     for delay in [0.0, 0.2, 0.35] {
         let options = MrclamOptions {

@@ -5,17 +5,19 @@
 //! bearing-only target for the two-view inverse-depth model, and the nearest-neighbour
 //! run's "no duplicate landmarks".
 
+use std::path::{Path, PathBuf};
+
 use vslam::mrclam::{MrclamOptions, PlanarModel, run};
 use vslam_datasets::Mrclam;
 use vslam_map::Association;
 
-const DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/mrclam/MRCLAM_Dataset6"
-);
+/// The full MRCLAM Dataset 6 directory, or `None` (after one skip line) when it is absent.
+fn dataset6(what: &str) -> Option<PathBuf> {
+    vslam_testdata::shared_data("mrclam/MRCLAM_Dataset6", what)
+}
 
-fn summary(robot: u8, options: &MrclamOptions) -> serde_json::Value {
-    let data = Mrclam::load(std::path::Path::new(DATA), robot).unwrap();
+fn summary(dir: &Path, robot: u8, options: &MrclamOptions) -> serde_json::Value {
+    let data = Mrclam::load(dir, robot).unwrap();
     run(&data, options).unwrap().summary
 }
 
@@ -29,10 +31,10 @@ fn ates(s: &serde_json::Value) -> (f64, f64) {
 
 /// The summaries of robots 1–5, each asserted to have an estimate ATE of at most
 /// `max_ratio` × its odometry ATE.
-fn five_robots(options: &MrclamOptions, max_ratio: f64) -> Vec<serde_json::Value> {
+fn five_robots(dir: &Path, options: &MrclamOptions, max_ratio: f64) -> Vec<serde_json::Value> {
     (1..=5)
         .map(|robot| {
-            let s = summary(robot, options);
+            let s = summary(dir, robot, options);
             let (odo, est) = ates(&s);
             assert!(
                 est <= max_ratio * odo,
@@ -58,7 +60,12 @@ fn median(mut v: Vec<f64>) -> f64 {
 fn range_bearing_meets_the_dataset_targets_on_all_five_robots() {
     let options = MrclamOptions::default();
     assert_eq!(options.model, PlanarModel::RangeBearing);
-    let runs = five_robots(&options, 0.5);
+    let Some(dir) =
+        dataset6("mrclam_results::range_bearing_meets_the_dataset_targets_on_all_five_robots")
+    else {
+        return;
+    };
+    let runs = five_robots(&dir, &options, 0.5);
     for s in &runs {
         assert_eq!(s["landmarks_mapped"], 15, "robot {}", s["robot"]);
     }
@@ -73,7 +80,12 @@ fn range_bearing_meets_the_dataset_targets_on_all_five_robots() {
 #[test]
 fn bearing_only_beats_three_quarters_of_odometry_on_all_five_robots() {
     let options = MrclamOptions::for_model(PlanarModel::Bearing);
-    for s in five_robots(&options, 0.75) {
+    let Some(dir) = dataset6(
+        "mrclam_results::bearing_only_beats_three_quarters_of_odometry_on_all_five_robots",
+    ) else {
+        return;
+    };
+    for s in five_robots(&dir, &options, 0.75) {
         assert!(
             s["landmarks_mapped"].as_u64().unwrap() > 0,
             "robot {}",
@@ -94,7 +106,12 @@ fn bearing_only_beats_three_quarters_of_odometry_on_all_five_robots() {
 fn inverse_depth_bearing_meets_the_per_robot_and_aligned_targets() {
     let options = MrclamOptions::for_model(PlanarModel::BearingInverseDepth);
     assert_eq!(options.drop_after_gated, Some(5));
-    let runs = five_robots(&options, 0.75);
+    let Some(dir) =
+        dataset6("mrclam_results::inverse_depth_bearing_meets_the_per_robot_and_aligned_targets")
+    else {
+        return;
+    };
+    let runs = five_robots(&dir, &options, 0.75);
     for s in &runs {
         assert_eq!(s["landmarks_mapped"], 15, "robot {}", s["robot"]);
     }
@@ -121,7 +138,12 @@ fn two_view_inverse_depth_bearing_meets_every_bearing_only_target() {
         ),
         (5.0, 3, 16)
     );
-    let runs = five_robots(&options, 0.75);
+    let Some(dir) =
+        dataset6("mrclam_results::two_view_inverse_depth_bearing_meets_every_bearing_only_target")
+    else {
+        return;
+    };
+    let runs = five_robots(&dir, &options, 0.75);
     let (m, ate) = median_of(&runs, "ate_estimate_m");
     let (ma, aligned) = median_of(&runs, "ate_aligned_estimate_m");
     assert!(m <= 0.5, "median ATE {m:.3} m over {ate:?}");
@@ -136,7 +158,10 @@ fn nearest_neighbour_maps_each_landmark_once() {
         association: Association::NearestNeighbour,
         ..MrclamOptions::default()
     };
-    let s = summary(1, &options);
+    let Some(dir) = dataset6("mrclam_results::nearest_neighbour_maps_each_landmark_once") else {
+        return;
+    };
+    let s = summary(&dir, 1, &options);
     // At most one landmark per barcode: no duplicates. (Robot 1 maps 14: the landmarks stand
     // in pairs 0.18 m apart, and every sighting of one of them matched its twin.)
     let mapped = s["landmarks_mapped"].as_u64().unwrap();

@@ -1,28 +1,23 @@
 //! The loader on the real UTIAS MRCLAM Dataset 6 at `../shared/data/mrclam` (relative to
-//! the workspace root). Robot 1's counts are pinned to numbers computed independently with
-//! awk over the raw files (see the comments): a change in any of them is a loader bug.
+//! the workspace root, or under `$VSLAM_SHARED_DATA`). Robot 1's counts are pinned to
+//! numbers computed independently with awk over the raw files (see the comments): a change
+//! in any of them is a loader bug. Without the data every test here is skipped, saying so
+//! (`VSLAM_REQUIRE_DATA=1` makes that a failure); `mrclam_slice.rs` runs on the committed
+//! slice instead.
 
 use std::collections::HashSet;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use vslam_datasets::*;
 use vslam_geometry::Pose2;
 
-fn dataset6() -> PathBuf {
-    let dir = PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/mrclam/MRCLAM_Dataset6"
-    ));
-    assert!(
-        dir.join("Barcodes.dat").is_file(),
-        "MRCLAM Dataset 6 not found at {} (see ../shared/data/mrclam/README.md)",
-        dir.display()
-    );
-    dir
+/// The full Dataset 6 directory, or `None` (after one skip line) when it is absent.
+fn dataset6(what: &str) -> Option<PathBuf> {
+    vslam_testdata::shared_data("mrclam/MRCLAM_Dataset6", what)
 }
 
-fn robot(k: u8) -> MrclamRobot {
-    Mrclam::load(&dataset6(), k).unwrap_or_else(|e| panic!("robot {k}: {e}"))
+fn robot(dir: &Path, k: u8) -> MrclamRobot {
+    Mrclam::load(dir, k).unwrap_or_else(|e| panic!("robot {k}: {e}"))
 }
 
 // Counts for Robot 1, by awk over the raw files, skipping `#` and blank lines, e.g.
@@ -44,7 +39,10 @@ const R1_LAST_TRUTH: f64 = 1248444946.976;
 
 #[test]
 fn robot1_counts_are_pinned() {
-    let r = robot(1);
+    let Some(dir) = dataset6("mrclam_dataset6::robot1_counts_are_pinned") else {
+        return;
+    };
+    let r = robot(&dir, 1);
     assert_eq!(r.odometry.len(), R1_ODOMETRY_ROWS);
     assert_eq!(r.measurements.len(), R1_LANDMARK_SIGHTINGS);
     assert_eq!(r.dropped.robot_sightings, R1_ROBOT_SIGHTINGS);
@@ -67,7 +65,10 @@ fn robot1_counts_are_pinned() {
 
 #[test]
 fn robot1_steps_cover_the_run_once() {
-    let r = robot(1);
+    let Some(dir) = dataset6("mrclam_dataset6::robot1_steps_cover_the_run_once") else {
+        return;
+    };
+    let r = robot(&dir, 1);
     let steps = r.steps();
     assert_eq!(steps.len(), R1_STEPS);
     assert_eq!(
@@ -111,7 +112,10 @@ fn robot1_steps_cover_the_run_once() {
 
 #[test]
 fn robot1_first_120_s() {
-    let r = robot(1);
+    let Some(dir) = dataset6("mrclam_dataset6::robot1_first_120_s") else {
+        return;
+    };
+    let r = robot(&dir, 1);
     let slice = r.steps_for(120.0);
     assert!(!slice.is_empty() && slice.len() < R1_STEPS);
     assert!(slice.iter().all(|s| s.t <= R1_FIRST_ODOMETRY + 120.0));
@@ -124,7 +128,10 @@ fn robot1_first_120_s() {
 
 #[test]
 fn robot1_truth_ends_before_its_odometry() {
-    let r = robot(1);
+    let Some(dir) = dataset6("mrclam_dataset6::robot1_truth_ends_before_its_odometry") else {
+        return;
+    };
+    let r = robot(&dir, 1);
     let (first, last) = r.groundtruth.time_range().unwrap();
     assert!(first < R1_FIRST_ODOMETRY, "truth starts before odometry");
     // Exact at the samples.
@@ -145,7 +152,10 @@ fn robot1_truth_ends_before_its_odometry() {
 
 #[test]
 fn robot4_truth_gap_is_not_bridged() {
-    let r = robot(4);
+    let Some(dir) = dataset6("mrclam_dataset6::robot4_truth_gap_is_not_bridged") else {
+        return;
+    };
+    let r = robot(&dir, 4);
     // Robot 4's truth has no sample between these two (a 2.03 s gap).
     let (a, b) = (1248444871.044, 1248444873.074);
     let rows = r.groundtruth.rows();
@@ -163,9 +173,14 @@ fn robot4_truth_gap_is_not_bridged() {
 
 #[test]
 fn interpolated_truth_turns_the_short_way_on_real_data() {
+    let Some(dir) =
+        dataset6("mrclam_dataset6::interpolated_truth_turns_the_short_way_on_real_data")
+    else {
+        return;
+    };
     // Wherever consecutive truth samples straddle ±π, the interpolated heading stays
     // near ±π (a naive lerp would swing through 0).
-    let r = robot(1);
+    let r = robot(&dir, 1);
     let rows = r.groundtruth.rows();
     let mut crossings = 0;
     for w in rows.windows(2) {
@@ -191,9 +206,14 @@ const ALL_ROBOTS: [(u8, [usize; 8]); 5] = [
 
 #[test]
 fn every_robot_loads_with_pinned_counts_and_consistent_steps() {
+    let Some(dir) =
+        dataset6("mrclam_dataset6::every_robot_loads_with_pinned_counts_and_consistent_steps")
+    else {
+        return;
+    };
     let mut barcodes_seen = HashSet::new();
     for (k, want) in ALL_ROBOTS {
-        let r = robot(k);
+        let r = robot(&dir, k);
         let steps = r.steps();
         let got = [
             r.odometry.len(),
@@ -224,13 +244,18 @@ fn every_robot_loads_with_pinned_counts_and_consistent_steps() {
 
 #[test]
 fn dead_reckoning_reproduces_the_reference_odometry_ate() {
+    let Some(dir) =
+        dataset6("mrclam_dataset6::dead_reckoning_reproduces_the_reference_odometry_ate")
+    else {
+        return;
+    };
     // The data README gives each robot's odometry ATE (dead reckoning from the true start
     // pose, full run). Integrating the steps with the unicycle model (seed eq. 3–5) and
     // comparing with the interpolated truth wherever it exists must land close to it:
     // this checks the step timeline, the controls, the interpolation and the ATE at once.
     let reference = [(1, 2.64), (2, 2.99), (3, 4.26), (4, 1.85), (5, 1.74)];
     for (k, ate_ref) in reference {
-        let r = robot(k);
+        let r = robot(&dir, k);
         let mut p = r.start_pose().unwrap();
         let (mut est, mut truth) = (Vec::new(), Vec::new());
         for s in r.iter_steps() {
@@ -257,7 +282,10 @@ fn dead_reckoning_reproduces_the_reference_odometry_ate() {
 
 #[test]
 fn truth_written_as_tum_reads_back_exactly() {
-    let r = robot(1);
+    let Some(dir) = dataset6("mrclam_dataset6::truth_written_as_tum_reads_back_exactly") else {
+        return;
+    };
+    let r = robot(&dir, 1);
     let poses: Vec<TumPose> = r
         .groundtruth
         .rows()

@@ -10,12 +10,11 @@ use vslam_sensors::{
     TriangulationConfig, View,
 };
 
+/// The golden vectors, committed at `testdata/ptz_golden.json` (see testdata/README.md).
 fn golden() -> Value {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/testdata/ptz_golden.json"
-    );
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {path}: {e}"));
+    let path = vslam_testdata::fixture("ptz_golden.json");
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
     serde_json::from_str(&text).expect("golden file parses")
 }
 
