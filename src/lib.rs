@@ -8,9 +8,13 @@
 //! | [`geometry`] | `vslam-geometry` | SE(2)/SE(3), the PTZ frame chain, Jacobian checker |
 //! | [`sensors`] | `vslam-sensors` | unicycle, PTZ camera, range–bearing, bearing-only |
 //! | [`ekf`] | `vslam-ekf` | the dense-covariance EKF with block updates |
-//! | [`map`] | `vslam-map` | buffer, association, initialization, the `Slam` pipeline |
-//! | [`sim`] | `vslam-sim` | scenarios, simulation, metrics, figures |
-//! | [`datasets`] | `vslam-datasets` | MRCLAM loader, TUM trajectories |
+//! | [`map`] | `vslam-map` | the staged `Slam` pipeline, its configuration, the source-of-steps trait |
+//! | [`sim`] | `vslam-sim` | scenarios, worlds, trajectories, noise, faults, simulated sensors |
+//! | [`eval`] | `vslam-eval` | the runner loop, metrics, summary, output files, figures, Monte Carlo |
+//! | [`datasets`] | `vslam-datasets` | MRCLAM loader and source, TUM trajectories |
+//!
+//! It also wires the two built-in runs: [`simulation`] (a scenario with its pan–tilt
+//! camera) and [`mrclam`] (a MRCLAM robot with a planar model).
 //!
 //! ```
 //! use vslam::geometry::{PanTilt, Pose2};
@@ -20,11 +24,19 @@
 //! assert!((z[0] - 320.0).abs() < 1e-9);
 //! ```
 
+mod error;
 pub mod mrclam;
+pub mod simulation;
 
+pub use error::Error;
 pub use vslam_datasets as datasets;
 pub use vslam_ekf as ekf;
+pub use vslam_eval as eval;
 pub use vslam_geometry as geometry;
 pub use vslam_map as map;
 pub use vslam_sensors as sensors;
 pub use vslam_sim as sim;
+
+/// The PTZ-camera pipeline the simulation runs: a unicycle robot (x, y, θ), pixel
+/// measurements, 3-D point landmarks.
+pub type PtzSlam = map::Slam<sensors::Unicycle, sensors::PtzCamera, 3, 2, 2, 3>;

@@ -1,9 +1,12 @@
 //! SLAM on the UTIAS MRCLAM dataset (Leung et al., IJRR 2011) with the planar
 //! range–bearing or bearing-only models (two-view triangulation into Euclidean or
-//! inverse-depth landmarks, or one-view inverse depth): the loader of `vslam-datasets`,
-//! the pipeline of `vslam-map`, and the metrics, files and figures of `vslam-sim`.
+//! inverse-depth landmarks, or one-view inverse depth): the wiring of the data set's
+//! source (`vslam_datasets::MrclamSource`), one sensor model, the pipeline
+//! (`vslam_map::Slam`) and the runner (`vslam_eval::run`). Every setting is a field of
+//! [`MrclamOptions`] (serde: a TOML file works), and what is specific to Dataset 6 is
+//! named so: [`vslam_datasets::OdometryCorrection::MRCLAM_DATASET6`].
 //!
-//! The run starts from the ground-truth pose at the first odometry time of the delayed
+//! The run starts from the ground-truth pose at the first odometry time of the corrected
 //! odometry (so no alignment is needed) and is evaluated, every `record_every_s`,
 //! wherever ground truth exists.
 //!
@@ -18,23 +21,25 @@
 //!   σ_ω = 0.015 rad/s + 10 % of |ω| (the 1 s heading residual has an RMS of 0.012 rad
 //!   while driving straight and 0.03–0.04 rad while turning at 0.2–0.4 rad/s); its time
 //!   stamps delayed by 0.2 s (its turn rates lead the truth by 0.20–0.25 s) and scaled by
-//!   0.93 (v) and 0.94 (ω), the middle of the measured true/reported ratios;
+//!   0.93 (v) and 0.94 (ω), the middle of the measured true/reported ratios
+//!   ([`OdometryCorrection::MRCLAM_DATASET6`]; `OdometryCorrection::NONE` for MRCLAM-format
+//!   data without those errors);
 //! - a χ² gate at 0.99999: with barcodes the gate only guards against outliers, and the
 //!   bearing tails (up to 0.09 rad, 4.5 σ) are real measurements, not misreads;
-//! - observability-constrained Jacobians (`vslam_map::SlamConfig::observability_constrained`).
+//! - observability-constrained Jacobians (`vslam_map::Jacobians::ObservabilityConstrained`).
 //!   Without them the filter gains heading information that no relative measurement holds
 //!   while the robot sees only landmarks it has just mapped after a blind stretch. It then
 //!   holds a heading tens of degrees off with a σ of a few degrees and rejects or
 //!   under-weights the loop closure that would correct it (robots 4 and 5 lose most);
 //! - bearing-only only ([`MrclamOptions::for_model`]): a landmark whose observations fail
 //!   the gate 5 times in a row is dropped and mapped again
-//!   (`vslam_map::SlamConfig::drop_after_gated`). Landmarks triangulated from a poor pair
+//!   (`vslam_map::RetireConfig::drop_after_gated`). Landmarks triangulated from a poor pair
 //!   of views otherwise stay wrong and are gated thousands of times. Range–bearing
 //!   landmarks do not need it (it changes nothing there with known association), and with
 //!   nearest-neighbour association it drops good landmarks;
 //! - both two-view bearing-only models: up to 16 later sightings of a feature waiting for
 //!   parallax are kept, each with a clone of its pose, and applied once the landmark is
-//!   initialized (`vslam_map::SlamConfig::replay_views`). Without that, the sightings
+//!   initialized (`vslam_map::PastPose::Cloned`). Without that, the sightings
 //!   taken while the parallax grows (often tens of them) are thrown away.
 //! - the one-view inverse-depth model ([`PlanarModel::BearingInverseDepth`]): a new landmark's
 //!   inverse depth starts at ρ₀ = 0.4 ± 0.4 m⁻¹. Its 95 % region, −0.4 to 1.2 m⁻¹, holds
@@ -53,22 +58,27 @@
 //! The odometry baseline (`ate_odometry_m`) is dead reckoning of the *raw* odometry, as in
 //! the data README.
 
-use std::time::Instant;
-
-use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector1, Vector2, Vector3};
-use vslam_datasets::{MeasurementRow, MrclamRobot, aligned_ate_rmse, ate_rmse};
-use vslam_geometry::Pose2;
-use vslam_map::{Association, BufferConfig, FeatureId, Measurement, Slam, SlamConfig};
-use vslam_sensors::{
-    BearingOnly, InverseDepthBearing, InverseModel, PlanarFov, RangeBearing, TwoViewInverseDepth,
-    Unicycle, UnicycleNoise,
+use nalgebra::{Matrix3, SVector, Vector1, Vector2};
+use serde::{Deserialize, Serialize};
+use vslam_datasets::{DropCounts, MeasurementRow, MrclamRobot, MrclamSource, OdometryCorrection};
+use vslam_eval::{RunOptions, RunResult};
+use vslam_map::{
+    Association, InitConfig, Jacobians, PastPose, Recovery, RetireConfig, Slam, SlamConfig,
+    UpdateConfig,
 };
-use vslam_sim::{DeadReckoning, EstimatedLandmark, StepRecord, World, WorldLandmark};
+use vslam_sensors::{
+    BearingOnly, InverseDepthBearing, InverseModel, RangeBearing, TwoViewInverseDepth, Unicycle,
+    UnicycleNoise,
+};
+
+use crate::Error;
 
 /// Which planar sensor model to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum PlanarModel {
     /// Range and bearing; a landmark is initialized from its first sighting.
+    #[default]
     RangeBearing,
     /// Bearing only; a landmark is triangulated from two sightings with enough parallax.
     Bearing,
@@ -83,110 +93,128 @@ pub enum PlanarModel {
     BearingTwoViewInverseDepth,
 }
 
-/// Options of a MRCLAM run.
-#[derive(Debug, Clone, PartialEq)]
+impl PlanarModel {
+    /// The name the CLI and `summary.json` use.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlanarModel::RangeBearing => "range-bearing",
+            PlanarModel::Bearing => "bearing",
+            PlanarModel::BearingInverseDepth => "bearing-inverse-depth",
+            PlanarModel::BearingTwoViewInverseDepth => "bearing-two-view-inverse-depth",
+        }
+    }
+}
+
+/// Options of a MRCLAM run: the sensor model and its noise, the odometry's noise and
+/// corrections, what to run and evaluate, and the pipeline's configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct MrclamOptions {
     /// Sensor model.
     pub model: PlanarModel,
-    /// Association: known (barcode) or nearest neighbour.
-    pub association: Association,
     /// Range σ \[m\].
     pub sigma_range: f64,
     /// The part of the range σ that grows with range (σ_r² = σ_range² + (fraction·r)²).
     pub range_fraction: f64,
     /// Bearing σ \[rad\].
     pub sigma_bearing: f64,
-    /// Odometry noise (a density at `reference_dt`).
-    pub odometry: UnicycleNoise,
-    /// Odometry time-stamp delay \[s\] added to every odometry row.
-    pub odometry_delay_s: f64,
-    /// Scale applied to the reported forward velocity (true / reported).
-    pub scale_v: f64,
-    /// Scale applied to the reported turn rate (true / reported).
-    pub scale_omega: f64,
-    /// χ² gate probability.
-    pub gate_probability: f64,
-    /// Minimum parallax of a bearing-only initialization \[deg\].
-    pub parallax_deg: f64,
-    /// Prior inverse depth of a new inverse-depth landmark \[1/m\].
+    /// Prior inverse depth of a new one-view inverse-depth landmark \[1/m\].
     pub rho_prior: f64,
-    /// Prior σ of the inverse depth \[1/m\].
+    /// Prior σ of that inverse depth \[1/m\].
     pub sigma_rho: f64,
+    /// The odometry's noise (a density at `reference_dt`).
+    pub odometry_noise: UnicycleNoise,
+    /// The corrections applied to the odometry before the pipeline sees it.
+    pub odometry: OdometryCorrection,
     /// Only the first `duration_s` seconds, counted from the estimate's start at the first
-    /// delayed odometry stamp (None: the whole run).
+    /// corrected odometry stamp (absent: the whole run).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub duration_s: Option<f64>,
-    /// Interval between evaluated records \[s\].
+    /// Shortest interval between evaluated records \[s\].
     pub record_every_s: f64,
-    /// Odometry-failure recovery of the pipeline (see `vslam_map::FaultRecovery`).
-    pub fault_recovery: Option<vslam_map::FaultRecovery>,
-    /// Iterations of each update (1: plain EKF; more: iterated EKF).
-    pub iterations: usize,
-    /// Observability-constrained Jacobians (see
-    /// `vslam_map::SlamConfig::observability_constrained`).
-    pub observability_constrained: bool,
-    /// Remove a landmark after this many consecutive gated observations (see
-    /// `vslam_map::SlamConfig::drop_after_gated`).
-    pub drop_after_gated: Option<u32>,
-    /// Later buffered sightings kept per feature and applied once its landmark is
-    /// initialized (see `vslam_map::SlamConfig::replay_views`; 0: none).
-    pub replay_views: usize,
+    /// The pipeline's configuration.
+    pub slam: SlamConfig,
 }
 
 impl Default for MrclamOptions {
     fn default() -> Self {
+        Self::for_model(PlanarModel::RangeBearing)
+    }
+}
+
+impl MrclamOptions {
+    /// The defaults for one model (chosen on MRCLAM Dataset 6, see the module docs): the
+    /// noise above, [`OdometryCorrection::MRCLAM_DATASET6`], records every 0.1 s, and a
+    /// pipeline with a χ² gate at 0.99999, observability-constrained Jacobians, known
+    /// association, no fault recovery, a buffer of 64 views kept up to 120 s and 10° of
+    /// parallax; for every bearing-only model landmarks dropped after 5 gated steps, for
+    /// the two two-view ones 16 replayed views, and for the two-view inverse-depth one 5°
+    /// of parallax and 3 linearizations per update.
+    pub fn for_model(model: PlanarModel) -> Self {
+        let two_view = matches!(
+            model,
+            PlanarModel::Bearing | PlanarModel::BearingTwoViewInverseDepth
+        );
+        let bearing_only = two_view || model == PlanarModel::BearingInverseDepth;
+        let inverse_two_view = model == PlanarModel::BearingTwoViewInverseDepth;
         Self {
-            model: PlanarModel::RangeBearing,
-            association: Association::Known,
+            model,
             sigma_range: 0.15,
             range_fraction: 0.0,
             sigma_bearing: 0.02,
-            odometry: UnicycleNoise {
+            rho_prior: 0.4,
+            sigma_rho: 0.4,
+            odometry_noise: UnicycleNoise {
                 sigma_v: 0.005,
                 sigma_omega: 0.015,
                 k_v: 0.1,
                 k_omega: 0.1,
                 reference_dt: Some(1.0),
             },
-            odometry_delay_s: 0.2,
-            scale_v: 0.93,
-            scale_omega: 0.94,
-            gate_probability: 0.99999,
-            parallax_deg: 10.0,
-            rho_prior: 0.4,
-            sigma_rho: 0.4,
+            odometry: OdometryCorrection::MRCLAM_DATASET6,
             duration_s: None,
             record_every_s: 0.1,
-            fault_recovery: None,
-            iterations: 1,
-            observability_constrained: true,
-            drop_after_gated: None,
-            replay_views: 0,
+            slam: SlamConfig {
+                gate_probability: 0.99999,
+                jacobians: Jacobians::ObservabilityConstrained,
+                association: Association::Known,
+                recovery: Recovery::Off,
+                update: UpdateConfig::block(if inverse_two_view { 3 } else { 1 }),
+                retire: RetireConfig {
+                    drop_after_gated: bearing_only
+                        .then_some(std::num::NonZeroU32::new(5))
+                        .flatten(),
+                    map_limit: None,
+                },
+                init: InitConfig {
+                    min_parallax_deg: if inverse_two_view { 5.0 } else { 10.0 },
+                    past_pose: PastPose::Cloned {
+                        replay_views: if two_view { 16 } else { 0 },
+                    },
+                    buffer: vslam_map::BufferConfig {
+                        max_age_s: 120.0,
+                        max_entries: 64,
+                    },
+                },
+            },
         }
     }
-}
 
-impl MrclamOptions {
-    /// Checks the options this module uses itself (the models and the pipeline check
-    /// theirs when they are built): a finite odometry delay, finite scales > 0, a finite
-    /// evaluation interval ≥ 0, a finite duration > 0 and a finite parallax ≥ 0. The error
-    /// names the option. The inverse-depth prior (finite, > 0) is checked for every model,
-    /// like the parallax, so that a bad value never reaches `summary.json` unnoticed.
-    pub fn validate(&self) -> Result<(), MrclamError> {
-        let bad = |name, value, reason| {
-            Err(MrclamError::InvalidOption {
-                name,
+    /// Checks every option before any work: this runner's own (a finite evaluation
+    /// interval ≥ 0 and an inverse-depth prior that is finite and > 0, for every model, so
+    /// that a bad value never reaches `summary.json` unnoticed), the odometry corrections
+    /// and the pipeline's configuration. The error names the option's dotted key.
+    ///
+    /// # Errors
+    /// [`Error::InvalidOption`].
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |name: &str, value, reason| {
+            Err(Error::InvalidOption {
+                name: name.to_owned(),
                 value,
                 reason,
             })
         };
-        if !self.odometry_delay_s.is_finite() {
-            return bad("odometry_delay_s", self.odometry_delay_s, "must be finite");
-        }
-        for (name, v) in [("scale_v", self.scale_v), ("scale_omega", self.scale_omega)] {
-            if !(v.is_finite() && v > 0.0) {
-                return bad(name, v, "must be finite and > 0");
-            }
-        }
         if !(self.record_every_s.is_finite() && self.record_every_s >= 0.0) {
             return bad(
                 "record_every_s",
@@ -194,223 +222,203 @@ impl MrclamOptions {
                 "must be finite and ≥ 0",
             );
         }
-        if let Some(d) = self.duration_s
-            && !(d.is_finite() && d > 0.0)
-        {
-            return bad("duration_s", d, "must be finite and > 0");
-        }
-        if !(self.parallax_deg.is_finite() && self.parallax_deg >= 0.0) {
-            return bad("parallax_deg", self.parallax_deg, "must be finite and ≥ 0");
-        }
         for (name, v) in [("rho_prior", self.rho_prior), ("sigma_rho", self.sigma_rho)] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(name, v, "must be finite and > 0");
             }
         }
-        Ok(())
+        if let Some(d) = self.duration_s
+            && !(d.is_finite() && d > 0.0)
+        {
+            return bad("duration_s", d, "must be finite and > 0");
+        }
+        if let Err(vslam_datasets::DatasetError::InvalidOption {
+            name,
+            value,
+            reason,
+        }) = self.odometry.validate()
+        {
+            return bad(name, value, reason);
+        }
+        match self.slam.validate() {
+            Err(vslam_map::MapError::InvalidConfig {
+                name,
+                value,
+                reason,
+            }) => bad(&format!("slam.{name}"), value, reason),
+            Err(e) => Err(e.into()),
+            Ok(()) => Ok(()),
+        }
     }
 
-    /// The defaults for one model: [`MrclamOptions::default`] with `model` set, for every
-    /// bearing-only model `drop_after_gated = Some(5)`, for the two two-view ones
-    /// `replay_views = 16` (the one-view inverse-depth model has no views waiting), and
-    /// for the two-view inverse-depth one `parallax_deg = 5` and `iterations = 3`.
-    pub fn for_model(model: PlanarModel) -> Self {
-        let bearing = matches!(
-            model,
-            PlanarModel::Bearing | PlanarModel::BearingTwoViewInverseDepth
+    /// Options from a TOML text (the fields of this type; `path` names it in errors):
+    /// `model` from the text (or `model`, which overrides it), then every key of the text
+    /// over that model's defaults ([`MrclamOptions::for_model`]) — keys absent from the
+    /// text keep the model's defaults, also inside `[slam]`. A table whose variant tag
+    /// (`mode`, `kind`, `method`) differs from the default's replaces it whole.
+    ///
+    /// # Errors
+    /// [`Error::OptionsFile`] naming the line and the unknown key or bad value.
+    pub fn from_toml_str(
+        text: &str,
+        path: &str,
+        model: Option<PlanarModel>,
+    ) -> Result<Self, Error> {
+        let file_error = |e: toml::de::Error| Error::OptionsFile {
+            path: path.to_owned(),
+            line: e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1),
+            message: e.message().trim().to_owned(),
+        };
+        let given: toml::Table = toml::from_str(text).map_err(file_error)?;
+        let model = match (model, given.get("model")) {
+            (Some(m), _) => m,
+            (None, Some(v)) => v.clone().try_into().map_err(file_error)?,
+            (None, None) => PlanarModel::default(),
+        };
+        let mut base =
+            toml::Table::try_from(Self::for_model(model)).map_err(|e| Error::OptionsFile {
+                path: path.to_owned(),
+                line: None,
+                message: e.to_string(),
+            })?;
+        merge(&mut base, given);
+        base.insert(
+            "model".into(),
+            toml::Value::try_from(model).map_err(|e| Error::OptionsFile {
+                path: path.to_owned(),
+                line: None,
+                message: e.to_string(),
+            })?,
         );
-        let bearing_only = bearing || model == PlanarModel::BearingInverseDepth;
-        Self {
-            model,
-            drop_after_gated: bearing_only.then_some(5),
-            replay_views: if bearing { 16 } else { 0 },
-            ..if model == PlanarModel::BearingTwoViewInverseDepth {
-                Self {
-                    parallax_deg: 5.0,
-                    iterations: 3,
-                    ..Self::default()
-                }
-            } else {
-                Self::default()
+        let merged = toml::to_string(&base).map_err(|e| Error::OptionsFile {
+            path: path.to_owned(),
+            line: None,
+            message: e.to_string(),
+        })?;
+        toml::from_str(&merged).map_err(|e: toml::de::Error| {
+            let message = e.message().trim().to_owned();
+            // The merged text lost the file's lines: find the offending key in the file.
+            let key = message
+                .split('`')
+                .nth(1)
+                .filter(|_| message.starts_with("unknown field"));
+            let line = key.and_then(|k| {
+                text.lines().position(|l| {
+                    l.trim_start()
+                        .strip_prefix(k)
+                        .is_some_and(|rest| rest.trim_start().starts_with('='))
+                })
+            });
+            Error::OptionsFile {
+                path: path.to_owned(),
+                line: line.map(|l| l + 1),
+                message,
+            }
+        })
+    }
+}
+
+/// Writes `over` into `base`: tables key by key, everything else replaced; a table whose
+/// variant tag differs from `base`'s replaces it whole (its other keys belong to another
+/// variant).
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o))
+                if !["mode", "kind", "method"]
+                    .iter()
+                    .any(|tag| o.get(*tag).is_some_and(|t| b.get(*tag) != Some(t))) =>
+            {
+                merge(b, o)
+            }
+            (_, value) => {
+                base.insert(key, value);
             }
         }
     }
 }
 
+/// What `summary.json` says about the run besides its [`vslam_eval::Summary`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MrclamInfo {
+    /// The robot (1–5).
+    pub robot: u8,
+    /// The model's name.
+    pub model: &'static str,
+    /// The association's name.
+    pub association: &'static str,
+    /// What the loader left out: `robot_sightings` are barcodes of the other robots
+    /// (subjects 1–5), not landmarks; `unknown_barcodes` are misread barcodes that are in
+    /// no row of Barcodes.dat; `before_first_odometry` are sightings with no pose yet;
+    /// `superseded_odometry_rows` are odometry rows followed by one with the same time
+    /// stamp (0 s interval).
+    pub dropped: DropCounts,
+    /// Every option of the run.
+    pub options: MrclamOptions,
+}
+
 /// What a MRCLAM run produced.
 #[derive(Debug, Clone)]
 pub struct MrclamRun {
-    /// Evaluated records (where ground truth exists).
-    pub records: Vec<StepRecord>,
-    /// The final map (z = 0).
-    pub landmarks: Vec<EstimatedLandmark>,
-    /// The landmark truth as a world (ids = subjects).
-    pub world: World,
-    /// Steps run.
-    pub steps: usize,
-    /// Observations used in updates, gated out, and rejected.
-    pub matched: usize,
-    /// Observations that failed the gate.
-    pub gated_out: usize,
-    /// Observations rejected as unusable.
-    pub rejected: usize,
-    /// Summary values (the keys of `summary.json`).
-    pub summary: serde_json::Value,
+    /// The run (records, map, world, summary).
+    pub result: RunResult,
+    /// What `summary.json` says besides the summary.
+    pub info: MrclamInfo,
 }
 
-/// Errors of a MRCLAM run.
-#[derive(Debug, thiserror::Error)]
-pub enum MrclamError {
-    /// The pipeline refused something.
-    #[error("SLAM: {0}")]
-    Map(#[from] vslam_map::MapError),
-    /// The model refused its parameters.
-    #[error("model: {0}")]
-    Sensor(#[from] vslam_sensors::SensorError),
-    /// Ground truth does not cover the first odometry time (raw, or shifted by the delay).
-    #[error(
-        "no ground truth at the first odometry time (raw or delayed): cannot start from the true pose"
-    )]
-    NoStartPose,
-    /// Nothing to evaluate.
-    #[error("no step has ground truth to evaluate against")]
-    NothingEvaluated,
-    /// An option of the run is out of range (see [`MrclamOptions::validate`]).
-    #[error("invalid option {name} = {value}: {reason}")]
-    InvalidOption {
-        /// The option.
-        name: &'static str,
-        /// Its value.
-        value: f64,
-        /// The valid range.
-        reason: &'static str,
-    },
-}
-
-fn map_config(o: &MrclamOptions) -> SlamConfig {
-    SlamConfig {
-        association: o.association,
-        gate_probability: o.gate_probability,
-        min_parallax_rad: o.parallax_deg.to_radians(),
-        buffer: BufferConfig {
-            max_age_s: 120.0,
-            max_entries: 64,
-        },
-        fault_recovery: o.fault_recovery,
-        iterations: o.iterations,
-        observability_constrained: o.observability_constrained,
-        drop_after_gated: o.drop_after_gated,
-        replay_views: o.replay_views,
-        ..SlamConfig::default()
+/// The name of an association method.
+pub fn association_name(a: &Association) -> &'static str {
+    match a {
+        Association::Known => "known",
+        Association::NearestNeighbour => "nearest",
+        Association::Jcbb { .. } => "jcbb",
     }
 }
 
 /// Runs SLAM on one robot's data.
 ///
 /// # Errors
-/// [`MrclamError::InvalidOption`] for options out of range, [`MrclamError::Sensor`] and
-/// [`MrclamError::Map`] when a model or the pipeline refuses its parameters,
-/// [`MrclamError::NoStartPose`] without ground truth at the first odometry time (raw, or
-/// shifted by the delay), and
-/// [`MrclamError::NothingEvaluated`] when no step has ground truth.
-pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, MrclamError> {
+/// [`Error::InvalidOption`] for options out of range, [`Error::Sensor`] and
+/// [`Error::Map`] when a model or the pipeline refuses its parameters, [`Error::Dataset`]
+/// without ground truth at the first odometry time (raw, or corrected), and
+/// [`Error::Eval`] when no step has ground truth.
+pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Error> {
     options.validate()?;
-    let mut shifted = robot.clone();
-    for r in &mut shifted.odometry {
-        r.t += options.odometry_delay_s;
-        r.v *= options.scale_v;
-        r.omega *= options.scale_omega;
-    }
-    // The estimate starts from the true pose at the first odometry time of the odometry it
-    // runs on, the delayed one: a row stamped t describes the motion from t + delay, so
-    // the true pose at the stamp would leave out the motion of the first `delay` seconds,
-    // which no row covers (0.06 rad of heading on robot 2, which starts turning). The
-    // raw dead-reckoning baseline starts at its own first stamp.
-    let start = shifted.start_pose().ok_or(MrclamError::NoStartPose)?;
-    // `duration_s` counts from there too.
-    let t0 = shifted
-        .first_odometry_time()
-        .ok_or(MrclamError::NoStartPose)?;
-    let steps = match options.duration_s {
-        Some(d) => shifted.steps_until(t0 + d),
-        None => shifted.steps(),
-    };
-    let fov = PlanarFov::default();
-    match options.model {
+    let o = options;
+    let result = match o.model {
         PlanarModel::RangeBearing => {
             let sensor = RangeBearing {
-                sigma_range: options.sigma_range,
-                range_fraction: options.range_fraction,
-                sigma_bearing: options.sigma_bearing,
-                fov,
+                range_fraction: o.range_fraction,
+                ..RangeBearing::new(o.sigma_range, o.sigma_bearing)
             };
-            drive(
-                robot,
-                &steps,
-                sensor,
-                start,
-                options,
-                |m| Vector2::new(m.range, m.bearing),
-                euclidean,
-            )
+            drive(robot, o, sensor, |m| Vector2::new(m.range, m.bearing))?
         }
-        PlanarModel::Bearing => {
-            let sensor = BearingOnly {
-                sigma_bearing: options.sigma_bearing,
-                fov,
-                ..BearingOnly::new(options.sigma_bearing)
-            };
-            drive(robot, &steps, sensor, start, options, bearing_of, euclidean)
-        }
-        PlanarModel::BearingTwoViewInverseDepth => {
-            let sensor = TwoViewInverseDepth {
-                fov,
-                ..TwoViewInverseDepth::new(options.sigma_bearing)
-            };
-            drive(
-                robot,
-                &steps,
-                sensor,
-                start,
-                options,
-                bearing_of,
-                inverse_depth_position,
-            )
-        }
-        PlanarModel::BearingInverseDepth => {
-            let sensor = InverseDepthBearing {
-                fov,
-                ..InverseDepthBearing::new(
-                    options.sigma_bearing,
-                    options.rho_prior,
-                    options.sigma_rho,
-                )
-            };
-            drive(
-                robot,
-                &steps,
-                sensor,
-                start,
-                options,
-                bearing_of,
-                inverse_depth_position,
-            )
-        }
-    }
-}
-
-/// The position and covariance of a Euclidean planar landmark: itself.
-fn euclidean(m: &Vector2<f64>, c: &Matrix2<f64>) -> Option<(Vector2<f64>, Matrix2<f64>)> {
-    Some((*m, *c))
-}
-
-/// The position and covariance of an inverse-depth landmark; none when ρ ≤ 0.
-fn inverse_depth_position(
-    m: &SVector<f64, 4>,
-    c: &SMatrix<f64, 4, 4>,
-) -> Option<(Vector2<f64>, Matrix2<f64>)> {
-    let (p, j) = InverseDepthBearing::point(m).ok()?;
-    Some((p, j * c * j.transpose()))
+        PlanarModel::Bearing => drive(robot, o, BearingOnly::new(o.sigma_bearing), bearing_of)?,
+        PlanarModel::BearingTwoViewInverseDepth => drive(
+            robot,
+            o,
+            TwoViewInverseDepth::new(o.sigma_bearing),
+            bearing_of,
+        )?,
+        PlanarModel::BearingInverseDepth => drive(
+            robot,
+            o,
+            InverseDepthBearing::new(o.sigma_bearing, o.rho_prior, o.sigma_rho),
+            bearing_of,
+        )?,
+    };
+    Ok(MrclamRun {
+        result,
+        info: MrclamInfo {
+            robot: robot.robot,
+            model: o.model.name(),
+            association: association_name(&o.slam.association),
+            dropped: robot.dropped,
+            options: o.clone(),
+        },
+    })
 }
 
 /// The bearing of a measurement row, for the bearing-only models.
@@ -418,221 +426,33 @@ fn bearing_of(m: &MeasurementRow) -> Vector1<f64> {
     Vector1::new(m.bearing)
 }
 
-/// Runs the pipeline with `sensor` from `start` over `steps`, and evaluates it.
+/// Runs the pipeline with `sensor` over the robot's source, and evaluates it.
 fn drive<O, const Z: usize, const L: usize>(
     robot: &MrclamRobot,
-    steps: &[vslam_datasets::Step],
-    sensor: O,
-    start: Pose2,
     options: &MrclamOptions,
-    z_of: impl Fn(&MeasurementRow) -> SVector<f64, Z>,
-    position: impl Fn(&SVector<f64, L>, &SMatrix<f64, L, L>) -> Option<(Vector2<f64>, Matrix2<f64>)>,
-) -> Result<MrclamRun, MrclamError>
+    sensor: O,
+    measure: fn(&MeasurementRow) -> SVector<f64, Z>,
+) -> Result<RunResult, Error>
 where
     O: InverseModel<Z, L, Setting = ()>,
 {
-    let motion = Unicycle::new(options.odometry)?;
-    let mut slam = Slam::new(motion, sensor, map_config(options), start, Matrix3::zeros())?;
-    // The baseline: dead reckoning of the raw (unshifted, unscaled) odometry from the true
-    // pose at its first stamp, sampled at the record times.
-    let raw_start = robot.start_pose().ok_or(MrclamError::NoStartPose)?;
-    let raw: Vec<(f64, Pose2)> = {
-        let mut dr = DeadReckoning::new(raw_start);
-        let t_end = steps.last().map_or(f64::NEG_INFINITY, |s| s.t);
-        robot
-            .steps()
-            .iter()
-            .take_while(|s| s.t <= t_end + 1.0)
-            .map(|s| {
-                let odometry = vslam_sensors::Odometry::new(s.control.v, s.control.omega);
-                Ok((s.t, dr.update(&odometry, s.dt)?))
-            })
-            .collect::<Result<_, MrclamError>>()?
+    let mut source = MrclamSource::new(robot, &options.odometry, options.duration_s, measure)?;
+    let motion = Unicycle::new(options.odometry_noise)?;
+    let start = vslam_map::StepSource::start(&source);
+    let mut slam = Slam::new(
+        motion,
+        sensor,
+        options.slam.clone(),
+        start,
+        Matrix3::zeros(),
+    )?;
+    let run_options = RunOptions {
+        record_every_s: options.record_every_s,
     };
-    // (With no raw step up to the end, dead reckoning stays at the start pose.)
-    let raw_at = |t: f64| {
-        let i = raw.partition_point(|(rt, _)| *rt <= t);
-        raw.get(i.saturating_sub(1)).map_or(raw_start, |r| r.1)
-    };
-    let mut records = Vec::new();
-    let (mut matched, mut gated_out, mut rejected, mut wrong_matches) = (0, 0, 0, 0);
-    let (mut replayed, mut replay_gated) = (0, 0);
-    let mut last_record = f64::NEG_INFINITY;
-    let mut step_seconds = 0.0;
-    let mut steps_since_record = 0usize;
-    let mut total_seconds = 0.0;
-    for step in steps {
-        let u = Vector2::new(step.control.v, step.control.omega);
-        let obs: Vec<Measurement<(), Z>> = step
-            .measurements
-            .iter()
-            .map(|m| Measurement {
-                feature: Some(FeatureId(u64::from(m.subject))),
-                setting: (),
-                z: z_of(m),
-            })
-            .collect();
-        let clock = Instant::now();
-        let report = slam.step(&u, step.dt, &obs)?;
-        let seconds = clock.elapsed().as_secs_f64();
-        step_seconds += seconds;
-        total_seconds += seconds;
-        steps_since_record += 1;
-        matched += report.matched.len();
-        // A match is wrong when the landmark was mapped from another barcode's sightings
-        // (only possible when barcodes are not used for matching; the landmarks stand in
-        // pairs and triples 0.18–0.25 m apart, closer than the measurement noise).
-        wrong_matches += report
-            .matched
-            .iter()
-            .filter(|(i, id)| {
-                let subject = step.measurements[*i].subject;
-                slam.landmark_info(*id)
-                    .and_then(|l| l.feature)
-                    .is_some_and(|f| f.0 != u64::from(subject))
-            })
-            .count();
-        gated_out += report.gated_out.len();
-        replayed += report.replayed;
-        replay_gated += report.replay_gated;
-        rejected += report.rejected.len();
-        if step.t - last_record >= options.record_every_s
-            && let Some(truth) = robot.groundtruth.interpolate(step.t)
-        {
-            records.push(StepRecord {
-                t: step.t,
-                truth,
-                odometry: raw_at(step.t),
-                estimate: slam.pose(),
-                estimate_cov: slam.pose_covariance(),
-                nis: report.step_nis.map(|n| n.0),
-                nis_dof: report.step_nis.map_or(0, |n| n.1),
-                landmarks_mapped: slam.num_landmarks(),
-                step_seconds: step_seconds / steps_since_record as f64,
-            });
-            last_record = step.t;
-            step_seconds = 0.0;
-            steps_since_record = 0;
-        }
-    }
-    if records.is_empty() {
-        return Err(MrclamError::NothingEvaluated);
-    }
-    let world = World {
-        landmarks: robot
-            .landmarks
-            .iter()
-            .map(|l| WorldLandmark {
-                id: u64::from(l.subject),
-                position: Vector3::new(l.x, l.y, 0.0),
-            })
-            .collect(),
-        room: None,
-    };
-    let landmarks: Vec<EstimatedLandmark> = slam
-        .landmarks()
-        .into_iter()
-        .filter_map(|l| {
-            let (p, c) = position(&l.mean, &l.cov)?;
-            let mut cov = Matrix3::zeros();
-            cov.fixed_view_mut::<2, 2>(0, 0).copy_from(&c);
-            Some(EstimatedLandmark {
-                feature_id: l.info.feature?.0,
-                mean: Vector3::new(p.x, p.y, 0.0),
-                cov,
-            })
-        })
-        .collect();
-    let xy = |p: &Pose2| (p.x, p.y);
-    let truth: Vec<_> = records.iter().map(|r| xy(&r.truth)).collect();
-    let est: Vec<_> = records.iter().map(|r| xy(&r.estimate)).collect();
-    let odo: Vec<_> = records.iter().map(|r| xy(&r.odometry)).collect();
-    let dist = |a: (f64, f64), b: (f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
-    let last = records.len() - 1;
-    let lm_errors: Vec<f64> = landmarks
-        .iter()
-        .filter_map(|l| {
-            let t = world.landmarks.iter().find(|w| w.id == l.feature_id)?;
-            Some(dist((l.mean.x, l.mean.y), (t.position.x, t.position.y)))
-        })
-        .collect();
-    let landmark_rmse = (!lm_errors.is_empty())
-        .then(|| (lm_errors.iter().map(|e| e * e).sum::<f64>() / lm_errors.len() as f64).sqrt());
-    let d = &robot.dropped;
-    let mut summary = serde_json::json!({
-        "robot": robot.robot,
-        "model": options_model_name(options),
-        "association": match options.association { Association::Known => "known", Association::NearestNeighbour => "nearest", Association::Jcbb => "jcbb" },
-        "steps": steps.len(),
-        "evaluated_records": records.len(),
-        "duration_s": records[last].t - steps.first().map_or(records[0].t, |s| s.t),
-        "landmarks_true": world.landmarks.len(),
-        "landmarks_mapped": slam.num_landmarks(),
-        "ate_odometry_m": ate_rmse(&odo, &truth),
-        "ate_estimate_m": ate_rmse(&est, &truth),
-        "ate_aligned_estimate_m": aligned_ate_rmse(&est, &truth),
-        "ate_aligned_odometry_m": aligned_ate_rmse(&odo, &truth),
-        "final_error_odometry_m": dist(odo[last], truth[last]),
-        "final_error_estimate_m": dist(est[last], truth[last]),
-        "landmark_rmse_m": landmark_rmse,
-        "ms_per_step": 1e3 * total_seconds / steps.len().max(1) as f64,
-        "total_seconds": total_seconds,
-        "observations_matched": matched,
-        "wrong_matches": wrong_matches,
-        "observations_gated_out": gated_out,
-        "observations_rejected": rejected,
-        "dropped": {
-            "robot_sightings": d.robot_sightings,
-            "unknown_barcodes": d.unknown_barcodes,
-            "before_first_odometry": d.before_first_odometry,
-            "superseded_odometry_rows": d.superseded_odometry,
-            "why": "robot_sightings: barcodes of the other robots (subjects 1–5), not landmarks; unknown_barcodes: misread barcodes that are in no row of Barcodes.dat; before_first_odometry: sightings with no pose yet; superseded_odometry_rows: odometry rows followed by one with the same time stamp (0 s interval)",
-        },
-        "options": {
-            "sigma_range_m": options.sigma_range,
-            "sigma_bearing_rad": options.sigma_bearing,
-            "odometry_sigma_v": options.odometry.sigma_v,
-            "odometry_sigma_omega": options.odometry.sigma_omega,
-            "odometry_k_v": options.odometry.k_v,
-            "odometry_k_omega": options.odometry.k_omega,
-            "odometry_reference_dt_s": options.odometry.reference_dt,
-            "odometry_delay_s": options.odometry_delay_s,
-            "odometry_scale_v": options.scale_v,
-            "odometry_scale_omega": options.scale_omega,
-            "gate_probability": options.gate_probability,
-            "parallax_deg": options.parallax_deg,
-            "iterations": options.iterations,
-            "range_fraction": options.range_fraction,
-            "observability_constrained": options.observability_constrained,
-            "drop_after_gated": options.drop_after_gated,
-            "replay_views": options.replay_views,
-        },
-    });
-    // Added after the literal, which is at serde_json's macro recursion limit.
-    summary["observations_replayed"] = replayed.into();
-    summary["observations_replay_gated"] = replay_gated.into();
-    // Landmarks in the map with no Euclidean point (an inverse depth ≤ 0): left out of
-    // map.csv and of landmark_rmse_m, counted here.
-    summary["landmarks_without_position"] = (slam.num_landmarks() - landmarks.len()).into();
-    summary["options"]["rho_prior_per_m"] = options.rho_prior.into();
-    summary["options"]["sigma_rho_per_m"] = options.sigma_rho.into();
-    Ok(MrclamRun {
-        records,
-        landmarks,
-        world,
-        steps: steps.len(),
-        matched,
-        gated_out,
-        rejected,
-        summary,
-    })
-}
-
-fn options_model_name(o: &MrclamOptions) -> &'static str {
-    match o.model {
-        PlanarModel::RangeBearing => "range-bearing",
-        PlanarModel::Bearing => "bearing",
-        PlanarModel::BearingInverseDepth => "bearing-inverse-depth",
-        PlanarModel::BearingTwoViewInverseDepth => "bearing-two-view-inverse-depth",
-    }
+    Ok(vslam_eval::run(
+        &mut slam,
+        &mut source,
+        &run_options,
+        |_| {},
+    )?)
 }

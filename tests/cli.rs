@@ -1,6 +1,7 @@
 //! End-to-end tests of the `vslam` binary: the whole CLI path on a short scenario (every
 //! file written, TUM files parse, figures are valid SVG, a snapshot of the rounded
-//! summary), bad input, and the committed slice of the real MRCLAM data (testdata/).
+//! summary), bad input, and the committed slice of the real MRCLAM data (testdata/), with
+//! its options file and flags.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -242,12 +243,13 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
             assert!(est < odo, "{model}: estimate ATE {est} vs odometry {odo}");
         }
         // The model's own defaults reach the run when no option overrides them.
+        let slam = &s["options"]["slam"];
         if model == "bearing-two-view-inverse-depth" {
-            assert_eq!(s["options"]["parallax_deg"], 5.0);
-            assert_eq!(s["options"]["iterations"], 3);
+            assert_eq!(slam["init"]["min_parallax_deg"], 5.0);
+            assert_eq!(slam["update"]["iterations"], 3);
         } else {
-            assert_eq!(s["options"]["parallax_deg"], 10.0);
-            assert_eq!(s["options"]["iterations"], 1);
+            assert_eq!(slam["init"]["min_parallax_deg"], 10.0);
+            assert_eq!(slam["update"]["iterations"], 1);
         }
         assert!(est.is_finite() && odo > 0.0);
         assert!(s["landmarks_mapped"].as_u64().unwrap() > 0);
@@ -273,7 +275,7 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(s["options"]["observability_constrained"], false);
+    assert_eq!(s["options"]["slam"]["jacobians"], "standard");
     // Bearing-only replays 16 later views by default; the flag overrides it.
     for (flag, expected) in [(None, 16), (Some("0"), 0)] {
         let out = dir.join(format!("replay_{expected}"));
@@ -289,7 +291,10 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
         let s: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
                 .unwrap();
-        assert_eq!(s["options"]["replay_views"], expected);
+        assert_eq!(
+            s["options"]["slam"]["init"]["past_pose"]["replay_views"],
+            expected
+        );
         let replayed = s["observations_replayed"].as_u64().unwrap();
         assert_eq!(replayed > 0, expected > 0, "{replayed} replayed");
     }
@@ -299,5 +304,68 @@ fn mrclam_slice_runs_end_to_end_and_beats_odometry() {
         .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("fancy"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn mrclam_options_file_and_flags_reach_the_summary() {
+    // An options file sets the odometry corrections and a noise level; the flags given
+    // override it field by field, and what is not overridden stays the file's.
+    let data = vslam_testdata::fixture("mrclam/MRCLAM_Dataset6_robot1_120s");
+    let data = data.to_str().expect("a UTF-8 path");
+    let dir = temp_dir("mrclam-options");
+    let file = dir.join("options.toml");
+    std::fs::write(
+        &file,
+        "sigma_bearing = 0.025\n[odometry]\ndelay_s = 0.1\nscale_v = 0.95\nscale_omega = 0.96\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = bin()
+        .args([
+            "mrclam",
+            data,
+            "--robot",
+            "1",
+            "--duration",
+            "10",
+            "--options",
+        ])
+        .arg(&file)
+        .args(["--scale-v", "0.9", "--scale-omega", "0.97", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let options = &s["options"];
+    assert_eq!(options["sigma_bearing"], 0.025);
+    assert_eq!(options["odometry"]["delay_s"], 0.1);
+    assert_eq!(options["odometry"]["scale_v"], 0.9);
+    assert_eq!(options["odometry"]["scale_omega"], 0.97);
+    assert_eq!(options["duration_s"], 10.0);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_bad_mrclam_options_file_fails_with_one_line_naming_the_key() {
+    // As for a scenario file (`bad_input_fails_with_one_line_naming_the_problem`).
+    let data = vslam_testdata::fixture("mrclam/MRCLAM_Dataset6_robot1_120s");
+    let data = data.to_str().expect("a UTF-8 path");
+    let dir = temp_dir("mrclam-bad-options");
+    let file = dir.join("options.toml");
+    std::fs::write(&file, "sigma_bering = 0.025\n").unwrap();
+    let o = bin()
+        .args(["mrclam", data, "--robot", "1", "--options"])
+        .arg(&file)
+        .arg("--out")
+        .arg(dir.join("bad"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert!(err.contains("sigma_bering"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }

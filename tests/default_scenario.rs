@@ -8,7 +8,7 @@ fn estimate_beats_odometry_and_recovers_from_faults_on_ten_seeds() {
     for seed in 0..10 {
         let mut s = base.clone();
         s.seed = seed;
-        let r = vslam::sim::run(&s, |_, _| {}).unwrap();
+        let r = vslam::simulation::run(&s, |_| {}).unwrap();
         let m = &r.summary;
         assert!(
             m.ate_estimate_m <= 0.25 * m.ate_odometry_m,
@@ -17,11 +17,11 @@ fn estimate_beats_odometry_and_recovers_from_faults_on_ten_seeds() {
             m.ate_odometry_m
         );
         assert_eq!(
-            r.recoveries.len(),
+            m.faults.len(),
             2,
             "seed {seed}: the default has a slip and a lift"
         );
-        for f in &r.recoveries {
+        for f in &m.faults {
             assert!(
                 f.recovered_after_s.is_some(),
                 "seed {seed}: no recovery from {f:?}"

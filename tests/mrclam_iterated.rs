@@ -3,6 +3,7 @@
 
 use vslam::mrclam::{MrclamOptions, PlanarModel, run};
 use vslam_datasets::Mrclam;
+use vslam_map::UpdateConfig;
 
 /// The full MRCLAM Dataset 6 directory, or `None` (after one skip line) when it is absent.
 fn dataset6(what: &str) -> Option<std::path::PathBuf> {
@@ -22,14 +23,14 @@ fn iterated_updates_do_not_overshoot_on_robot_5() {
         return;
     };
     let robot = Mrclam::load(&data, 5).unwrap();
-    let options = MrclamOptions {
+    let mut options = MrclamOptions {
         sigma_bearing: 0.03,
-        parallax_deg: 4.0,
-        iterations: 3,
         duration_s: Some(310.0),
         ..MrclamOptions::for_model(PlanarModel::BearingTwoViewInverseDepth)
     };
-    let r = run(&robot, &options).unwrap();
+    options.slam.init.min_parallax_deg = 4.0;
+    options.slam.update = UpdateConfig::block(3);
+    let r = run(&robot, &options).unwrap().result;
     let t0 = r.records[0].t;
     assert!(r.records.last().unwrap().t - t0 > 305.0);
     let worst = r

@@ -1,8 +1,10 @@
 //! MRCLAM run options out of range are refused by name before any work, odd but finite
 //! options (a huge odometry delay) never panic, and the start pose follows the delay.
 
-use vslam::mrclam::{MrclamError, MrclamOptions, PlanarModel, run};
-use vslam_datasets::Mrclam;
+use vslam::Error;
+use vslam::mrclam::{MrclamOptions, MrclamRun, PlanarModel, run};
+use vslam_datasets::{DatasetError, Mrclam, OdometryCorrection};
+use vslam_map::MapError;
 
 /// Robot 1's first 125 s, committed (see testdata/README.md): enough for the checks that
 /// need only the start of a run.
@@ -13,6 +15,21 @@ fn slice() -> std::path::PathBuf {
 /// The full MRCLAM Dataset 6 directory, or `None` (after one skip line) when it is absent.
 fn dataset6(what: &str) -> Option<std::path::PathBuf> {
     vslam_testdata::shared_data("mrclam/MRCLAM_Dataset6", what)
+}
+
+/// The dotted key of the option a run refused. `MrclamOptions::validate` checks every
+/// option before any work, the pipeline's under `slam.`; the source's own check
+/// (`DatasetError::InvalidOption`) and the pipeline's (`MapError::InvalidConfig`) are
+/// accepted too, for options that reach them.
+fn refused_option(r: &Result<MrclamRun, Error>) -> Option<String> {
+    match r {
+        Err(Error::InvalidOption { name, .. }) => Some(name.clone()),
+        Err(
+            Error::Dataset(DatasetError::InvalidOption { name, .. })
+            | Error::Map(MapError::InvalidConfig { name, .. }),
+        ) => Some((*name).to_owned()),
+        _ => None,
+    }
 }
 
 #[test]
@@ -42,24 +59,33 @@ fn out_of_range_options_are_refused_by_name() {
         ),
         (
             MrclamOptions {
-                odometry_delay_s: f64::INFINITY,
+                odometry: OdometryCorrection {
+                    delay_s: f64::INFINITY,
+                    ..base.odometry
+                },
                 ..base.clone()
             },
-            "odometry_delay_s",
+            "odometry.delay_s",
         ),
         (
             MrclamOptions {
-                scale_v: 0.0,
+                odometry: OdometryCorrection {
+                    scale_v: 0.0,
+                    ..base.odometry
+                },
                 ..base.clone()
             },
-            "scale_v",
+            "odometry.scale_v",
         ),
         (
             MrclamOptions {
-                scale_omega: f64::NAN,
+                odometry: OdometryCorrection {
+                    scale_omega: f64::NAN,
+                    ..base.odometry
+                },
                 ..base.clone()
             },
-            "scale_omega",
+            "odometry.scale_omega",
         ),
         (
             MrclamOptions {
@@ -69,19 +95,21 @@ fn out_of_range_options_are_refused_by_name() {
             "record_every_s",
         ),
         (
-            MrclamOptions {
-                parallax_deg: f64::NAN,
-                ..base.clone()
+            {
+                let mut o = base.clone();
+                o.slam.init.min_parallax_deg = f64::NAN;
+                o
             },
-            "parallax_deg",
+            "slam.init.min_parallax_deg",
         ),
     ];
     for (options, field) in cases {
-        match run(&robot, &options) {
-            Err(MrclamError::InvalidOption { name, .. }) => assert_eq!(name, field),
-            other => panic!(
-                "{field}: expected InvalidOption, got {:?}",
-                other.map(|r| r.steps)
+        let r = run(&robot, &options);
+        match refused_option(&r) {
+            Some(name) => assert_eq!(name, field),
+            None => panic!(
+                "{field}: expected an invalid option, got {:?}",
+                r.map(|r| r.result.summary.steps)
             ),
         }
     }
@@ -93,7 +121,7 @@ fn out_of_range_options_are_refused_by_name() {
     };
     assert!(matches!(
         run(&robot, &zero),
-        Err(MrclamError::Map(_) | MrclamError::Sensor(_))
+        Err(Error::Map(_) | Error::Sensor(_))
     ));
     // The inverse-depth prior is checked for every model (so that a bad value never
     // reaches summary.json), and again by the model itself.
@@ -107,8 +135,8 @@ fn out_of_range_options_are_refused_by_name() {
                 ..MrclamOptions::for_model(model)
             };
             match run(&robot, &bad) {
-                Err(MrclamError::InvalidOption { name, .. }) => assert_eq!(name, field),
-                other => panic!("{field}: {:?}", other.map(|r| r.steps)),
+                Err(Error::InvalidOption { name, .. }) => assert_eq!(name, field),
+                other => panic!("{field}: {:?}", other.map(|r| r.result.summary.steps)),
             }
         }
     }
@@ -133,12 +161,15 @@ fn a_delay_past_the_whole_run_keeps_the_baseline_at_the_start() {
     let t0 = robot.first_odometry_time().unwrap();
     // A 1 ms run: no sighting falls in it, so every step is a shifted odometry row.
     let options = MrclamOptions {
-        odometry_delay_s: -5.0,
+        odometry: OdometryCorrection {
+            delay_s: -5.0,
+            ..OdometryCorrection::MRCLAM_DATASET6
+        },
         duration_s: Some(1e-3),
         ..MrclamOptions::default()
     };
     let start = robot.start_pose().unwrap();
-    let r = run(&robot, &options).unwrap();
+    let r = run(&robot, &options).unwrap().result;
     assert!(!r.records.is_empty());
     assert!(
         r.records
@@ -147,12 +178,15 @@ fn a_delay_past_the_whole_run_keeps_the_baseline_at_the_start() {
     );
     let t_last = robot.odometry.last().unwrap().t;
     let before_truth = MrclamOptions {
-        odometry_delay_s: -(t_last - t0) - 2.0,
+        odometry: OdometryCorrection {
+            delay_s: -(t_last - t0) - 2.0,
+            ..options.odometry
+        },
         ..options
     };
     assert!(matches!(
         run(&robot, &before_truth),
-        Err(MrclamError::NoStartPose)
+        Err(Error::Dataset(DatasetError::NoStartPose))
     ));
 }
 
@@ -171,11 +205,14 @@ fn the_estimate_starts_at_the_truth_of_the_delayed_first_odometry_time() {
     let first = robot.first_odometry_time().unwrap();
     for delay in [0.0, 0.2, 0.35] {
         let options = MrclamOptions {
-            odometry_delay_s: delay,
+            odometry: OdometryCorrection {
+                delay_s: delay,
+                ..OdometryCorrection::MRCLAM_DATASET6
+            },
             duration_s: Some(3.0),
             ..MrclamOptions::default()
         };
-        let r = run(&robot, &options).unwrap();
+        let r = run(&robot, &options).unwrap().result;
         let rec = &r.records[0];
         assert!(
             (rec.t - (first + delay)).abs() < 1e-9,

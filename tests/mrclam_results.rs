@@ -7,31 +7,31 @@
 
 use std::path::{Path, PathBuf};
 
+use std::num::NonZeroU32;
+
+use vslam::eval::Summary;
 use vslam::mrclam::{MrclamOptions, PlanarModel, run};
 use vslam_datasets::Mrclam;
-use vslam_map::Association;
+use vslam_map::{Association, PastPose};
 
 /// The full MRCLAM Dataset 6 directory, or `None` (after one skip line) when it is absent.
 fn dataset6(what: &str) -> Option<PathBuf> {
     vslam_testdata::shared_data("mrclam/MRCLAM_Dataset6", what)
 }
 
-fn summary(dir: &Path, robot: u8, options: &MrclamOptions) -> serde_json::Value {
+fn summary(dir: &Path, robot: u8, options: &MrclamOptions) -> Summary {
     let data = Mrclam::load(dir, robot).unwrap();
-    run(&data, options).unwrap().summary
+    run(&data, options).unwrap().result.summary
 }
 
 /// (odometry ATE, estimate ATE) of a summary.
-fn ates(s: &serde_json::Value) -> (f64, f64) {
-    (
-        s["ate_odometry_m"].as_f64().unwrap(),
-        s["ate_estimate_m"].as_f64().unwrap(),
-    )
+fn ates(s: &Summary) -> (f64, f64) {
+    (s.ate_odometry_m, s.ate_estimate_m)
 }
 
-/// The summaries of robots 1–5, each asserted to have an estimate ATE of at most
-/// `max_ratio` × its odometry ATE.
-fn five_robots(dir: &Path, options: &MrclamOptions, max_ratio: f64) -> Vec<serde_json::Value> {
+/// The summaries of robots 1–5 (robot k at index k − 1), each asserted to have an estimate
+/// ATE of at most `max_ratio` × its odometry ATE.
+fn five_robots(dir: &Path, options: &MrclamOptions, max_ratio: f64) -> Vec<Summary> {
     (1..=5)
         .map(|robot| {
             let s = summary(dir, robot, options);
@@ -45,9 +45,14 @@ fn five_robots(dir: &Path, options: &MrclamOptions, max_ratio: f64) -> Vec<serde
         .collect()
 }
 
-/// The median of a summary key over the robots.
-fn median_of(summaries: &[serde_json::Value], key: &str) -> (f64, Vec<f64>) {
-    let v: Vec<f64> = summaries.iter().map(|s| s[key].as_f64().unwrap()).collect();
+/// The estimate's aligned ATE of a summary (defined for every full run).
+fn aligned_ate(s: &Summary) -> f64 {
+    s.ate_aligned_estimate_m.expect("an aligned ATE")
+}
+
+/// The median of a summary figure over the robots.
+fn median_of(summaries: &[Summary], figure: fn(&Summary) -> f64) -> (f64, Vec<f64>) {
+    let v: Vec<f64> = summaries.iter().map(figure).collect();
     (median(v.clone()), v)
 }
 
@@ -66,11 +71,11 @@ fn range_bearing_meets_the_dataset_targets_on_all_five_robots() {
         return;
     };
     let runs = five_robots(&dir, &options, 0.5);
-    for s in &runs {
-        assert_eq!(s["landmarks_mapped"], 15, "robot {}", s["robot"]);
+    for (k, s) in runs.iter().enumerate() {
+        assert_eq!(s.landmarks_mapped, 15, "robot {}", k + 1);
     }
-    let (m, ate) = median_of(&runs, "ate_estimate_m");
-    let (ma, aligned) = median_of(&runs, "ate_aligned_estimate_m");
+    let (m, ate) = median_of(&runs, |s| s.ate_estimate_m);
+    let (ma, aligned) = median_of(&runs, aligned_ate);
     assert!(m <= 0.35, "median ATE {m:.3} m over {ate:?}");
     assert!(ma <= 0.25, "median aligned ATE {ma:.3} m over {aligned:?}");
 }
@@ -85,12 +90,8 @@ fn bearing_only_beats_three_quarters_of_odometry_on_all_five_robots() {
     ) else {
         return;
     };
-    for s in five_robots(&dir, &options, 0.75) {
-        assert!(
-            s["landmarks_mapped"].as_u64().unwrap() > 0,
-            "robot {}",
-            s["robot"]
-        );
+    for (k, s) in five_robots(&dir, &options, 0.75).iter().enumerate() {
+        assert!(s.landmarks_mapped > 0, "robot {}", k + 1);
     }
 }
 
@@ -105,17 +106,17 @@ fn bearing_only_beats_three_quarters_of_odometry_on_all_five_robots() {
 #[test]
 fn inverse_depth_bearing_meets_the_per_robot_and_aligned_targets() {
     let options = MrclamOptions::for_model(PlanarModel::BearingInverseDepth);
-    assert_eq!(options.drop_after_gated, Some(5));
+    assert_eq!(options.slam.retire.drop_after_gated, NonZeroU32::new(5));
     let Some(dir) =
         dataset6("mrclam_results::inverse_depth_bearing_meets_the_per_robot_and_aligned_targets")
     else {
         return;
     };
     let runs = five_robots(&dir, &options, 0.75);
-    for s in &runs {
-        assert_eq!(s["landmarks_mapped"], 15, "robot {}", s["robot"]);
+    for (k, s) in runs.iter().enumerate() {
+        assert_eq!(s.landmarks_mapped, 15, "robot {}", k + 1);
     }
-    let (ma, aligned) = median_of(&runs, "ate_aligned_estimate_m");
+    let (ma, aligned) = median_of(&runs, aligned_ate);
     assert!(ma <= 0.3, "median aligned ATE {ma:.3} m over {aligned:?}");
 }
 
@@ -132,11 +133,11 @@ fn two_view_inverse_depth_bearing_meets_every_bearing_only_target() {
     let options = MrclamOptions::for_model(PlanarModel::BearingTwoViewInverseDepth);
     assert_eq!(
         (
-            options.parallax_deg,
-            options.iterations,
-            options.replay_views
+            options.slam.init.min_parallax_deg,
+            options.slam.update.iterations(),
+            options.slam.init.past_pose
         ),
-        (5.0, 3, 16)
+        (5.0, 3, PastPose::Cloned { replay_views: 16 })
     );
     let Some(dir) =
         dataset6("mrclam_results::two_view_inverse_depth_bearing_meets_every_bearing_only_target")
@@ -144,8 +145,8 @@ fn two_view_inverse_depth_bearing_meets_every_bearing_only_target() {
         return;
     };
     let runs = five_robots(&dir, &options, 0.75);
-    let (m, ate) = median_of(&runs, "ate_estimate_m");
-    let (ma, aligned) = median_of(&runs, "ate_aligned_estimate_m");
+    let (m, ate) = median_of(&runs, |s| s.ate_estimate_m);
+    let (ma, aligned) = median_of(&runs, aligned_ate);
     assert!(m <= 0.5, "median ATE {m:.3} m over {ate:?}");
     assert!(ma <= 0.3, "median aligned ATE {ma:.3} m over {aligned:?}");
 }
@@ -154,20 +155,18 @@ fn two_view_inverse_depth_bearing_meets_every_bearing_only_target() {
 fn nearest_neighbour_maps_each_landmark_once() {
     // Barcodes are ignored for matching (they still pair the two views of a new landmark);
     // a duplicate would show as more mapped landmarks than the 15 there are.
-    let options = MrclamOptions {
-        association: Association::NearestNeighbour,
-        ..MrclamOptions::default()
-    };
+    let mut options = MrclamOptions::default();
+    options.slam.association = Association::NearestNeighbour;
     let Some(dir) = dataset6("mrclam_results::nearest_neighbour_maps_each_landmark_once") else {
         return;
     };
     let s = summary(&dir, 1, &options);
     // At most one landmark per barcode: no duplicates. (Robot 1 maps 14: the landmarks stand
     // in pairs 0.18 m apart, and every sighting of one of them matched its twin.)
-    let mapped = s["landmarks_mapped"].as_u64().unwrap();
-    assert!((14..=15).contains(&mapped), "{s}");
+    let mapped = s.landmarks_mapped;
+    assert!((14..=15).contains(&mapped), "{s:?}");
     assert!(
-        s["wrong_matches"].as_u64().unwrap() > 0,
+        s.observations.wrong_matches > 0,
         "the twins cannot be told apart"
     );
     let (odo, est) = ates(&s);

@@ -1,5 +1,6 @@
-//! Project rules, checked by an ordinary test: every Rust file opens with a `//!` doc
-//! line, and the crates' dependencies point one way only (DESIGN.md §2).
+//! Project rules, checked by ordinary tests: every Rust file opens with a `//!` doc line,
+//! the crates' dependencies point one way only (DESIGN.md §2), and two tidy rules: no Rust
+//! file is over 700 lines, and `Slam::step` (the pipeline's outline) stays under 40 lines.
 
 use std::path::{Path, PathBuf};
 
@@ -27,15 +28,26 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-#[test]
-fn every_rust_file_has_a_module_doc_line() {
+/// Every `.rs` file of the repository's sources (not build outputs), sorted.
+fn repository_rust_files() -> Vec<PathBuf> {
     let mut files = Vec::new();
-    for d in ["src", "tests", "benches", "xtask", "crates"] {
+    for d in ["src", "tests", "benches", "xtask", "crates", "examples"] {
         rust_files(&root().join(d), &mut files);
     }
+    files.sort();
     assert!(files.len() > 40, "found only {} files", files.len());
-    let missing: Vec<_> = files
-        .iter()
+    files
+}
+
+/// A path relative to the repository root, for messages.
+fn relative(p: &Path) -> String {
+    p.strip_prefix(root()).unwrap_or(p).display().to_string()
+}
+
+#[test]
+fn every_rust_file_has_a_module_doc_line() {
+    let missing: Vec<_> = repository_rust_files()
+        .into_iter()
         .filter(|f| {
             let text = std::fs::read_to_string(f).unwrap_or_default();
             !text
@@ -43,6 +55,7 @@ fn every_rust_file_has_a_module_doc_line() {
                 .find(|l| !l.trim().is_empty())
                 .is_some_and(|l| l.trim_start().starts_with("//!"))
         })
+        .map(|f| relative(&f))
         .collect();
     assert!(
         missing.is_empty(),
@@ -50,21 +63,105 @@ fn every_rust_file_has_a_module_doc_line() {
     );
 }
 
-/// The `[dependencies]` table of a crate's manifest, as crate names.
-fn dependencies(krate: &str) -> Vec<String> {
-    let text =
-        std::fs::read_to_string(root().join("crates").join(krate).join("Cargo.toml")).unwrap();
+/// Longest a Rust file may be, in lines.
+const MAX_FILE_LINES: usize = 700;
+
+#[test]
+fn no_rust_file_is_over_700_lines() {
+    let long: Vec<String> = repository_rust_files()
+        .into_iter()
+        .filter_map(|f| {
+            let lines = std::fs::read_to_string(&f).ok()?.lines().count();
+            (lines > MAX_FILE_LINES).then(|| format!("{} ({lines} lines)", relative(&f)))
+        })
+        .collect();
+    assert!(
+        long.is_empty(),
+        "files over {MAX_FILE_LINES} lines (split them): {long:#?}"
+    );
+}
+
+/// Longest `Slam::step` may be, in lines: it is the outline of the stages, and the stages'
+/// work belongs in `src/stages/`.
+const MAX_STEP_LINES: usize = 40;
+
+#[test]
+fn slam_step_is_under_40_lines() {
+    let path = root().join("crates/vslam-map/src/slam.rs");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let starts: Vec<usize> = lines
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| l.trim_start().starts_with("pub fn step("))
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(starts.len(), 1, "`pub fn step(` in {}", relative(&path));
+    let start = starts[0];
+    // rustfmt closes a function with a `}` at the indentation of its `pub fn`.
+    let indent = &lines[start][..lines[start].len() - lines[start].trim_start().len()];
+    let closing = format!("{indent}}}");
+    let end = (start + 1..lines.len())
+        .find(|&i| lines[i] == closing)
+        .unwrap_or_else(|| panic!("no closing brace of Slam::step in {}", relative(&path)));
+    let count = end - start + 1;
+    assert!(
+        count < MAX_STEP_LINES,
+        "Slam::step is {count} lines (lines {}–{} of {}); it must stay under {MAX_STEP_LINES}",
+        start + 1,
+        end + 1,
+        relative(&path)
+    );
+}
+
+/// Whether a manifest section holds normal or build dependencies: `[dependencies]`,
+/// `[build-dependencies]`, their `[target.'…'.…]` forms, and `[dependencies.NAME]` tables
+/// (returned as the name). Dev-dependencies are not edges of the build graph.
+fn dependency_section(header: &str) -> Option<Option<String>> {
+    let h = header.trim_start_matches('[').trim_end_matches(']').trim();
+    let h = match h.strip_prefix("target.") {
+        // `target.'cfg(…)'.dependencies` or `target.<triple>.dependencies`: keep what
+        // follows the platform.
+        Some(rest) => rest
+            .rsplit_once("'.")
+            .or_else(|| rest.rsplit_once("\"."))
+            .or_else(|| rest.split_once('.'))
+            .map_or(rest, |r| r.1),
+        None => h,
+    };
+    for table in ["dependencies", "build-dependencies"] {
+        if h == table {
+            return Some(None);
+        }
+        if let Some(name) = h.strip_prefix(table).and_then(|r| r.strip_prefix('.')) {
+            return Some(Some(name.trim().to_owned()));
+        }
+    }
+    None
+}
+
+/// The normal and build dependencies of a manifest, as crate names.
+fn manifest_dependencies(manifest: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(manifest).unwrap();
     let mut in_deps = false;
     let mut deps = Vec::new();
     for line in text.lines() {
         let l = line.trim();
         if l.starts_with('[') {
-            in_deps = l == "[dependencies]";
+            in_deps = false;
+            match dependency_section(l) {
+                Some(Some(name)) => deps.push(name),
+                Some(None) => in_deps = true,
+                None => {}
+            }
             continue;
         }
-        if in_deps && let Some((name, _)) = l.split_once('=') {
-            let name = name.trim().trim_end_matches(".workspace").to_owned();
-            if !name.is_empty() && !name.starts_with('#') {
+        if in_deps
+            && !l.starts_with('#')
+            && let Some((name, _)) = l.split_once('=')
+        {
+            let name = name.trim().trim_end_matches(".workspace").trim().to_owned();
+            if !name.is_empty() {
                 deps.push(name);
             }
         }
@@ -72,58 +169,105 @@ fn dependencies(krate: &str) -> Vec<String> {
     deps
 }
 
+/// One of this repository's crates (the root package `vslam` or a `vslam-*` crate).
+fn is_ours(name: &str) -> bool {
+    name == "vslam" || name.starts_with("vslam-")
+}
+
+/// For each crate under `crates/`: the crates of ours it may depend on, and the other
+/// crates it must not. The root package may depend on every crate.
+const RULES: &[(&str, &[&str], &[&str])] = &[
+    ("vslam-geometry", &[], &["faer"]),
+    ("vslam-sensors", &["vslam-geometry"], &["faer"]),
+    ("vslam-ekf", &[], &[]),
+    (
+        "vslam-map",
+        &["vslam-geometry", "vslam-sensors", "vslam-ekf"],
+        &[],
+    ),
+    (
+        "vslam-eval",
+        &["vslam-geometry", "vslam-sensors", "vslam-ekf", "vslam-map"],
+        &[],
+    ),
+    (
+        "vslam-sim",
+        &["vslam-geometry", "vslam-sensors", "vslam-map"],
+        &[],
+    ),
+    (
+        "vslam-datasets",
+        &["vslam-geometry", "vslam-sensors", "vslam-map"],
+        &[],
+    ),
+    // Dev-only test data: no crate of ours at all, and a dev-dependency of the others.
+    ("vslam-testdata", &[], &[]),
+];
+
 #[test]
 fn dependencies_point_one_way() {
-    let forbidden: &[(&str, &[&str])] = &[
-        (
-            "vslam-geometry",
-            &[
-                "vslam-sensors",
-                "vslam-ekf",
-                "vslam-map",
-                "vslam-sim",
-                "vslam-datasets",
-                "faer",
-            ],
-        ),
-        (
-            "vslam-sensors",
-            &[
-                "vslam-ekf",
-                "vslam-map",
-                "vslam-sim",
-                "vslam-datasets",
-                "faer",
-            ],
-        ),
-        (
-            "vslam-ekf",
-            &[
-                "vslam-geometry",
-                "vslam-sensors",
-                "vslam-map",
-                "vslam-sim",
-                "vslam-datasets",
-            ],
-        ),
-        ("vslam-map", &["vslam-sim", "vslam-datasets"]),
-        (
-            "vslam-datasets",
-            &["vslam-sensors", "vslam-ekf", "vslam-map", "vslam-sim"],
-        ),
-        ("vslam-sim", &["vslam-datasets"]),
-    ];
-    for (krate, banned) in forbidden {
-        let deps = dependencies(krate);
+    // Every crate has a rule: a new crate must say where it sits.
+    let mut crates: Vec<String> = std::fs::read_dir(root().join("crates"))
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().join("Cargo.toml").is_file())
+        .filter_map(|e| e.file_name().into_string().ok())
+        .collect();
+    crates.sort();
+    let mut ruled: Vec<String> = RULES.iter().map(|r| r.0.to_owned()).collect();
+    ruled.sort();
+    assert_eq!(crates, ruled, "crates/ and the dependency rules disagree");
+    let mut broken = Vec::new();
+    for (krate, allowed, banned) in RULES {
+        let manifest = root().join("crates").join(krate).join("Cargo.toml");
+        let deps = manifest_dependencies(&manifest);
+        let text = std::fs::read_to_string(&manifest).unwrap();
         assert!(
-            !deps.is_empty() || *krate == "vslam-ekf",
+            !deps.is_empty() || !text.contains("[dependencies"),
             "{krate}: no dependencies parsed"
         );
-        for b in *banned {
-            assert!(
-                !deps.iter().any(|d| d == b),
-                "{krate} must not depend on {b}"
-            );
+        for d in &deps {
+            if (is_ours(d) && !allowed.contains(&d.as_str())) || banned.contains(&d.as_str()) {
+                broken.push(format!(
+                    "{krate} must not depend on {d} (crates of ours allowed: {allowed:?})"
+                ));
+            }
         }
     }
+    assert!(
+        broken.is_empty(),
+        "dependency rules broken:\n{}",
+        broken.join("\n")
+    );
+}
+
+#[test]
+fn the_manifest_parser_reads_every_dependency_form() {
+    let dir = std::env::temp_dir().join(format!("vslam-rules-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let manifest = dir.join("Cargo.toml");
+    std::fs::write(
+        &manifest,
+        "[package]\nname = \"x\"\n\n[dependencies]\n# vslam-sim = commented out\n\
+         vslam-map.workspace = true\nvslam-geometry = { workspace = true, features = [\"serde\"] }\n\n\
+         [dev-dependencies]\nvslam-testdata.workspace = true\n\n\
+         [target.'cfg(unix)'.dependencies]\nvslam-ekf = { path = \"../vslam-ekf\" }\n\n\
+         [build-dependencies]\nvslam-sensors = \"0.1\"\n\n\
+         [target.x86_64-unknown-linux-gnu.dependencies]\nfaer.workspace = true\n\n\
+         [dependencies.vslam-sim]\npath = \"../vslam-sim\"\n",
+    )
+    .unwrap();
+    let deps = manifest_dependencies(&manifest);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(
+        deps,
+        [
+            "vslam-map",
+            "vslam-geometry",
+            "vslam-ekf",
+            "vslam-sensors",
+            "faer",
+            "vslam-sim"
+        ]
+    );
 }

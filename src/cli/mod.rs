@@ -33,9 +33,12 @@ enum Command {
     },
     /// Run a scenario over K seeds and report the Monte Carlo NEES consistency.
     Montecarlo {
-        /// Number of runs (seeds seed, seed+1, …).
+        /// Number of runs (seeds FIRST, FIRST+1, …).
         #[arg(long, default_value_t = 20)]
-        runs: usize,
+        runs: u64,
+        /// The first seed (default: the scenario's).
+        #[arg(long, value_name = "FIRST")]
+        first_seed: Option<u64>,
         /// Scenario TOML file (default: the embedded default scenario).
         #[arg(long)]
         scenario: Option<PathBuf>,
@@ -50,7 +53,7 @@ enum Command {
         default: bool,
     },
     /// Run SLAM on the UTIAS MRCLAM dataset (range–bearing or bearing-only).
-    Mrclam(mrclam::MrclamArgs),
+    Mrclam(Box<mrclam::MrclamArgs>),
 }
 
 /// Sensor model for real data.
@@ -88,9 +91,10 @@ pub fn main() -> Result<()> {
         }) => sim::run_sim(scenario.as_deref(), seed, &out),
         Some(Command::Montecarlo {
             runs,
+            first_seed,
             scenario,
             out,
-        }) => sim::run_montecarlo(scenario.as_deref(), runs, &out),
+        }) => sim::run_montecarlo(scenario.as_deref(), runs, first_seed, &out),
         Some(Command::Scenario { default }) => sim::print_scenario(default),
         Some(Command::Mrclam(args)) => mrclam::run_cli(&args),
     }

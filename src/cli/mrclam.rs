@@ -4,12 +4,11 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::Args;
+use vslam::eval::write_run_outputs;
 use vslam::mrclam::{MrclamOptions, PlanarModel, run};
 use vslam_datasets::Mrclam;
-use vslam_map::Association;
-use vslam_sim::output::write_run_outputs;
+use vslam_map::{Association, Jacobians, PastPose, UpdateConfig};
 
-use super::sim::write_json;
 use super::{AssociationKind, ModelKind};
 
 /// Arguments of `vslam mrclam`. Noise defaults are chosen from the data (see
@@ -18,50 +17,65 @@ use super::{AssociationKind, ModelKind};
 pub struct MrclamArgs {
     /// The dataset directory (holding RobotK_Odometry.dat etc.).
     pub dir: PathBuf,
+    /// Every option as a TOML file (the fields of `vslam::mrclam::MrclamOptions`, its
+    /// `[slam]` table the pipeline's configuration); the flags below override it.
+    /// Default: the defaults of `--model`.
+    #[arg(long, value_name = "FILE")]
+    pub options: Option<PathBuf>,
     /// Robot number 1–5.
     #[arg(long, default_value_t = 1)]
     pub robot: u8,
-    /// Sensor model.
-    #[arg(long, value_enum, default_value_t = ModelKind::RangeBearing)]
-    pub model: ModelKind,
-    /// Data association.
-    #[arg(long, value_enum, default_value_t = AssociationKind::Known)]
-    pub association: AssociationKind,
+    /// Sensor model (default: range-bearing, or the options file's).
+    #[arg(long, value_enum)]
+    pub model: Option<ModelKind>,
+    /// Data association (default: known, by barcode).
+    #[arg(long, value_enum)]
+    pub association: Option<AssociationKind>,
     /// Only the first SECONDS of the run (from the first delayed odometry stamp).
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
-    /// Range noise σ \[m\].
-    #[arg(long, default_value_t = MrclamOptions::default().sigma_range)]
-    pub sigma_range: f64,
-    /// The part of the range σ that grows with range: σ_r² = σ_range² + (FRACTION·r)².
-    #[arg(long, value_name = "FRACTION", default_value_t = MrclamOptions::default().range_fraction)]
-    pub range_fraction: f64,
-    /// Bearing noise σ \[rad\].
-    #[arg(long, default_value_t = MrclamOptions::default().sigma_bearing)]
-    pub sigma_bearing: f64,
-    /// Odometry time-stamp delay \[s\].
-    #[arg(long, default_value_t = MrclamOptions::default().odometry_delay_s)]
-    pub odometry_delay: f64,
-    /// χ² gate probability.
-    #[arg(long, default_value_t = MrclamOptions::default().gate_probability)]
-    pub gate: f64,
+    /// Range noise σ \[m\] (default 0.15).
+    #[arg(long)]
+    pub sigma_range: Option<f64>,
+    /// The part of the range σ that grows with range: σ_r² = σ_range² + (FRACTION·r)²
+    /// (default 0).
+    #[arg(long, value_name = "FRACTION")]
+    pub range_fraction: Option<f64>,
+    /// Bearing noise σ \[rad\] (default 0.02).
+    #[arg(long)]
+    pub sigma_bearing: Option<f64>,
+    /// Odometry time-stamp delay \[s\] (default 0.2, measured on Dataset 6; 0 for data
+    /// without that delay).
+    #[arg(long)]
+    pub odometry_delay: Option<f64>,
+    /// Scale of the reported forward velocity, true / reported (default 0.93, measured on
+    /// Dataset 6; 1 for data without that error).
+    #[arg(long)]
+    pub scale_v: Option<f64>,
+    /// Scale of the reported turn rate, true / reported (default 0.94, measured on
+    /// Dataset 6; 1 for data without that error).
+    #[arg(long)]
+    pub scale_omega: Option<f64>,
+    /// χ² gate probability (default 0.99999).
+    #[arg(long)]
+    pub gate: Option<f64>,
     /// Minimum parallax of a two-view initialization \[deg\] (default: 5 for
     /// bearing-two-view-inverse-depth, 10 for bearing).
     #[arg(long)]
     pub parallax: Option<f64>,
-    /// Prior inverse depth of a new inverse-depth landmark \[1/m\].
-    #[arg(long, default_value_t = MrclamOptions::default().rho_prior)]
-    pub rho_prior: f64,
-    /// Prior σ of the inverse depth \[1/m\].
-    #[arg(long, default_value_t = MrclamOptions::default().sigma_rho)]
-    pub sigma_rho: f64,
+    /// Prior inverse depth of a new inverse-depth landmark \[1/m\] (default 0.4).
+    #[arg(long)]
+    pub rho_prior: Option<f64>,
+    /// Prior σ of the inverse depth \[1/m\] (default 0.4).
+    #[arg(long)]
+    pub sigma_rho: Option<f64>,
     /// Linearizations per update (1: plain EKF; more: iterated EKF; default: 3 for
     /// bearing-two-view-inverse-depth, 1 otherwise).
     #[arg(long)]
     pub iterations: Option<usize>,
-    /// Observation Jacobians: observability-constrained (default) or the standard EKF's.
-    #[arg(long, value_enum, default_value_t = JacobianKind::ObservabilityConstrained)]
-    pub jacobians: JacobianKind,
+    /// Observation Jacobians (default: observability-constrained).
+    #[arg(long, value_enum)]
+    pub jacobians: Option<JacobianKind>,
     /// Drop a landmark after N consecutive gated observations, to map it again (0: never;
     /// default: 5 for bearing-only, never for range–bearing).
     #[arg(long, value_name = "N")]
@@ -86,68 +100,108 @@ pub enum JacobianKind {
     Standard,
 }
 
-/// Runs the command.
-pub fn run_cli(args: &MrclamArgs) -> Result<()> {
-    let robot = Mrclam::load(&args.dir, args.robot)
-        .with_context(|| format!("loading robot {} from {}", args.robot, args.dir.display()))?;
-    let model = match args.model {
+/// The options of a run: the options file's (or the model's defaults), then every flag
+/// given.
+pub fn options(args: &MrclamArgs) -> Result<MrclamOptions> {
+    let model = args.model.map(|m| match m {
         ModelKind::RangeBearing => PlanarModel::RangeBearing,
         ModelKind::Bearing => PlanarModel::Bearing,
         ModelKind::BearingInverseDepth => PlanarModel::BearingInverseDepth,
         ModelKind::BearingTwoViewInverseDepth => PlanarModel::BearingTwoViewInverseDepth,
+    });
+    let mut o = match &args.options {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            MrclamOptions::from_toml_str(&text, &path.display().to_string(), model)?
+        }
+        None => MrclamOptions::for_model(model.unwrap_or_default()),
     };
-    let base = MrclamOptions::for_model(model);
-    let options = MrclamOptions {
-        association: match args.association {
+    let set = |slot: &mut f64, v: Option<f64>| {
+        if let Some(v) = v {
+            *slot = v;
+        }
+    };
+    set(&mut o.sigma_range, args.sigma_range);
+    set(&mut o.range_fraction, args.range_fraction);
+    set(&mut o.sigma_bearing, args.sigma_bearing);
+    set(&mut o.rho_prior, args.rho_prior);
+    set(&mut o.sigma_rho, args.sigma_rho);
+    set(&mut o.odometry.delay_s, args.odometry_delay);
+    set(&mut o.odometry.scale_v, args.scale_v);
+    set(&mut o.odometry.scale_omega, args.scale_omega);
+    set(&mut o.slam.gate_probability, args.gate);
+    set(&mut o.slam.init.min_parallax_deg, args.parallax);
+    if args.duration.is_some() {
+        o.duration_s = args.duration;
+    }
+    if let Some(a) = args.association {
+        o.slam.association = match a {
             AssociationKind::Known => Association::Known,
             AssociationKind::Nearest => Association::NearestNeighbour,
-        },
-        sigma_range: args.sigma_range,
-        sigma_bearing: args.sigma_bearing,
-        odometry_delay_s: args.odometry_delay,
-        gate_probability: args.gate,
-        parallax_deg: args.parallax.unwrap_or(base.parallax_deg),
-        rho_prior: args.rho_prior,
-        sigma_rho: args.sigma_rho,
-        duration_s: args.duration,
-        iterations: args.iterations.unwrap_or(base.iterations),
-        range_fraction: args.range_fraction,
-        drop_after_gated: match args.drop_after_gated {
-            Some(0) => None,
-            Some(n) => Some(n),
-            None => base.drop_after_gated,
-        },
-        replay_views: args.replay_views.unwrap_or(base.replay_views),
-        observability_constrained: args.jacobians == JacobianKind::ObservabilityConstrained,
-        ..base
-    };
-    let result = run(&robot, &options)?;
-    write_run_outputs(
-        &args.out,
-        &result.records,
-        &result.landmarks,
-        &result.world,
-        &[],
-    )?;
-    write_json(&args.out.join("summary.json"), &result.summary)?;
-    let s = &result.summary;
-    let f = |k: &str| s[k].as_f64().map_or("-".to_owned(), |v| format!("{v:.3}"));
+        };
+    }
+    if let Some(k) = args.iterations {
+        o.slam.update = match o.slam.update {
+            UpdateConfig::Block { joseph, .. } => UpdateConfig::Block {
+                iterations: std::num::NonZeroUsize::new(k)
+                    .context("--iterations must be at least 1")?,
+                joseph,
+            },
+            UpdateConfig::Sequential { .. } => {
+                anyhow::bail!(
+                    "--iterations needs the block update (the options file asks for the sequential one)"
+                )
+            }
+        };
+    }
+    if let Some(j) = args.jacobians {
+        o.slam.jacobians = match j {
+            JacobianKind::ObservabilityConstrained => Jacobians::ObservabilityConstrained,
+            JacobianKind::Standard => Jacobians::Standard,
+        };
+    }
+    if let Some(n) = args.drop_after_gated {
+        o.slam.retire.drop_after_gated = std::num::NonZeroU32::new(n);
+    }
+    if let Some(k) = args.replay_views {
+        o.slam.init.past_pose = match o.slam.init.past_pose {
+            PastPose::Cloned { .. } => PastPose::Cloned { replay_views: k },
+            PastPose::Seed if k == 0 => PastPose::Seed,
+            PastPose::Seed => anyhow::bail!(
+                "--replay-views needs cloned past poses (the options file asks for the seed form)"
+            ),
+        };
+    }
+    Ok(o)
+}
+
+/// Runs the command.
+pub fn run_cli(args: &MrclamArgs) -> Result<()> {
+    let options = options(args)?;
+    let robot = Mrclam::load(&args.dir, args.robot)
+        .with_context(|| format!("loading robot {} from {}", args.robot, args.dir.display()))?;
+    let run = run(&robot, &options)?;
+    write_run_outputs(&args.out, &run.result, &run.info)
+        .with_context(|| format!("writing the outputs to {}", args.out.display()))?;
+    let s = &run.result.summary;
+    let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.3}"));
     print!(
         "vslam mrclam: robot {}, {} model, {} association, {} steps, outputs in {}\n  ATE odometry {} m, estimate {} m, aligned estimate {} m; final error {} / {} m\n  landmarks {} / {} mapped, RMSE {} m; {} ms/step\n",
         args.robot,
-        s["model"].as_str().unwrap_or("?"),
-        s["association"].as_str().unwrap_or("?"),
-        result.steps,
+        run.info.model,
+        run.info.association,
+        s.steps,
         args.out.display(),
-        f("ate_odometry_m"),
-        f("ate_estimate_m"),
-        f("ate_aligned_estimate_m"),
-        f("final_error_odometry_m"),
-        f("final_error_estimate_m"),
-        s["landmarks_mapped"],
-        s["landmarks_true"],
-        f("landmark_rmse_m"),
-        f("ms_per_step"),
+        f(Some(s.ate_odometry_m)),
+        f(Some(s.ate_estimate_m)),
+        f(s.ate_aligned_estimate_m),
+        f(Some(s.final_error_odometry_m)),
+        f(Some(s.final_error_estimate_m)),
+        s.landmarks_mapped,
+        s.landmarks_true,
+        f(s.landmark_rmse_m),
+        f(Some(s.ms_per_step)),
     );
     Ok(())
 }

@@ -3,7 +3,9 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use vslam_sim::{Scenario, figures, monte_carlo, output::write_run_outputs, run};
+use vslam::eval::{MonteCarloSummary, figures, write_json, write_run_outputs};
+use vslam::simulation::SimInfo;
+use vslam_sim::Scenario;
 
 use super::progress::bar;
 
@@ -14,12 +16,6 @@ fn load(scenario: Option<&Path>) -> Result<Scenario> {
     }
 }
 
-/// Writes `value` as pretty JSON.
-pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)?;
-    std::fs::write(path, text + "\n").with_context(|| format!("writing {}", path.display()))
-}
-
 /// `vslam sim`: one run, every output file, a short table.
 pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, out: &Path) -> Result<()> {
     let mut s = load(scenario)?;
@@ -27,22 +23,11 @@ pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, out: &Path) -> Result
         s.seed = seed;
     }
     let pb = bar(s.step_count() + 1, "sim");
-    let result = run(&s, |done, _| pb.set_position(done))?;
+    let result = vslam::simulation::run(&s, |done| pb.set_position(done))?;
     pb.finish_and_clear();
-    let outputs = write_run_outputs(
-        out,
-        &result.records,
-        &result.landmarks,
-        &result.world,
-        &result.events,
-    )?;
-    // summary.json also records how the estimate recovered from each fault.
-    let mut summary = serde_json::to_value(&outputs.summary)?;
-    summary["seed"] = s.seed.into();
-    summary["faults"] = serde_json::to_value(&result.recoveries)?;
-    summary["fault_detections_s"] = serde_json::to_value(&result.fault_detections)?;
-    write_json(&out.join("summary.json"), &summary)?;
-    let m = &outputs.summary;
+    write_run_outputs(out, &result, &SimInfo { seed: s.seed })
+        .with_context(|| format!("writing the outputs to {}", out.display()))?;
+    let m = &result.summary;
     let opt = |x: Option<f64>| x.map_or("-".to_owned(), |v| format!("{v:.3}"));
     let mut table = String::new();
     table += &format!(
@@ -73,7 +58,7 @@ pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, out: &Path) -> Result
         opt(m.mean_nis_per_dof),
         m.ms_per_step
     );
-    for f in &result.recoveries {
+    for f in &m.faults {
         table += &format!(
             "  {} at {:.1} s: peak error {:.3} m, back within 2σ {}\n",
             f.kind,
@@ -88,81 +73,49 @@ pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, out: &Path) -> Result
 }
 
 /// `vslam montecarlo`: K runs, NEES consistency figure and table.
-pub fn run_montecarlo(scenario: Option<&Path>, runs: usize, out: &Path) -> Result<()> {
+pub fn run_montecarlo(
+    scenario: Option<&Path>,
+    runs: u64,
+    first_seed: Option<u64>,
+    out: &Path,
+) -> Result<()> {
     if runs == 0 {
         bail!("--runs must be at least 1");
     }
     let s = load(scenario)?;
-    let pb = bar(runs as u64, "runs");
-    let mc = monte_carlo(&s, runs, |k, _| pb.set_position(k as u64))?;
+    let first = first_seed.unwrap_or(s.seed);
+    let pb = bar(runs, "runs");
+    let mc = vslam::simulation::monte_carlo(&s, first, runs, |k| pb.set_position(k as u64))?;
     pb.finish_and_clear();
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     figures::nees_svg(out.join("nees.svg"), &mc.times, &mc.nees)?;
-    let per_run: Vec<serde_json::Value> = mc
-        .seeds
-        .iter()
-        .zip(&mc.summaries)
-        .zip(&mc.recoveries)
-        .map(|((seed, sm), rec)| {
-            serde_json::json!({
-                "seed": seed,
-                "ate_odometry_m": sm.ate_odometry_m,
-                "ate_estimate_m": sm.ate_estimate_m,
-                "ratio": sm.ate_estimate_m / sm.ate_odometry_m,
-                "final_error_estimate_m": sm.final_error_estimate_m,
-                "mean_nees": sm.mean_nees,
-                "landmarks_mapped": sm.landmarks_mapped,
-                "ms_per_step": sm.ms_per_step,
-                "faults": rec,
-            })
-        })
-        .collect();
-    let worst_ratio = mc
-        .summaries
-        .iter()
-        .map(|m| m.ate_estimate_m / m.ate_odometry_m)
-        .fold(0.0, f64::max);
-    let all_recovered = mc
-        .recoveries
-        .iter()
-        .flatten()
-        .all(|r| r.recovered_after_s.is_some());
-    let summary = serde_json::json!({
-        "runs": runs,
-        "nees_band_95": [mc.nees.band.lower, mc.nees.band.upper],
-        "nees_fraction_inside": mc.nees.fraction_inside,
-        "nees_steps_counted": mc.nees.steps_counted,
-        "worst_ate_ratio": worst_ratio,
-        "all_faults_recovered": all_recovered,
-        "per_run": per_run,
-    });
-    write_json(&out.join("montecarlo.json"), &summary)?;
+    let summary = MonteCarloSummary::of(&mc);
+    write_json(out.join("montecarlo.json"), &summary)?;
     let mut table = format!(
-        "vslam montecarlo: {runs} runs from seed {}, outputs in {}\n",
-        s.seed,
+        "vslam montecarlo: {runs} runs from seed {first}, outputs in {}\n",
         out.display()
     );
     table += "  seed   ATE odo [m]  ATE est [m]  ratio  mean NEES\n";
-    for (seed, m) in mc.seeds.iter().zip(&mc.summaries) {
+    for r in &summary.per_run {
         table += &format!(
             "  {:>4}   {:>10.3}  {:>11.3}  {:>5.3}  {:>9}\n",
-            seed,
-            m.ate_odometry_m,
-            m.ate_estimate_m,
-            m.ate_estimate_m / m.ate_odometry_m,
-            m.mean_nees.map_or("-".into(), |v| format!("{v:.2}"))
+            r.seed,
+            r.ate_odometry_m,
+            r.ate_estimate_m,
+            r.ratio,
+            r.mean_nees.map_or("-".into(), |v| format!("{v:.2}"))
         );
     }
     table += &format!(
         "  mean NEES inside its 95 % band [{:.2}, {:.2}] on {} of {} steps; worst ATE ratio {:.3}; all faults recovered: {}\n",
-        mc.nees.band.lower,
-        mc.nees.band.upper,
-        mc.nees
-            .fraction_inside
+        summary.nees_band_95[0],
+        summary.nees_band_95[1],
+        summary
+            .nees_fraction_inside
             .map_or("-".into(), |f| format!("{:.1} %", 100.0 * f)),
-        mc.nees.steps_counted,
-        worst_ratio,
-        all_recovered
+        summary.nees_steps_counted,
+        summary.worst_ate_ratio,
+        summary.all_faults_recovered
     );
     print!("{table}");
     Ok(())

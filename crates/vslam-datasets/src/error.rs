@@ -66,4 +66,22 @@ pub enum DatasetError {
         /// The file.
         file: PathBuf,
     },
+    /// An option of a run is out of range.
+    #[error("invalid option {name} = {value}: {reason}")]
+    InvalidOption {
+        /// The option.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// The valid range.
+        reason: &'static str,
+    },
+    /// Ground truth does not cover the first odometry time (raw, or corrected).
+    #[error(
+        "no ground truth at the first odometry time (raw or delayed): cannot start from the true pose"
+    )]
+    NoStartPose,
+    /// The odometry could not be integrated (a value the unicycle refuses).
+    #[error("odometry")]
+    Odometry(#[from] vslam_sensors::SensorError),
 }

@@ -1,5 +1,6 @@
-//! Real data for vslam: a loader for the UTIAS MRCLAM dataset, the TUM trajectory format,
-//! and the trajectory metrics (ATE, best-fit SE(2) alignment) used to judge runs on it.
+//! Real data for vslam: a loader for the UTIAS MRCLAM dataset and its [`MrclamSource`]
+//! (a [`vslam_map::StepSource`], with the odometry corrections a data set needs named as
+//! options: [`OdometryCorrection`]), and the TUM trajectory format.
 //!
 //! The MRCLAM files are read as they are (CRLF line endings, tabs, trailing spaces, `#`
 //! header lines). Every parser is a pure function over an [`std::io::BufRead`] (a
@@ -63,15 +64,14 @@
 //! # Ok::<(), DatasetError>(())
 //! ```
 
-mod align;
 mod error;
 mod groundtruth;
 mod mrclam;
 mod parse;
+mod source;
 mod steps;
 mod tum;
 
-pub use align::{aligned_ate_rmse, ate_rmse, best_fit_se2};
 pub use error::DatasetError;
 pub use groundtruth::{Associated, GroundTruth};
 pub use mrclam::{
@@ -79,5 +79,6 @@ pub use mrclam::{
     MrclamRobot, OdometryRow, ROBOT_SUBJECTS, RawMeasurementRow, parse_barcodes, parse_groundtruth,
     parse_landmarks, parse_measurements, parse_odometry,
 };
+pub use source::{MrclamSource, OdometryCorrection};
 pub use steps::Step;
 pub use tum::{TUM_HEADER, TumPose, read_tum, read_tum_file, write_tum, write_tum_file};

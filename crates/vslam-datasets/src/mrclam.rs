@@ -127,7 +127,7 @@ impl BarcodeMap {
 }
 
 /// What the loader left out of a robot's data, by reason.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub struct DropCounts {
     /// Measurement rows whose barcode belongs to a robot (subjects 1–5), not a landmark.
     pub robot_sightings: usize,
@@ -138,6 +138,7 @@ pub struct DropCounts {
     /// Odometry rows followed by a row with the same time stamp: their interval is 0 s,
     /// so the later row supersedes them and they are never integrated. They stay in
     /// [`MrclamRobot::odometry`]; this only counts them.
+    #[serde(rename = "superseded_odometry_rows")]
     pub superseded_odometry: usize,
 }
 

@@ -9,6 +9,7 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use vslam_datasets::*;
+use vslam_eval::{aligned_ate_rmse, ate_rmse};
 use vslam_geometry::Pose2;
 
 /// The full Dataset 6 directory, or `None` (after one skip line) when it is absent.

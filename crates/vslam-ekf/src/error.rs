@@ -1,6 +1,6 @@
 //! The estimator's error type: every variant says what was wrong and with which value.
 
-use crate::LandmarkId;
+use crate::BlockId;
 
 /// Everything that can go wrong in a call on the filter.
 ///
@@ -19,9 +19,9 @@ pub enum EkfError {
         /// The size it was given.
         got: usize,
     },
-    /// The landmark id is not (or no longer) in the state.
-    #[error("unknown landmark {0}")]
-    UnknownLandmark(LandmarkId),
+    /// The block id is not (or no longer) in the state.
+    #[error("unknown block {0}")]
+    UnknownBlock(BlockId),
     /// An input (or a result computed from it) is NaN or infinite.
     #[error("{what}: non-finite value {value} at index {index}")]
     NonFinite {

@@ -1,31 +1,84 @@
 //! # vslam-ekf
 //!
-//! A generic extended Kalman filter over a robot block and landmark blocks, with one dense
-//! symmetric [faer] covariance, for EKF-SLAM. It knows no sensor: models live in the
-//! caller's crate and feed the filter with linearized blocks (innovation, Jacobian with
-//! respect to the robot block, Jacobian with respect to one landmark block, noise).
+//! A generic extended Kalman filter over a robot block and any number of added blocks
+//! (landmarks, clones of past poses), with one dense symmetric [faer] covariance, for
+//! EKF-SLAM and any other filtering problem. It knows no sensor: models live in the
+//! caller's crate and feed the filter with linearized observations over any list of
+//! blocks ([`Observations`]).
 //!
 //! - [`Ekf::predict`] touches only the robot rows and columns: O(n).
-//! - [`Ekf::update`] and [`Ekf::update_block`] gather P Hᵀ from the two non-zero column
-//!   blocks of each observation, factorize the small S by Cholesky, and apply
-//!   P ← P − K S Kᵀ as one symmetric rank-k pass over P, with no n×n temporary; the
-//!   block form stacks all the observations of a step into one pass. The Joseph form is
-//!   an option ([`UpdateOptions`]). P stays exactly (bit-for-bit) symmetric.
-//! - [`Ekf::insert_landmark`] adds a block with cross-covariances from the inverse model's
-//!   Jacobians (amortized O(n): geometric capacity growth); [`Ekf::remove_landmark`] is
-//!   exact marginalization, in place.
+//! - [`Ekf::update`] gathers P Hᵀ from the column blocks each observation lists,
+//!   factorizes the small S by Cholesky, and applies P ← P − K S Kᵀ as one symmetric
+//!   rank-k pass over P, with no n×n temporary and — once its buffers have grown — no
+//!   allocation. The Joseph form is an option ([`UpdateOptions`]). P stays exactly
+//!   (bit-for-bit) symmetric. [`Ekf::update_iterated`] is the guarded iterated update
+//!   (Gauss–Newton on the step's MAP cost), relinearizing through a callback.
+//! - [`Ekf::nis`], [`Ekf::joint_nis`], [`Ekf::innovation_covariance`] and
+//!   [`Ekf::marginal_covariance`] read only the small blocks of P they need.
+//! - [`Ekf::insert_landmark`] adds a block with cross-covariances from an inverse model's
+//!   Jacobians, [`Ekf::clone_block`] copies part of a block (a pose clone),
+//!   [`Ekf::inflate`] adds covariance to one block, and [`Ekf::marginalize`] removes a
+//!   block exactly, in place (amortized O(n) growth, O(n²) removal at worst).
 //! - [`chi2_quantile`] and [`Gate`] gate innovations by their NIS.
 //!
 //! Every mutating call validates its input first and leaves the filter unchanged when it
 //! returns an [`EkfError`].
 //!
-//! # Example
+//! # Example: a constant-velocity tracker (no SLAM)
 //!
-//! A planar robot (x, y, θ) that maps a point landmark with a range–bearing sensor:
+//! A target on a line with state (position, velocity), position fixes, checked against
+//! the textbook Kalman filter written out with dense matrices:
 //!
 //! ```
 //! use faer::{mat, Mat};
-//! use vslam_ekf::{Block, Ekf, Gate, Observation};
+//! use vslam_ekf::{Block, Ekf, Observations};
+//!
+//! # fn main() -> Result<(), vslam_ekf::EkfError> {
+//! let dt = 0.1_f64;
+//! let f = mat![[1.0, dt], [0.0, 1.0]];
+//! let q = mat![[dt.powi(3) / 3.0, dt.powi(2) / 2.0], [dt.powi(2) / 2.0, dt]] * faer::Scale(0.5);
+//! let h = mat![[1.0, 0.0]];
+//! let r = mat![[0.04]];
+//! let (x0, p0) = ([0.0, 1.0], mat![[1.0, 0.0], [0.0, 0.25]]);
+//!
+//! let mut ekf = Ekf::new(&x0, p0.as_ref(), &[])?;
+//! let mut obs = Observations::new();
+//! // The textbook filter.
+//! let (mut x, mut p) = (Mat::from_fn(2, 1, |i, _| x0[i]), p0.clone());
+//! for k in 1..=50 {
+//!     let z = 0.1 * k as f64 + 0.05 * (k as f64).sin();
+//!     // Predict: x ← F x, P ← F P Fᵀ + Q.
+//!     let predicted = &f * Mat::from_fn(2, 1, |i, _| ekf.mean()[i]);
+//!     ekf.predict(&[predicted[(0, 0)], predicted[(1, 0)]], f.as_ref(), q.as_ref())?;
+//!     x = &f * &x;
+//!     p = &f * &p * f.transpose() + &q;
+//!     // Update with z = H x + v.
+//!     obs.clear();
+//!     obs.push(&[z - ekf.mean()[0]], &[(Block::Robot, h.as_ref())], r.as_ref())?;
+//!     ekf.update(&obs)?;
+//!     let s = &h * &p * h.transpose() + &r;
+//!     let k_gain = &p * h.transpose() * faer::Scale(1.0 / s[(0, 0)]);
+//!     x = &x + &k_gain * faer::Scale(z - (&h * &x)[(0, 0)]);
+//!     p = (Mat::<f64>::identity(2, 2) - &k_gain * &h) * &p;
+//! }
+//! for i in 0..2 {
+//!     assert!((ekf.mean()[i] - x[(i, 0)]).abs() < 1e-12);
+//!     for j in 0..2 {
+//!         assert!((ekf.covariance()[(i, j)] - p[(i, j)]).abs() < 1e-12);
+//!     }
+//! }
+//! # Ok(())
+//! # }
+//! ```
+//!
+//! # Example: a robot mapping a landmark
+//!
+//! A planar robot (x, y, θ) that maps a point landmark with a range–bearing sensor, clones
+//! its pose, and marginalizes both again:
+//!
+//! ```
+//! use faer::{mat, Mat};
+//! use vslam_ekf::{Block, Ekf, Gate, Observations};
 //!
 //! # fn main() -> Result<(), vslam_ekf::EkfError> {
 //! // Robot at the origin, heading along x, known exactly; θ (index 2) is an angle.
@@ -43,23 +96,30 @@
 //! let added = mat![[0.01, 0.0], [0.0, 4.0 * 1e-4]];
 //! let id = ekf.insert_landmark(&[3.0, 0.0], &[], &[(Block::Robot, g_r.as_ref())], added.as_ref())?;
 //!
-//! // Observe it again: z − h(x̂) and the Jacobians of h at the estimate.
-//! let obs = Observation::new(
-//!     id,
-//!     vec![0.05, -0.01],
-//!     mat![[-1.0, 0.0, 0.0], [0.0, -0.5, -1.0]],
-//!     mat![[1.0, 0.0], [0.0, 0.5]],
-//!     mat![[0.01, 0.0], [0.0, 1e-4]],
+//! // A clone of the pose, fully correlated with it.
+//! let clone = ekf.clone_block(Block::Robot, 0..3)?;
+//! assert_eq!(ekf.cov_block(clone, Block::Robot)?, ekf.cov_block(Block::Robot, Block::Robot)?);
+//!
+//! // Observe the landmark again: z − h(x̂) and the Jacobians of h at the estimate.
+//! let mut obs = Observations::new();
+//! obs.push(
+//!     &[0.05, -0.01],
+//!     &[
+//!         (Block::Robot, mat![[-1.0, 0.0, 0.0], [0.0, -0.5, -1.0]].as_ref()),
+//!         (Block::Id(id), mat![[1.0, 0.0], [0.0, 0.5]].as_ref()),
+//!     ],
+//!     mat![[0.01, 0.0], [0.0, 1e-4]].as_ref(),
 //! )?;
 //! let gate = Gate::new(0.99)?;
-//! assert!(gate.accepts(ekf.nis(&obs)?, obs.dim())?);
+//! assert!(gate.accepts(ekf.nis(&obs, 0)?, obs.dim())?);
 //! let report = ekf.update(&obs)?;
-//! assert_eq!(report.nis.len(), 1);
+//! assert_eq!(report.step_dof, 2);
 //!
-//! // The covariance stays symmetric, and the landmark can be marginalized out.
+//! // The covariance stays symmetric; the clone and the landmark can be marginalized out.
 //! let p = ekf.covariance();
 //! assert_eq!(p[(0, 3)], p[(3, 0)]);
-//! ekf.remove_landmark(id)?;
+//! ekf.marginalize(clone)?;
+//! ekf.marginalize(id)?;
 //! assert_eq!(ekf.dim(), 3);
 //! # Ok(())
 //! # }
@@ -69,14 +129,20 @@ mod error;
 mod filter;
 mod gating;
 mod kernel;
+mod observations;
+mod small;
 mod storage;
 mod types;
+mod update;
 mod validate;
 
 pub use error::{EkfError, Result};
 pub use filter::Ekf;
 pub use gating::{Gate, chi2_cdf, chi2_quantile};
-pub use types::{Block, LandmarkId, Observation, UpdateOptions, UpdateReport};
+pub use observations::Observations;
+pub use types::{
+    Block, BlockId, BlockKind, IteratedReport, IterationStop, UpdateOptions, UpdateReport,
+};
 pub use validate::wrap_angle;
 
 pub use faer;

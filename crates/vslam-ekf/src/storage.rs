@@ -226,6 +226,27 @@ impl SymStorage {
         self.n = n + d;
     }
 
+    /// Appends a copy of rows and columns `start..start+d`: the new block equals that
+    /// block and has the same cross-covariances with everything (its own copy included).
+    /// Capacity must have been reserved.
+    pub(crate) fn push_copy_of(&mut self, start: usize, d: usize) {
+        let (n, ld) = (self.n, self.ld);
+        debug_assert!(start + d <= n && n + d <= ld);
+        for c in 0..d {
+            let (src, dst) = ((start + c) * ld, (n + c) * ld);
+            // Rows 0..n of the new column: the source column.
+            self.data.copy_within(src..src + n, dst);
+            // The corner: rows n..n+d are the source block's rows of the same column.
+            self.data.copy_within(dst + start..dst + start + d, dst + n);
+        }
+        for j in 0..n {
+            let base = j * ld;
+            self.data
+                .copy_within(base + start..base + start + d, base + n);
+        }
+        self.n = n + d;
+    }
+
     /// Drops rows and columns `a..a+d` (exact marginalization of that block), moving the
     /// later blocks up and left in place.
     pub(crate) fn remove_range(&mut self, a: usize, d: usize) {
@@ -258,7 +279,7 @@ mod tests {
     use super::*;
     use faer::Mat;
 
-    /// Push, remove, grow and clone against a plain dense model, for a heap buffer and a
+    /// Push, copy, remove, grow and clone against a plain dense model, for a heap buffer and a
     /// memory-mapped one (capacity 800: 5 MB ≥ the mapping threshold).
     #[test]
     fn storage_matches_dense_model() {
@@ -269,7 +290,14 @@ mod tests {
             let mut seed = 1.0f64;
             for step in 0..60 {
                 let n = model.nrows();
-                if step % 4 == 3 && n > 6 {
+                if step % 5 == 4 {
+                    let (a, d) = ((step * 3) % n, 1);
+                    let d = d.max((n - a).min(2));
+                    st.reserve(n + d, false).unwrap();
+                    st.push_copy_of(a, d);
+                    let src = |i: usize| if i < n { i } else { a + i - n };
+                    model = Mat::from_fn(n + d, n + d, |i, j| model[(src(i), src(j))]);
+                } else if step % 4 == 3 && n > 6 {
                     let (a, d) = ((step * 7) % (n - 3), 1 + step % 3);
                     st.remove_range(a, d);
                     let keep: Vec<usize> = (0..n).filter(|&i| i < a || i >= a + d).collect();

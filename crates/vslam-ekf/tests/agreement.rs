@@ -1,12 +1,14 @@
 //! The fast paths against the naive dense reference EKF, to 1e-9 relative, on random
-//! problems: predict, sequential update, block update, insertion and removal.
+//! problems: predict, sequential update (batches of one), stacked update, insertion and
+//! marginalization.
 
 mod common;
 mod reference;
 
-use common::{Rng, assert_close, insert_both, pair, random_obs};
+use common::{Rng, assert_close, assert_scalar_close, insert_both, pair, random_obs};
 use proptest::prelude::*;
-use vslam_ekf::{Block, LandmarkId};
+use reference::{RefObs, batch};
+use vslam_ekf::{Block, BlockId};
 
 const TOL: f64 = 1e-9;
 
@@ -19,7 +21,7 @@ fn step(
     ctx: &str,
 ) {
     let r = fast.robot_dim();
-    let ids: Vec<LandmarkId> = fast.ids().collect();
+    let ids: Vec<BlockId> = fast.blocks().map(|b| b.0).collect();
     match op % 5 {
         0 => {
             let mean: Vec<f64> = rng.vec(r, 3.0);
@@ -31,61 +33,57 @@ fn step(
         1 | 2 if !ids.is_empty() => {
             // Sequential (op 1) or stacked (op 2) update of 1..4 observations, repeats allowed.
             let count = 1 + rng.below(4);
-            let obs: Vec<_> = (0..count)
+            let obs: Vec<RefObs> = (0..count)
                 .map(|_| {
                     let id = ids[rng.below(ids.len())];
-                    let d = fast.landmark_dim(id).unwrap();
+                    let d = fast.block_dim(id).unwrap();
                     let m = 1 + rng.below(3);
-                    let obs = random_obs(rng, id, r, d, m);
+                    let mut obs = random_obs(rng, id, r, d, m);
                     // Sometimes taken from a past pose held in another block of the
-                    // robot's dimension (a clone).
-                    let clones: Vec<LandmarkId> = ids
+                    // robot's dimension (a pose clone inserted as a block).
+                    let clones: Vec<BlockId> = ids
                         .iter()
                         .copied()
-                        .filter(|&c| c != id && fast.landmark_dim(c).unwrap() == r)
+                        .filter(|&c| c != id && fast.block_dim(c).unwrap() == r)
                         .collect();
                     if !clones.is_empty() && rng.below(2) == 0 {
-                        obs.from_pose_block(Block::Landmark(clones[rng.below(clones.len())]))
-                    } else {
-                        obs
+                        obs.jacobians[0].0 = Block::Id(clones[rng.below(clones.len())]);
                     }
+                    obs
                 })
                 .collect();
             if op % 5 == 1 {
                 for o in &obs {
-                    let nis_fast = fast.nis(o).unwrap();
-                    let rep = fast.update(o).unwrap();
+                    let one = batch(core::slice::from_ref(o));
+                    let nis_fast = fast.nis(&one, 0).unwrap();
+                    let joint_fast = fast.joint_nis(&one).unwrap();
+                    let rep = fast.update(&one).unwrap();
                     let nis_naive = naive.update(core::slice::from_ref(o));
-                    assert!(
-                        (rep.step_nis - nis_naive).abs() <= 1e-8 * nis_naive.max(1.0),
-                        "{ctx}: step nis"
-                    );
-                    assert!(
-                        (rep.nis[0] - nis_naive).abs() <= 1e-8 * nis_naive.max(1.0),
-                        "{ctx}: nis"
-                    );
-                    assert!(
-                        (nis_fast - nis_naive).abs() <= 1e-8 * nis_naive.max(1.0),
-                        "{ctx}: nis()"
+                    assert_scalar_close(rep.step_nis, nis_naive, 1e-8, &format!("{ctx}: step nis"));
+                    assert_eq!(rep.step_dof, o.dim(), "{ctx}: step dof");
+                    assert_scalar_close(nis_fast, nis_naive, 1e-8, &format!("{ctx}: nis()"));
+                    assert_scalar_close(
+                        joint_fast,
+                        nis_naive,
+                        1e-8,
+                        &format!("{ctx}: joint_nis()"),
                     );
                 }
             } else {
-                let rep = fast.update_block(&obs).unwrap();
+                let rep = fast.update(&batch(&obs)).unwrap();
                 let nis_naive = naive.update(&obs);
-                assert!(
-                    (rep.step_nis - nis_naive).abs() <= 1e-8 * nis_naive.max(1.0),
-                    "{ctx}: block nis"
-                );
-                assert_eq!(rep.nis.len(), obs.len());
+                assert_scalar_close(rep.step_nis, nis_naive, 1e-8, &format!("{ctx}: block nis"));
+                assert_eq!(rep.step_dof, obs.iter().map(RefObs::dim).sum::<usize>());
             }
         }
         3 if !ids.is_empty() && ids.len() > 2 => {
             let id = ids[rng.below(ids.len())];
-            fast.remove_landmark(id).unwrap();
+            fast.marginalize(id).unwrap();
             naive.remove(id);
         }
         _ => {
-            // Landmarks of 2–3 dimensions, and now and then one of the robot's (a clone).
+            // Landmarks of 2–3 dimensions, and now and then one of the robot's (a past pose
+            // held as a block, which observations may then be taken from).
             let d = if rng.below(3) == 0 {
                 r
             } else {
@@ -131,14 +129,14 @@ proptest! {
         for _ in 0..n_lm {
             insert_both(&mut rng, &mut fast, &mut naive, 3);
         }
-        let ids: Vec<LandmarkId> = fast.ids().collect();
-        let obs: Vec<_> = (0..m)
+        let ids: Vec<BlockId> = fast.landmark_ids().collect();
+        let obs: Vec<RefObs> = (0..m)
             .map(|_| {
                 let id = ids[rng.below(ids.len())];
                 random_obs(&mut rng, id, 3, 3, 2)
             })
             .collect();
-        fast.update_block(&obs).unwrap();
+        fast.update(&batch(&obs)).unwrap();
         naive.update(&obs);
         assert_close(&fast, &naive, TOL, "large block");
     }
@@ -158,14 +156,14 @@ fn growth_and_removal_agree() {
     caps.dedup();
     assert!(caps.len() > 3, "capacity grew only {caps:?}");
     assert_close(&fast, &naive, TOL, "after growth");
-    let ids: Vec<LandmarkId> = fast.ids().collect();
+    let ids: Vec<BlockId> = fast.landmark_ids().collect();
     for id in [ids[0], ids[20], ids[39], ids[1]] {
-        fast.remove_landmark(id).unwrap();
+        fast.marginalize(id).unwrap();
         naive.remove(id);
         assert_close(&fast, &naive, TOL, "after removal");
     }
     // Ids are never reused.
     let id = insert_both(&mut rng, &mut fast, &mut naive, 2);
-    assert_eq!(id, LandmarkId(40));
+    assert_eq!(id, BlockId(40));
     assert_close(&fast, &naive, TOL, "after re-insertion");
 }

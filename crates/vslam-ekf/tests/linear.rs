@@ -1,58 +1,84 @@
 //! Linear-Gaussian problems: the filter is then the exact Kalman filter. Checked against
 //! the dense reference through predictions, against the batch (information-form)
-//! posterior for a static problem, and block against sequential updates.
+//! posterior for a static problem, and stacked against sequential updates (also over
+//! pose clones and observations of several blocks).
 
 mod common;
 mod reference;
 
-use common::{Rng, assert_close, insert_both, max_abs, pair};
+use common::{Rng, assert_close, clone_both, insert_both, max_abs, pair};
 use faer::linalg::solvers::DenseSolveCore;
 use faer::{Mat, MatRef};
 use proptest::prelude::*;
-use vslam_ekf::{Block, Ekf, LandmarkId, Observation, UpdateOptions};
+use reference::{RefObs, batch};
+use vslam_ekf::{Block, BlockId, Ekf, UpdateOptions};
 
-/// A linear measurement z = H_r x_r + H_l x_l + v of one landmark, with its innovation
-/// computed at the filter's current mean (as a caller relinearizing between updates would).
+/// A linear measurement z = Σ_b H_b x_b + v over a list of blocks, with its innovation
+/// computed at a filter's current mean (as a caller relinearizing between updates would).
 #[derive(Clone)]
 struct LinearMeas {
-    id: LandmarkId,
     z: Vec<f64>,
-    hr: Mat<f64>,
-    hl: Mat<f64>,
+    jac: Vec<(Block, Mat<f64>)>,
     noise: Mat<f64>,
 }
 
 impl LinearMeas {
-    fn random(rng: &mut Rng, ekf: &Ekf, id: LandmarkId) -> Self {
-        let (r, d) = (ekf.robot_dim(), ekf.landmark_dim(id).unwrap());
+    /// A measurement of landmark `id` from the robot.
+    fn random(rng: &mut Rng, ekf: &Ekf, id: BlockId) -> Self {
+        let (r, d) = (ekf.robot_dim(), ekf.block_dim(id).unwrap());
         let m = 1 + rng.below(3);
+        let z = rng.vec(m, 3.0);
+        let hr = rng.mat(m, r, 1.0);
+        let hl = rng.jac(m, d);
         Self {
-            id,
-            z: rng.vec(m, 3.0),
-            hr: rng.mat(m, r, 1.0),
-            hl: rng.jac(m, d),
+            z,
+            jac: vec![(Block::Robot, hr), (Block::Id(id), hl)],
             noise: rng.spd(m, 0.3, 0.05),
         }
     }
 
-    fn at(&self, ekf: &Ekf) -> Observation {
-        let xr = ekf.robot_mean();
-        let xl = ekf.landmark_mean(self.id).unwrap();
-        let pred: Vec<f64> = (0..self.z.len())
-            .map(|i| {
-                (0..xr.len()).map(|j| self.hr[(i, j)] * xr[j]).sum::<f64>()
-                    + (0..xl.len()).map(|j| self.hl[(i, j)] * xl[j]).sum::<f64>()
+    /// A measurement of any distinct blocks (the last Jacobian near the identity pattern).
+    fn random_over(rng: &mut Rng, ekf: &Ekf, blocks: &[Block]) -> Self {
+        let m = 1 + rng.below(3);
+        let z = rng.vec(m, 3.0);
+        let jac = blocks
+            .iter()
+            .enumerate()
+            .map(|(k, &b)| {
+                let d = ekf.block_dim(b).unwrap();
+                let h = if k + 1 == blocks.len() {
+                    rng.jac(m, d)
+                } else {
+                    rng.mat(m, d, 1.0)
+                };
+                (b, h)
             })
             .collect();
-        let y = self.z.iter().zip(&pred).map(|(z, p)| z - p).collect();
-        Observation::new(
-            self.id,
-            y,
-            self.hr.clone(),
-            self.hl.clone(),
-            self.noise.clone(),
-        )
-        .unwrap()
+        Self {
+            z,
+            jac,
+            noise: rng.spd(m, 0.3, 0.05),
+        }
+    }
+
+    /// The observation linearized at the state whose block means `mean` gives.
+    fn obs_at(&self, mean: impl Fn(Block) -> Vec<f64>) -> RefObs {
+        let mut y = self.z.clone();
+        for (b, h) in &self.jac {
+            let xb = mean(*b);
+            for (i, yi) in y.iter_mut().enumerate() {
+                *yi -= (0..xb.len()).map(|j| h[(i, j)] * xb[j]).sum::<f64>();
+            }
+        }
+        RefObs::new(y, self.jac.clone(), self.noise.clone())
+    }
+
+    fn at(&self, ekf: &Ekf) -> RefObs {
+        self.obs_at(|b| ekf.block_mean(b).unwrap().to_vec())
+    }
+
+    fn at_naive(&self, naive: &reference::NaiveEkf) -> RefObs {
+        self.obs_at(|b| naive.x[naive.range(b)].to_vec())
     }
 }
 
@@ -87,7 +113,7 @@ proptest! {
     fn linear_model_equals_kalman_filter(seed in any::<u64>(), n_lm in 1usize..10, steps in 1usize..6, joseph in any::<bool>()) {
         let mut rng = Rng(seed);
         let (mut fast, mut naive) = linear_pair(&mut rng, n_lm, joseph);
-        let ids: Vec<LandmarkId> = fast.ids().collect();
+        let ids: Vec<BlockId> = fast.landmark_ids().collect();
         for s in 0..steps {
             let g = rng.jac(3, 3);
             let q = rng.spd(3, 0.2, 0.01);
@@ -100,19 +126,9 @@ proptest! {
             for _ in 0..3 {
                 let id = ids[rng.below(ids.len())];
                 let meas = LinearMeas::random(&mut rng, &fast, id);
-                fast.update(&meas.at(&fast)).unwrap();
-                let nobs = {
-                    // The reference's innovation at its own mean.
-                    let xr: Vec<f64> = naive.x[..3].to_vec();
-                    let lr = naive.range(Block::Landmark(meas.id));
-                    let xl: Vec<f64> = naive.x[lr].to_vec();
-                    let y: Vec<f64> = (0..meas.z.len()).map(|i| {
-                        meas.z[i] - (0..3).map(|j| meas.hr[(i, j)] * xr[j]).sum::<f64>()
-                            - (0..xl.len()).map(|j| meas.hl[(i, j)] * xl[j]).sum::<f64>()
-                    }).collect();
-                    Observation::new(meas.id, y, meas.hr.clone(), meas.hl.clone(), meas.noise.clone()).unwrap()
-                };
-                naive.update(core::slice::from_ref(&nobs));
+                fast.update(&batch(&[meas.at(&fast)])).unwrap();
+                // The reference's innovation at its own mean.
+                naive.update(&[meas.at_naive(&naive)]);
             }
             assert_close(&fast, &naive, 1e-9, &format!("step {s}"));
         }
@@ -125,18 +141,66 @@ proptest! {
         let mut rng = Rng(seed);
         let (mut seq, _) = linear_pair(&mut rng, n_lm, joseph);
         let mut blk = seq.clone();
-        let ids: Vec<LandmarkId> = seq.ids().collect();
+        let ids: Vec<BlockId> = seq.landmark_ids().collect();
         let meas: Vec<LinearMeas> = (0..m).map(|_| {
             let id = ids[rng.below(ids.len())];
             LinearMeas::random(&mut rng, &seq, id)
         }).collect();
-        let obs: Vec<Observation> = meas.iter().map(|me| me.at(&blk)).collect();
-        let rep = blk.update_block(&obs).unwrap();
+        let obs: Vec<RefObs> = meas.iter().map(|me| me.at(&blk)).collect();
+        let rep = blk.update(&batch(&obs)).unwrap();
         let mut seq_nis = 0.0;
         for me in &meas {
-            seq_nis += seq.update(&me.at(&seq)).unwrap().step_nis;
+            seq_nis += seq.update(&batch(&[me.at(&seq)])).unwrap().step_nis;
         }
         // The stacked NIS equals the sum of the sequential (whitened) innovations' NIS.
+        prop_assert!((rep.step_nis - seq_nis).abs() <= 1e-8 * seq_nis.max(1.0));
+        let (a, b) = (blk.covariance(), seq.covariance());
+        let scale = max_abs(b).max(1.0);
+        for j in 0..a.ncols() {
+            for i in 0..a.nrows() {
+                prop_assert!((a[(i, j)] - b[(i, j)]).abs() <= 1e-9 * scale);
+            }
+        }
+        for (x, y) in blk.mean().iter().zip(seq.mean()) {
+            prop_assert!((x - y).abs() <= 1e-9 * (1.0 + y.abs()));
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    /// Stacked equals sequential on a linear problem whose observations are over any blocks:
+    /// the robot alone, robot + landmark, robot + a pose clone + landmark, two landmarks
+    /// without the robot, and a part-of-a-landmark clone; the sequential updates are also
+    /// checked against the dense reference.
+    #[test]
+    fn stacked_equals_sequential_over_any_blocks(seed in any::<u64>(), n_lm in 2usize..8, m in 1usize..10, joseph in any::<bool>()) {
+        let mut rng = Rng(seed);
+        let (mut seq, mut naive) = linear_pair(&mut rng, n_lm, joseph);
+        let pose = clone_both(&mut seq, &mut naive, Block::Robot, 0..3);
+        let lms: Vec<BlockId> = seq.landmark_ids().collect();
+        let part = clone_both(&mut seq, &mut naive, Block::Id(lms[0]), 1..2);
+        let mut blk = seq.clone();
+        let meas: Vec<LinearMeas> = (0..m).map(|_| {
+            let (a, b) = (lms[rng.below(lms.len())], lms[rng.below(lms.len())]);
+            let blocks = match rng.below(5) {
+                0 => vec![Block::Robot],
+                1 => vec![Block::Robot, Block::Id(a)],
+                2 => vec![Block::Robot, Block::Id(pose), Block::Id(a)],
+                3 if a != b => vec![Block::Id(a), Block::Id(b)],
+                _ => vec![Block::Id(part), Block::Id(a)],
+            };
+            LinearMeas::random_over(&mut rng, &seq, &blocks)
+        }).collect();
+        let obs: Vec<RefObs> = meas.iter().map(|me| me.at(&blk)).collect();
+        let rep = blk.update(&batch(&obs)).unwrap();
+        let mut seq_nis = 0.0;
+        for me in &meas {
+            seq_nis += seq.update(&batch(&[me.at(&seq)])).unwrap().step_nis;
+            naive.update(&[me.at_naive(&naive)]);
+        }
+        assert_close(&seq, &naive, 1e-9, "sequential against the reference");
         prop_assert!((rep.step_nis - seq_nis).abs() <= 1e-8 * seq_nis.max(1.0));
         let (a, b) = (blk.covariance(), seq.covariance());
         let scale = max_abs(b).max(1.0);
@@ -163,7 +227,7 @@ fn static_problem_equals_batch_posterior() {
     let inv = |m: MatRef<'_, f64>| m.llt(faer::Side::Lower).unwrap().inverse();
     let mut info = inv(p0.as_ref());
     let mut eta = &info * &x0;
-    let ids: Vec<LandmarkId> = fast.ids().collect();
+    let ids: Vec<BlockId> = fast.landmark_ids().collect();
     let mut blk = fast.clone();
     let mut all = Vec::new();
     for t in 0..30 {
@@ -171,20 +235,19 @@ fn static_problem_equals_batch_posterior() {
         // Dense H row block for the batch.
         let m = meas.z.len();
         let mut h = Mat::<f64>::zeros(m, n);
-        let lr = fast.block_range(Block::Landmark(meas.id)).unwrap();
-        for i in 0..m {
-            for j in 0..3 {
-                h[(i, j)] = meas.hr[(i, j)];
-            }
-            for j in 0..lr.len() {
-                h[(i, lr.start + j)] = meas.hl[(i, j)];
+        for (b, hb) in &meas.jac {
+            let rg = fast.block_range(*b).unwrap();
+            for i in 0..m {
+                for j in 0..rg.len() {
+                    h[(i, rg.start + j)] += hb[(i, j)];
+                }
             }
         }
         let rinv = inv(meas.noise.as_ref());
         info = &info + h.transpose() * &rinv * &h;
         let z = Mat::from_fn(m, 1, |i, _| meas.z[i]);
         eta = &eta + h.transpose() * &rinv * &z;
-        fast.update(&meas.at(&fast)).unwrap();
+        fast.update(&batch(&[meas.at(&fast)])).unwrap();
         all.push(meas);
     }
     let p_batch = inv(info.as_ref());
@@ -204,8 +267,8 @@ fn static_problem_equals_batch_posterior() {
         );
     }
     // And all 30 at once in one stacked update.
-    let obs: Vec<Observation> = all.iter().map(|me| me.at(&blk)).collect();
-    blk.update_block(&obs).unwrap();
+    let obs: Vec<RefObs> = all.iter().map(|me| me.at(&blk)).collect();
+    blk.update(&batch(&obs)).unwrap();
     let pb = blk.covariance();
     for j in 0..n {
         for i in 0..n {

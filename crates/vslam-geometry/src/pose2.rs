@@ -29,6 +29,13 @@ pub struct Pose2 {
     pub theta: f64,
 }
 
+/// The pose as the vector (x, y, θ): the robot state of a pose-only robot.
+impl From<Pose2> for Vector3<f64> {
+    fn from(p: Pose2) -> Self {
+        p.to_vector()
+    }
+}
+
 impl Pose2 {
     /// A pose from its parts (θ is stored as given; see [`Pose2::normalized`]).
     pub const fn new(x: f64, y: f64, theta: f64) -> Self {

@@ -11,13 +11,14 @@
 use std::collections::VecDeque;
 
 use nalgebra::Matrix3;
-use vslam_ekf::LandmarkId;
+use vslam_ekf::BlockId;
 use vslam_sensors::View;
 
 use crate::{FeatureId, MapError};
 
 /// Limits of the buffer.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct BufferConfig {
     /// Entries older than this \[s\] are dropped.
     pub max_age_s: f64,
@@ -39,14 +40,14 @@ impl BufferConfig {
     pub fn validate(&self) -> Result<(), MapError> {
         if !(self.max_age_s > 0.0) {
             return Err(MapError::InvalidConfig {
-                name: "buffer.max_age_s",
+                name: "init.buffer.max_age_s",
                 value: self.max_age_s,
-                reason: "must be > 0",
+                reason: "must be > 0 (infinite: never expire)",
             });
         }
         if self.max_entries == 0 {
             return Err(MapError::InvalidConfig {
-                name: "buffer.max_entries",
+                name: "init.buffer.max_entries",
                 value: 0.0,
                 reason: "must be ≥ 1",
             });
@@ -69,7 +70,7 @@ pub struct BufferedObservation<S, const Z: usize> {
     /// The pose estimate's covariance at capture (used by the seed's form).
     pub pose_cov: Matrix3<f64>,
     /// The pose clone in the filter state (cloned form), if any.
-    pub clone: Option<LandmarkId>,
+    pub clone: Option<BlockId>,
     /// Later observations of the feature kept for replay, oldest first (see
     /// `SlamConfig::replay_views`).
     pub later: Vec<LaterView<S, Z>>,
@@ -84,12 +85,12 @@ pub struct LaterView<S, const Z: usize> {
     /// The view (pose estimate at capture, setting, measurement).
     pub view: View<S, Z>,
     /// The pose clone in the filter state.
-    pub clone: LandmarkId,
+    pub clone: BlockId,
 }
 
 impl<S, const Z: usize> BufferedObservation<S, Z> {
     /// Every clone the entry refers to: the first view's and the later views'.
-    pub fn clones(&self) -> impl Iterator<Item = LandmarkId> + '_ {
+    pub fn clones(&self) -> impl Iterator<Item = BlockId> + '_ {
         self.clone
             .into_iter()
             .chain(self.later.iter().map(|v| v.clone))
@@ -181,7 +182,7 @@ impl<S: Clone, const Z: usize> FeatureBuffer<S, Z> {
     }
 
     /// Whether any entry still refers to this clone.
-    pub fn uses_clone(&self, clone: LandmarkId) -> bool {
+    pub fn uses_clone(&self, clone: BlockId) -> bool {
         self.entries.iter().any(|e| e.clones().any(|c| c == clone))
     }
 
@@ -225,7 +226,7 @@ mod tests {
             time: 0.0,
             view: view(0.0),
             pose_cov: Matrix3::zeros(),
-            clone: Some(LandmarkId(clone)),
+            clone: Some(BlockId(clone)),
             later: Vec::new(),
         }
     }
@@ -234,7 +235,7 @@ mod tests {
         LaterView {
             step,
             view: view(step as f64),
-            clone: LandmarkId(clone),
+            clone: BlockId(clone),
         }
     }
 
@@ -254,9 +255,9 @@ mod tests {
         let e = b.get(FeatureId(7)).unwrap();
         assert_eq!(
             e.clones().collect::<Vec<_>>(),
-            vec![LandmarkId(100), LandmarkId(102), LandmarkId(103)]
+            vec![BlockId(100), BlockId(102), BlockId(103)]
         );
-        assert!(b.uses_clone(LandmarkId(103)) && !b.uses_clone(LandmarkId(101)));
+        assert!(b.uses_clone(BlockId(103)) && !b.uses_clone(BlockId(101)));
         assert_eq!(
             b.add_later(FeatureId(8), later(5, 104), 2),
             Some(later(5, 104))

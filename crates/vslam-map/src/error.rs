@@ -1,6 +1,8 @@
 //! The map crate's error type.
 
-use vslam_ekf::{EkfError, LandmarkId};
+use vslam_ekf::EkfError;
+
+use crate::LandmarkId;
 use vslam_sensors::SensorError;
 
 /// What went wrong in map management or the pipeline.
@@ -36,7 +38,14 @@ pub enum MapError {
         /// How many the model gave.
         got: usize,
     },
-    /// The innovation covariance of an observation is not positive definite.
-    #[error("innovation covariance is not positive definite")]
-    NotPositiveDefinite,
+    /// An observation without a [`FeatureId`](crate::FeatureId) where one is needed: with
+    /// known association (nothing to match it by), or for a two-view model (nothing to
+    /// pair its views by). It is rejected; it never becomes a landmark of its own.
+    #[error(
+        "observation {index} has no feature id, which known association and two-view initialization need"
+    )]
+    NoFeatureId {
+        /// The observation's index in the step's input.
+        index: usize,
+    },
 }

@@ -6,7 +6,7 @@
 mod common;
 
 use common::*;
-use nalgebra::{Matrix3, SMatrix, SVector, Vector1, Vector2};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector1, Vector2, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use vslam_geometry::Pose2;
@@ -21,25 +21,30 @@ use vslam_sensors::{
 /// heading direction), so only the pipeline's own checks stand between it and the state.
 struct Unchecked;
 
-impl MotionModel<2> for Unchecked {
-    fn propagate(&self, pose: &Pose2, u: &SVector<f64, 2>, dt: f64) -> Result<Pose2, SensorError> {
-        let (s, c) = pose.theta.sin_cos();
-        Ok(Pose2::new(
-            pose.x + u[0] * c * dt,
-            pose.y + u[0] * s * dt,
-            pose.theta + u[1] * dt,
+impl MotionModel<3, 2> for Unchecked {
+    fn propagate(
+        &self,
+        state: &SVector<f64, 3>,
+        u: &SVector<f64, 2>,
+        dt: f64,
+    ) -> Result<SVector<f64, 3>, SensorError> {
+        let (s, c) = state[2].sin_cos();
+        Ok(Vector3::new(
+            state[0] + u[0] * c * dt,
+            state[1] + u[0] * s * dt,
+            state[2] + u[1] * dt,
         ))
     }
 
     fn linearize(
         &self,
-        pose: &Pose2,
+        state: &SVector<f64, 3>,
         u: &SVector<f64, 2>,
         dt: f64,
-    ) -> Result<MotionLinearization<2>, SensorError> {
+    ) -> Result<MotionLinearization<3, 2>, SensorError> {
         Ok(MotionLinearization {
-            pose: self.propagate(pose, u, dt)?,
-            d_pose: Matrix3::identity(),
+            state: self.propagate(state, u, dt)?,
+            d_state: Matrix3::identity(),
             d_control: SMatrix::<f64, 3, 2>::zeros(),
         })
     }

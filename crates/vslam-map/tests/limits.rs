@@ -7,7 +7,11 @@ use common::*;
 use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use vslam_map::{BufferConfig, InitForm, MapLimit, RemovalRule, SlamConfig};
+use std::num::NonZeroUsize;
+
+use vslam_map::{
+    BufferConfig, InitConfig, MapLimit, PastPose, RemovalRule, RetireConfig, SlamConfig,
+};
 use vslam_sensors::{BearingOnly, UnicycleNoise};
 
 proptest! {
@@ -20,9 +24,18 @@ proptest! {
         let bo = BearingOnly::new(0.01);
         let noise = UnicycleNoise { sigma_v: 0.02, sigma_omega: 0.02, k_v: 0.0, k_omega: 0.0, reference_dt: None };
         let config = SlamConfig {
-            buffer: BufferConfig { max_age_s: max_age, max_entries },
-            map_limit: Some(MapLimit { max_landmarks, rule: if lru { RemovalRule::LeastRecentlySeen } else { RemovalRule::LeastInformative } }),
-            init_form: if cloned { InitForm::Cloned } else { InitForm::Seed },
+            init: InitConfig {
+                buffer: BufferConfig { max_age_s: max_age, max_entries },
+                past_pose: if cloned { PastPose::Cloned { replay_views: 0 } } else { PastPose::Seed },
+                ..InitConfig::default()
+            },
+            retire: RetireConfig {
+                map_limit: Some(MapLimit {
+                    max_landmarks: NonZeroUsize::new(max_landmarks).unwrap(),
+                    rule: if lru { RemovalRule::LeastRecentlySeen } else { RemovalRule::LeastInformative },
+                }),
+                ..RetireConfig::default()
+            },
             ..SlamConfig::default()
         };
         let mut slam = slam_at_origin(noise, bo, config);
@@ -37,8 +50,8 @@ proptest! {
             prop_assert!(slam.buffer().len() <= max_entries);
             prop_assert!(slam.num_landmarks() <= max_landmarks);
             prop_assert!(slam.buffer().iter().all(|e| slam.time() - e.time <= max_age + 1e-9));
-            let clones = slam.ekf().num_landmarks() - slam.num_landmarks();
-            prop_assert!(clones <= slam.buffer().len());
+            prop_assert_eq!(slam.ekf().num_landmarks(), slam.num_landmarks());
+            prop_assert!(slam.ekf().num_clones() <= slam.buffer().len());
         }
         // The run exercised both limits.
         // (That the map limit actually removes landmarks is shown in tests/pipeline.rs.)

@@ -1,43 +1,33 @@
 //! The SLAM pipeline end to end on synthetic worlds: noise-free convergence for every
 //! sensor model and both initialization forms, consistency with noise, association
-//! without identities (NN and JCBB), bounded buffer and map, and bad input.
+//! without identities (NN and JCBB), bad input, and a feature waiting for parallax.
 
 mod common;
 
 use common::*;
+
 use nalgebra::{Matrix3, Vector2};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use vslam_ekf::BlockId;
 use vslam_geometry::Pose2;
 use vslam_map::{
-    Association, FeatureId, InitForm, LandmarkId, MapError, MapLimit, Measurement, RemovalRule,
-    Slam, SlamConfig,
+    Association, FeatureId, InitConfig, LandmarkId, MapError, Measurement, PastPose, Slam,
+    SlamConfig, UpdateConfig,
 };
 use vslam_sensors::{
     BearingOnly, InverseDepthBearing, InverseModel, ObservationModel, PtzCamera, RangeBearing,
-    SensorError, TwoViewInverseDepth, Unicycle, UnicycleNoise,
+    SensorError, TwoViewInverseDepth, Unicycle,
 };
 
-/// Odometry noise with these σ per step (no velocity-proportional part, no density).
-fn per_step_noise(sigma_v: f64, sigma_omega: f64) -> UnicycleNoise {
-    UnicycleNoise {
-        sigma_v,
-        sigma_omega,
-        k_v: 0.0,
-        k_omega: 0.0,
-        reference_dt: None,
-    }
-}
-
-fn filter_noise() -> UnicycleNoise {
-    per_step_noise(0.02, 0.02)
-}
-
-fn noise_free_ptz(form: InitForm) {
+fn noise_free_ptz(past_pose: PastPose) {
     let cam = PtzCamera::default();
     let world = ring3(24, 6.0);
     let config = SlamConfig {
-        init_form: form,
+        init: InitConfig {
+            past_pose,
+            ..InitConfig::default()
+        },
         ..SlamConfig::default()
     };
     let mut slam = slam_at_origin(filter_noise(), cam, config);
@@ -83,18 +73,18 @@ fn noise_free_ptz(form: InitForm) {
         );
     }
     // Clones are all gone or still referenced by the buffer.
-    let clones = slam.ekf().num_landmarks() - slam.num_landmarks();
-    assert!(clones <= slam.buffer().len());
+    assert_eq!(slam.ekf().num_landmarks(), slam.num_landmarks());
+    assert!(slam.ekf().num_clones() <= slam.buffer().len());
 }
 
 #[test]
 fn noise_free_ptz_cloned() {
-    noise_free_ptz(InitForm::Cloned);
+    noise_free_ptz(PastPose::Cloned { replay_views: 0 });
 }
 
 #[test]
 fn noise_free_ptz_seed_form() {
-    noise_free_ptz(InitForm::Seed);
+    noise_free_ptz(PastPose::Seed);
 }
 
 #[test]
@@ -178,7 +168,7 @@ fn inverse_depth_landmarks_enter_at_once_and_converge() {
                 assert!((l.cov - want).norm() < 1e-15, "{} vs {want}", l.cov);
                 let cross = slam
                     .ekf()
-                    .cov_block(vslam_ekf::Block::Robot, vslam_ekf::Block::Landmark(id))
+                    .cov_block(vslam_ekf::Block::Robot, vslam_ekf::Block::Id(id))
                     .unwrap();
                 for r in 0..3 {
                     for c in 0..3 {
@@ -213,27 +203,30 @@ fn inverse_depth_landmarks_enter_at_once_and_converge() {
 /// the cloned form — the classical EKF-SLAM inconsistency.
 #[test]
 fn noisy_landmarks_within_three_sigma() {
-    let (cloned, _) = three_sigma_fraction(InitForm::Cloned);
+    let (cloned, _) = three_sigma_fraction(PastPose::Cloned { replay_views: 0 });
     assert!(cloned >= 0.95, "cloned form: {cloned:.3} inside 3σ");
-    let (seed_form, _) = three_sigma_fraction(InitForm::Seed);
+    let (seed_form, _) = three_sigma_fraction(PastPose::Seed);
     assert!(
         seed_form < 0.6,
         "the seed's form is expected to be over-confident: {seed_form:.3}"
     );
 }
 
-fn three_sigma_fraction(form: InitForm) -> (f64, usize) {
+fn three_sigma_fraction(past_pose: PastPose) -> (f64, usize) {
     let cam = PtzCamera::default();
     let world = ring3(24, 6.0);
     let noise = per_step_noise(0.01, 0.01);
     let config = SlamConfig {
-        init_form: form,
-        min_parallax_rad: 6f64.to_radians(),
+        init: InitConfig {
+            past_pose,
+            min_parallax_deg: 6.0,
+            ..InitConfig::default()
+        },
         ..SlamConfig::default()
     };
     let (mut inside, mut total) = (0usize, 0usize);
     for seed in 0..6 {
-        let mut slam = slam_at_origin(noise, cam, config);
+        let mut slam = slam_at_origin(noise, cam, config.clone());
         let mut rng = ChaCha8Rng::seed_from_u64(100 + seed);
         for s in &circle(380, 0.1, 0.5, 3.0, noise, seed) {
             let obs = observe(&cam, RIGHT, &s.truth, &world, &[1.0, 1.0], &mut rng);
@@ -262,7 +255,7 @@ where
     let bo = BearingOnly::new(0.01);
     let (mut inside, mut total, mut nees) = (0usize, 0usize, 0.0);
     for seed in 0..8 {
-        let mut slam = slam_at_origin(noise, sensor, config);
+        let mut slam = slam_at_origin(noise, sensor, config.clone());
         let mut rng = ChaCha8Rng::seed_from_u64(200 + seed);
         for st in &circle(300, 0.1, 0.5, 2.0, noise, seed) {
             let obs = observe(&bo, (), &st.truth, &world, &[0.01], &mut rng);
@@ -311,9 +304,12 @@ fn inverse_depth_landmarks_within_three_sigma() {
 #[test]
 fn two_view_inverse_depth_landmarks_within_three_sigma() {
     let config = SlamConfig {
-        min_parallax_rad: 4f64.to_radians(),
-        replay_views: 16,
-        iterations: 3,
+        init: InitConfig {
+            min_parallax_deg: 4.0,
+            past_pose: PastPose::Cloned { replay_views: 16 },
+            ..InitConfig::default()
+        },
+        update: UpdateConfig::block(3),
         ..SlamConfig::default()
     };
     let (inside, nees, n) =
@@ -389,7 +385,7 @@ fn jcbb_beats_nearest_neighbour_on_an_ambiguous_case() {
         assignment
     };
     let nn = run(Association::NearestNeighbour);
-    let jc = run(Association::Jcbb);
+    let jc = run(Association::jcbb());
     assert_eq!(
         jc,
         [Some(0), Some(1)],
@@ -477,11 +473,11 @@ fn bad_input_is_reported_and_changes_nothing_else() {
     // Unknown landmark ids are typed errors, nothing changes.
     let before = good.ekf().mean().to_vec();
     assert!(matches!(
-        good.remove_landmark(LandmarkId(12345)),
-        Err(MapError::UnknownLandmark(LandmarkId(12345)))
+        good.remove_landmark(BlockId(12345)),
+        Err(MapError::UnknownLandmark(BlockId(12345)))
     ));
     assert!(matches!(
-        good.landmark(LandmarkId(12345)),
+        good.landmark(BlockId(12345)),
         Err(MapError::UnknownLandmark(_))
     ));
     assert_eq!(before, good.ekf().mean());
@@ -521,268 +517,4 @@ fn zero_parallax_stays_buffered() {
     }
     assert_eq!(slam.num_landmarks(), 0);
     assert_eq!(slam.buffer().len(), 1);
-}
-
-#[test]
-fn bounded_map_keeps_its_limit() {
-    for rule in [
-        RemovalRule::LeastRecentlySeen,
-        RemovalRule::LeastInformative,
-    ] {
-        let world = ring2(40, 5.0);
-        let rb = RangeBearing::new(0.05, 0.01);
-        let config = SlamConfig {
-            map_limit: Some(MapLimit {
-                max_landmarks: 8,
-                rule,
-            }),
-            ..SlamConfig::default()
-        };
-        let mut slam = slam_at_origin(filter_noise(), rb, config);
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let mut removed = 0;
-        for s in &circle(400, 0.1, 0.5, 2.0, filter_noise(), 11) {
-            let mut obs = observe(&rb, (), &s.truth, &world, &[0.05, 0.01], &mut rng);
-            obs.retain(|o| o.z[1].abs() < 0.5 && o.z[0] < 5.0);
-            let r = slam.step(&s.control, s.dt, &obs).unwrap();
-            removed += r.removed.len();
-            assert!(slam.num_landmarks() <= 8);
-            assert_eq!(
-                slam.ekf().num_landmarks(),
-                slam.num_landmarks(),
-                "range–bearing needs no clones"
-            );
-        }
-        assert!(removed > 10, "{rule:?}: the limit never acted ({removed})");
-        let c = slam.ekf().covariance();
-        let n = c.nrows();
-        let m = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)]);
-        assert!((&m - m.transpose()).abs().max() < 1e-9);
-        assert!(m.symmetric_eigenvalues().min() > -1e-9);
-    }
-}
-
-/// After a stretch without observations the heading is far off; the iterated update
-/// (relinearizing at the updated estimate) lands nearer the truth than one linearization,
-/// and `iterations = 1` is the plain EKF.
-#[test]
-fn iterated_update_corrects_a_large_heading_error_better() {
-    let world = ring2(12, 4.0);
-    let rb = RangeBearing::new(0.02, 0.005);
-    let run = |iterations: usize| {
-        let config = SlamConfig {
-            iterations,
-            fault_recovery: None,
-            ..SlamConfig::default()
-        };
-        let motion = Unicycle::new(per_step_noise(1.0, 0.4)).unwrap();
-        let mut slam = Slam::new(motion, rb, config, Pose2::identity(), Matrix3::zeros()).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let mut at = |p: &Pose2| observe(&rb, (), p, &world, &[0.0, 0.0], &mut rng);
-        slam.step(&Vector2::zeros(), 0.0, &at(&Pose2::identity()))
-            .unwrap();
-        // The robot moved 0.8 m and turned 0.5 rad unseen by odometry (σ = 1 m, 0.4 rad).
-        let truth = Pose2::new(0.8, 0.0, 0.5);
-        let r = slam.step(&Vector2::zeros(), 1.0, &at(&truth)).unwrap();
-        assert!(r.matched.len() >= 6, "{} matched", r.matched.len());
-        // The kept iterates lowered the MAP cost below the plain step's; without
-        // iterations nothing is reported.
-        assert!(r.iterations < iterations.max(1));
-        match r.iterated_cost {
-            Some((plain, last)) => {
-                assert!(iterations > 1 && r.iterations >= 1, "{r:?}");
-                assert!(last < plain, "cost {last} vs the plain step's {plain}");
-            }
-            None => assert_eq!(iterations, 1),
-        }
-        let p = slam.pose();
-        (p.theta - truth.theta).abs() + ((p.x - truth.x).powi(2) + (p.y - truth.y).powi(2)).sqrt()
-    };
-    let (plain, iterated) = (run(1), run(4));
-    assert!(
-        iterated < 0.5 * plain,
-        "iterated error {iterated} vs plain {plain}"
-    );
-    assert!(matches!(
-        SlamConfig {
-            iterations: 0,
-            ..SlamConfig::default()
-        }
-        .validate(),
-        Err(MapError::InvalidConfig {
-            name: "iterations",
-            ..
-        })
-    ));
-}
-
-/// A landmark that moves after it was mapped fails the gate at every sighting. With
-/// `drop_after_gated = K` it is removed after exactly K such steps, then mapped again near its
-/// new place; without the option it stays wrong for good.
-#[test]
-fn landmark_failing_the_gate_is_dropped_and_remapped() {
-    let world0 = ring2(12, 4.0);
-    let rb = RangeBearing::new(0.02, 0.005);
-    let moved = Vector2::new(world0[3].x + 1.0, world0[3].y - 0.8);
-    let run = |drop_after_gated: Option<u32>| {
-        let mut world = world0.clone();
-        let config = SlamConfig {
-            drop_after_gated,
-            fault_recovery: None,
-            ..SlamConfig::default()
-        };
-        let mut slam = slam_at_origin(filter_noise(), rb, config);
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
-        let original = world[3];
-        let (mut gated_steps, mut removed_at) = (0, None);
-        for (k, s) in circle(600, 0.1, 0.5, 2.0, filter_noise(), 5)
-            .iter()
-            .enumerate()
-        {
-            world[3] = if k < 200 { original } else { moved };
-            let obs = observe(&rb, (), &s.truth, &world, &[0.02, 0.005], &mut rng);
-            let r = slam.step(&s.control, s.dt, &obs).unwrap();
-            if removed_at.is_none() && r.gated_out.iter().any(|g| g.0 == 3) {
-                gated_steps += 1;
-            }
-            if !r.removed.is_empty() {
-                assert_eq!(r.removed.len(), 1);
-                assert!(removed_at.is_none(), "removed twice");
-                removed_at = Some(gated_steps);
-            }
-        }
-        let id = slam.landmark_of(FeatureId(3));
-        (removed_at, id.map(|id| slam.landmark(id).unwrap().mean))
-    };
-    let (removed_at, remapped) = run(Some(4));
-    assert_eq!(removed_at, Some(4), "removed after exactly 4 gated steps");
-    let remapped = remapped.expect("the feature is mapped again");
-    assert!((remapped - moved).norm() < 0.1, "{remapped} vs {moved}");
-    let (removed_at, kept) = run(None);
-    assert_eq!(removed_at, None);
-    let kept = kept.unwrap();
-    assert!(
-        (kept - moved).norm() > 0.5,
-        "without the option it stays wrong: {kept} vs {moved}"
-    );
-}
-
-/// The name of the configuration field a bearing-only pipeline refuses, if any.
-fn refused_field(config: SlamConfig) -> Option<&'static str> {
-    match Slam::new(
-        Unicycle::new(filter_noise()).unwrap(),
-        BearingOnly::new(0.01),
-        config,
-        Pose2::identity(),
-        Matrix3::zeros(),
-    ) {
-        Err(MapError::InvalidConfig { name, .. }) => Some(name),
-        _ => None,
-    }
-}
-
-#[test]
-fn drop_after_gated_of_zero_is_refused() {
-    let config = SlamConfig {
-        drop_after_gated: Some(0),
-        ..SlamConfig::default()
-    };
-    assert_eq!(refused_field(config), Some("drop_after_gated"));
-}
-
-/// Bearing-only on a noisy circle, with or without replaying the buffered later views;
-/// returns, over seeded runs, the mean error and NEES of landmarks as they enter the map,
-/// how many entered and how many views were replayed, after checking the clone
-/// bookkeeping at every step.
-fn bearing_only_with_replay(replay_views: usize) -> (f64, usize, usize, f64) {
-    let world = ring2(16, 5.0);
-    let noise = per_step_noise(0.01, 0.01);
-    let bo = BearingOnly::new(0.01);
-    let config = SlamConfig {
-        replay_views,
-        min_parallax_rad: 8f64.to_radians(),
-        ..SlamConfig::default()
-    };
-    let (mut err, mut nees, mut mapped, mut replayed) = (0.0, 0.0, 0usize, 0usize);
-    for seed in 0..8 {
-        let mut slam = slam_at_origin(noise, bo, config);
-        let mut rng = ChaCha8Rng::seed_from_u64(300 + seed);
-        for s in &circle(300, 0.1, 0.5, 2.0, noise, seed) {
-            let obs = observe(&bo, (), &s.truth, &world, &[0.01], &mut rng);
-            let report = slam.step(&s.control, s.dt, &obs).unwrap();
-            replayed += report.replayed;
-            // The landmark as it enters the map (after the replay).
-            for (_, id) in &report.initialized {
-                let l = slam.landmark(*id).unwrap();
-                let e = l.mean - world[l.info.feature.unwrap().0 as usize];
-                err += e.norm();
-                nees += e.dot(&(l.cov.try_inverse().unwrap() * e));
-                mapped += 1;
-            }
-            // Every block besides the landmarks is a clone some buffer entry still uses,
-            // and no entry keeps more later views than allowed.
-            let mut clones: Vec<LandmarkId> =
-                slam.buffer().iter().flat_map(|e| e.clones()).collect();
-            clones.sort();
-            clones.dedup();
-            assert_eq!(
-                slam.ekf().num_landmarks(),
-                slam.num_landmarks() + clones.len(),
-                "step {}",
-                report.step
-            );
-            assert!(slam.buffer().iter().all(|e| e.later.len() <= replay_views));
-        }
-    }
-    (err / mapped as f64, mapped, replayed, nees / mapped as f64)
-}
-
-/// The sightings taken while a feature waits for parallax are applied once its landmark
-/// exists: they are counted, their clones leave the state with the buffer entry, and the
-/// map is more accurate than with the first view alone and still consistent.
-#[test]
-fn replayed_views_sharpen_the_map() {
-    let (plain_err, plain_mapped, plain_replayed, plain_nees) = bearing_only_with_replay(0);
-    let (err, mapped, replayed, nees) = bearing_only_with_replay(8);
-    assert_eq!(plain_replayed, 0);
-    assert!(
-        replayed >= mapped,
-        "replayed {replayed} for {mapped} landmarks"
-    );
-    assert!(
-        mapped >= plain_mapped * 9 / 10,
-        "{mapped} vs {plain_mapped}"
-    );
-    assert!(
-        err < 0.8 * plain_err,
-        "mean landmark error at entry {err:.4} with replay vs {plain_err:.4} without"
-    );
-    // 2-dof NEES: mean 2 when consistent.
-    assert!(
-        nees < 4.0,
-        "mean NEES {nees:.2} (without replay {plain_nees:.2})"
-    );
-}
-
-#[test]
-fn replay_needs_the_cloned_form() {
-    let config = SlamConfig {
-        replay_views: 4,
-        init_form: InitForm::Seed,
-        ..SlamConfig::default()
-    };
-    assert_eq!(refused_field(config), Some("replay_views"));
-    // Either alone is fine.
-    for config in [
-        SlamConfig {
-            replay_views: 4,
-            ..SlamConfig::default()
-        },
-        SlamConfig {
-            init_form: InitForm::Seed,
-            ..SlamConfig::default()
-        },
-    ] {
-        assert_eq!(refused_field(config), None);
-    }
 }

@@ -103,6 +103,14 @@ impl InverseDepthBearing {
     }
 }
 
+/// The Euclidean point of an inverse-depth landmark in 3-D (z = 0) with its 3×4 Jacobian.
+fn point_3d(m: &InverseDepthLandmark) -> Option<(nalgebra::Vector3<f64>, SMatrix<f64, 3, 4>)> {
+    let (p, j) = InverseDepthBearing::point(m).ok()?;
+    let mut j3 = SMatrix::<f64, 3, 4>::zeros();
+    j3.fixed_view_mut::<2, 4>(0, 0).copy_from(&j);
+    Some((nalgebra::Vector3::new(p.x, p.y, 0.0), j3))
+}
+
 /// The unnormalized direction (u, w) = ρ (p − robot) and its squared norm.
 fn direction(robot: &Pose2, m: &InverseDepthLandmark) -> Result<(f64, f64, f64), SensorError> {
     finite_pose(robot)?;
@@ -160,6 +168,20 @@ fn observe_bearing(
 
 impl ObservationModel<1, 4> for InverseDepthBearing {
     type Setting = ();
+
+    /// φ, the direction of the first view's ray.
+    fn landmark_angles(&self) -> &[usize] {
+        &[2]
+    }
+
+    /// The point on the ray at depth 1/ρ, with z = 0 (none for ρ ≤ 0): see
+    /// [`InverseDepthBearing::point`].
+    fn landmark_point(
+        &self,
+        m: &InverseDepthLandmark,
+    ) -> Option<(nalgebra::Vector3<f64>, SMatrix<f64, 3, 4>)> {
+        point_3d(m)
+    }
 
     /// σ_bearing and σ_ρ finite and > 0, ρ₀ finite and > 0, a valid field of view.
     fn validate(&self) -> Result<(), SensorError> {
@@ -310,6 +332,20 @@ impl TwoViewInverseDepth {
 
 impl ObservationModel<1, 4> for TwoViewInverseDepth {
     type Setting = ();
+
+    /// φ, the direction of the first view's ray.
+    fn landmark_angles(&self) -> &[usize] {
+        &[2]
+    }
+
+    /// The point on the ray at depth 1/ρ, with z = 0 (none for ρ ≤ 0): see
+    /// [`InverseDepthBearing::point`].
+    fn landmark_point(
+        &self,
+        m: &InverseDepthLandmark,
+    ) -> Option<(nalgebra::Vector3<f64>, SMatrix<f64, 3, 4>)> {
+        point_3d(m)
+    }
 
     /// σ_bearing finite and > 0, the thresholds finite and ≥ 0, a valid field of view.
     fn validate(&self) -> Result<(), SensorError> {

@@ -43,7 +43,7 @@ pub use ptz::{
 };
 pub use traits::{
     Initialization, InverseModel, MotionLinearization, MotionModel, ObservationLinearization,
-    ObservationModel, View,
+    ObservationModel, View, pose_of,
 };
 pub use unicycle::{Odometry, Unicycle, UnicycleNoise};
 

@@ -13,8 +13,17 @@ use crate::{
     lsq,
 };
 
+/// A planar landmark as a point at z = 0, with its 3×2 Jacobian.
+fn planar_point(l: &Vector2<f64>) -> (nalgebra::Vector3<f64>, nalgebra::SMatrix<f64, 3, 2>) {
+    (
+        nalgebra::Vector3::new(l.x, l.y, 0.0),
+        nalgebra::SMatrix::<f64, 3, 2>::new(1.0, 0.0, 0.0, 1.0, 0.0, 0.0),
+    )
+}
+
 /// Field of view shared by the planar sensors.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PlanarFov {
     /// Maximum |bearing| \[rad\].
     pub max_bearing: f64,
@@ -192,6 +201,14 @@ impl RangeBearing {
 impl ObservationModel<2, 2> for RangeBearing {
     type Setting = ();
 
+    /// (x, y, 0).
+    fn landmark_point(
+        &self,
+        l: &Vector2<f64>,
+    ) -> Option<(nalgebra::Vector3<f64>, nalgebra::SMatrix<f64, 3, 2>)> {
+        Some(planar_point(l))
+    }
+
     /// σ_range and σ_bearing finite and > 0, `range_fraction` finite and ≥ 0, a valid
     /// field of view.
     fn validate(&self) -> Result<(), SensorError> {
@@ -345,6 +362,14 @@ impl BearingOnly {
 
 impl ObservationModel<1, 2> for BearingOnly {
     type Setting = ();
+
+    /// (x, y, 0).
+    fn landmark_point(
+        &self,
+        l: &Vector2<f64>,
+    ) -> Option<(nalgebra::Vector3<f64>, nalgebra::SMatrix<f64, 3, 2>)> {
+        Some(planar_point(l))
+    }
 
     /// σ_bearing finite and > 0, the triangulation thresholds finite and ≥ 0, a valid
     /// field of view.

@@ -413,6 +413,11 @@ impl PtzCamera {
 impl ObservationModel<2, 3> for PtzCamera {
     type Setting = PanTilt;
 
+    /// The landmark itself.
+    fn landmark_point(&self, l: &Vector3<f64>) -> Option<(Vector3<f64>, nalgebra::Matrix3<f64>)> {
+        Some((*l, nalgebra::Matrix3::identity()))
+    }
+
     /// [`PtzCamera::validate`].
     fn validate(&self) -> Result<(), SensorError> {
         PtzCamera::validate(self)

@@ -2,7 +2,8 @@
 //! is compared with central differences through [`vslam_geometry::check_jacobian`].
 //!
 //! A new sensor model proves itself with, e.g.,
-//! `check_observation_model(&model, &setting, &robot, &landmark, 1e-6)?` inside a proptest.
+//! `check_observation_model(&model, &setting, &robot, &landmark, 1e-6)?` inside a proptest;
+//! [`check_landmark_point`] proves a parametrization's Euclidean point.
 //!
 //! ```
 //! use vslam_sensors::{RangeBearing, testing::check_observation_model};
@@ -22,40 +23,48 @@ fn pose_of(v: &Vector3<f64>) -> Pose2 {
     Pose2::new(v[0], v[1], v[2])
 }
 
-/// Checks ∂f/∂pose and ∂f/∂u of a motion model at (pose, u, dt); returns the worst
-/// relative error. The heading difference is wrapped.
-pub fn check_motion_model<const U: usize, M: MotionModel<U>>(
+/// `a − b` with the components in `angles` wrapped.
+fn diff_wrapped<const N: usize>(
+    a: &SVector<f64, N>,
+    b: &SVector<f64, N>,
+    angles: &[usize],
+) -> SVector<f64, N> {
+    let mut d = a - b;
+    for &i in angles.iter().filter(|&&i| i < N) {
+        d[i] = vslam_geometry::angle_diff(a[i], b[i]);
+    }
+    d
+}
+
+/// Checks ∂f/∂state and ∂f/∂u of a motion model at (state, u, dt); returns the worst
+/// relative error. Differences of the model's angle components
+/// ([`MotionModel::angles`]) are wrapped.
+pub fn check_motion_model<const R: usize, const U: usize, M: MotionModel<R, U>>(
     model: &M,
-    pose: &Pose2,
+    state: &SVector<f64, R>,
     u: &SVector<f64, U>,
     dt: f64,
     rel_tol: f64,
 ) -> Result<f64, SensorError> {
-    let lin = model.linearize(pose, u, dt)?;
-    let diff = |a: &Vector3<f64>, b: &Vector3<f64>| {
-        Vector3::new(
-            a[0] - b[0],
-            a[1] - b[1],
-            vslam_geometry::angle_diff(a[2], b[2]),
-        )
-    };
-    let eval = |p: &Pose2, u: &SVector<f64, U>| {
+    let lin = model.linearize(state, u, dt)?;
+    let angles = model.angles();
+    let diff = |a: &SVector<f64, R>, b: &SVector<f64, R>| diff_wrapped(a, b, angles);
+    let eval = |x: &SVector<f64, R>, u: &SVector<f64, U>| {
         model
-            .propagate(p, u, dt)
-            .map(|q| q.to_vector())
-            .unwrap_or(Vector3::repeat(f64::NAN))
+            .propagate(x, u, dt)
+            .unwrap_or(SVector::<f64, R>::repeat(f64::NAN))
     };
     let e1 = check_jacobian(
-        "motion d/dpose",
-        |x| eval(&pose_of(x), u),
-        &pose.to_vector(),
-        &lin.d_pose,
+        "motion d/dstate",
+        |x| eval(x, u),
+        state,
+        &lin.d_state,
         rel_tol,
         diff,
     )?;
     let e2 = check_jacobian(
         "motion d/dcontrol",
-        |x| eval(pose, x),
+        |x| eval(state, x),
         u,
         &lin.d_control,
         rel_tol,
@@ -101,7 +110,8 @@ pub fn check_observation_model<const Z: usize, const L: usize, M: ObservationMod
 }
 
 /// Checks ∂g/∂pose_i and ∂g/∂z_i of an inverse model for every view; returns the worst
-/// relative error.
+/// relative error. Differences of the landmark's angle components
+/// ([`ObservationModel::landmark_angles`]) are wrapped.
 pub fn check_inverse_model<const Z: usize, const L: usize, M: InverseModel<Z, L>>(
     model: &M,
     views: &[View<M::Setting, Z>],
@@ -114,7 +124,8 @@ pub fn check_inverse_model<const Z: usize, const L: usize, M: InverseModel<Z, L>
             .map(|i| i.landmark)
             .unwrap_or(SVector::<f64, L>::repeat(f64::NAN))
     };
-    let sub = |a: &SVector<f64, L>, b: &SVector<f64, L>| a - b;
+    let angles = model.landmark_angles();
+    let sub = |a: &SVector<f64, L>, b: &SVector<f64, L>| diff_wrapped(a, b, angles);
     let mut worst = 0.0f64;
     for i in 0..views.len() {
         let with_pose = |x: &Vector3<f64>| {
@@ -145,4 +156,29 @@ pub fn check_inverse_model<const Z: usize, const L: usize, M: InverseModel<Z, L>
         )?);
     }
     Ok(worst)
+}
+
+/// Checks the Jacobian of [`ObservationModel::landmark_point`] at `landmark`; returns the
+/// relative error, or `Ok(0.0)` when the model has no point there.
+pub fn check_landmark_point<const Z: usize, const L: usize, M: ObservationModel<Z, L>>(
+    model: &M,
+    landmark: &SVector<f64, L>,
+    rel_tol: f64,
+) -> Result<f64, SensorError> {
+    let Some((_, jac)) = model.landmark_point(landmark) else {
+        return Ok(0.0);
+    };
+    let eval = |l: &SVector<f64, L>| {
+        model
+            .landmark_point(l)
+            .map_or(Vector3::repeat(f64::NAN), |p| p.0)
+    };
+    Ok(check_jacobian(
+        "landmark point d/dlandmark",
+        eval,
+        landmark,
+        &jac,
+        rel_tol,
+        |a: &Vector3<f64>, b: &Vector3<f64>| a - b,
+    )?)
 }

@@ -4,7 +4,7 @@
 //! measured ones plus zero-mean Gaussian noise with covariance N = diag(σ_v², σ_ω²)
 //! (optionally growing with |v| and |ω|).
 
-use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2};
+use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 use vslam_geometry::{Pose2, wrap_angle};
 
 use crate::error::{finite, finite_pose, non_negative, positive};
@@ -33,7 +33,8 @@ impl Odometry {
 
 /// Standard deviations of the odometry velocity noise (paper eq. 5):
 /// σ_v² = sigma_v² + (k_v v)², σ_ω² = sigma_omega² + (k_omega ω)².
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct UnicycleNoise {
     /// Constant part of σ_v \[m/s\].
     pub sigma_v: f64,
@@ -47,6 +48,7 @@ pub struct UnicycleNoise {
     /// velocity variance is σ² · dt_ref / dt, so the pose uncertainty grows with elapsed
     /// time whatever the odometry rate (needed for high-rate, uneven real odometry).
     /// `None` (the default) is the paper's per-step noise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_dt: Option<f64>,
 }
 
@@ -64,12 +66,17 @@ impl Default for UnicycleNoise {
 
 /// The unicycle motion model with its velocity noise.
 ///
+/// Its robot state is the pose (x, y, θ) alone; [`Unicycle::propagate_pose`] takes and
+/// returns a [`Pose2`].
+///
 /// ```
 /// use vslam_sensors::{MotionModel, Odometry, Unicycle};
 /// use vslam_geometry::Pose2;
 /// let model = Unicycle::default();
-/// let p = model.propagate(&Pose2::identity(), &Odometry::new(1.0, 0.0).to_vector(), 0.5).unwrap();
+/// let p = model.propagate_pose(&Pose2::identity(), &Odometry::new(1.0, 0.0), 0.5).unwrap();
 /// assert!((p.x - 0.5).abs() < 1e-12);
+/// let s = model.propagate(&p.to_vector(), &Odometry::new(0.0, 1.0).to_vector(), 0.5).unwrap();
+/// assert!((s[2] - 0.5).abs() < 1e-12);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Unicycle {
@@ -94,8 +101,22 @@ impl Unicycle {
         Ok(Self { noise })
     }
 
-    fn check(pose: &Pose2, u: &Vector2<f64>, dt: f64) -> Result<(), SensorError> {
-        finite_pose(pose)?;
+    /// [`MotionModel::propagate`] on a [`Pose2`] and an [`Odometry`].
+    ///
+    /// # Errors
+    /// As [`MotionModel::propagate`]: a non-finite pose or control, or a bad `dt`.
+    pub fn propagate_pose(
+        &self,
+        pose: &Pose2,
+        odometry: &Odometry,
+        dt: f64,
+    ) -> Result<Pose2, SensorError> {
+        let s = self.propagate(&pose.to_vector(), &odometry.to_vector(), dt)?;
+        Ok(Pose2::new(s[0], s[1], s[2]))
+    }
+
+    fn check(state: &Vector3<f64>, u: &Vector2<f64>, dt: f64) -> Result<(), SensorError> {
+        finite_pose(&Pose2::new(state[0], state[1], state[2]))?;
         finite("odometry v", u[0])?;
         finite("odometry omega", u[1])?;
         finite("dt", dt)?;
@@ -110,33 +131,42 @@ impl Unicycle {
     }
 }
 
-impl MotionModel<2> for Unicycle {
-    fn propagate(&self, pose: &Pose2, u: &SVector<f64, 2>, dt: f64) -> Result<Pose2, SensorError> {
+impl MotionModel<3, 2> for Unicycle {
+    fn propagate(
+        &self,
+        pose: &Vector3<f64>,
+        u: &SVector<f64, 2>,
+        dt: f64,
+    ) -> Result<Vector3<f64>, SensorError> {
         Self::check(pose, u, dt)?;
-        let (s, c) = pose.theta.sin_cos();
-        Ok(Pose2::new(
-            pose.x + u[0] * c * dt,
-            pose.y + u[0] * s * dt,
-            wrap_angle(pose.theta + u[1] * dt),
+        let (s, c) = pose[2].sin_cos();
+        Ok(Vector3::new(
+            pose[0] + u[0] * c * dt,
+            pose[1] + u[0] * s * dt,
+            wrap_angle(pose[2] + u[1] * dt),
         ))
     }
 
     fn linearize(
         &self,
-        pose: &Pose2,
+        pose: &Vector3<f64>,
         u: &SVector<f64, 2>,
         dt: f64,
-    ) -> Result<MotionLinearization<2>, SensorError> {
+    ) -> Result<MotionLinearization<3, 2>, SensorError> {
         let next = self.propagate(pose, u, dt)?;
-        let (s, c) = pose.theta.sin_cos();
+        let (s, c) = pose[2].sin_cos();
         let v = u[0];
-        let d_pose = Matrix3::new(1.0, 0.0, -v * s * dt, 0.0, 1.0, v * c * dt, 0.0, 0.0, 1.0);
+        let d_state = Matrix3::new(1.0, 0.0, -v * s * dt, 0.0, 1.0, v * c * dt, 0.0, 0.0, 1.0);
         let d_control = SMatrix::<f64, 3, 2>::new(c * dt, 0.0, s * dt, 0.0, 0.0, dt);
         Ok(MotionLinearization {
-            pose: next,
-            d_pose,
+            state: next,
+            d_state,
             d_control,
         })
+    }
+
+    fn validate(&self) -> Result<(), SensorError> {
+        Self::new(self.noise).map(|_| ())
     }
 
     fn control_noise(&self, u: &SVector<f64, 2>) -> Matrix2<f64> {

@@ -109,7 +109,7 @@ proptest! {
 
     #[test]
     fn unicycle_jacobians(pose in strategies::pose2(50.0), v in -2.0f64..2.0, w in -3.0f64..3.0, dt in 0.0f64..1.0) {
-        check_motion_model(&Unicycle::default(), &pose, &Vector2::new(v, w), dt, TOL).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        check_motion_model(&Unicycle::default(), &pose.to_vector(), &Vector2::new(v, w), dt, TOL).map_err(|e| TestCaseError::fail(e.to_string()))?;
     }
 
     #[test]

@@ -129,25 +129,34 @@ fn unicycle_integrates_and_rejects_bad_input() {
     let m = Unicycle::default();
     let p = m
         .propagate(
-            &Pose2::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+            &Pose2::new(0.0, 0.0, std::f64::consts::FRAC_PI_2).to_vector(),
             &Vector2::new(2.0, 0.5),
             0.5,
         )
         .unwrap();
+    let p = Pose2::from_vector(&p);
     assert!(
         p.x.abs() < 1e-12
             && (p.y - 1.0).abs() < 1e-12
             && (p.theta - (std::f64::consts::FRAC_PI_2 + 0.25)).abs() < 1e-12
     );
     assert!(matches!(
-        m.propagate(&Pose2::identity(), &Vector2::new(f64::NAN, 0.0), 0.1),
+        m.propagate(
+            &Pose2::identity().to_vector(),
+            &Vector2::new(f64::NAN, 0.0),
+            0.1
+        ),
         Err(SensorError::NonFinite {
             what: "odometry v",
             ..
         })
     ));
     assert!(matches!(
-        m.propagate(&Pose2::identity(), &Vector2::new(0.0, 0.0), -0.1),
+        m.propagate(
+            &Pose2::identity().to_vector(),
+            &Vector2::new(0.0, 0.0),
+            -0.1
+        ),
         Err(SensorError::InvalidParameter { name: "dt", .. })
     ));
     assert!(matches!(

@@ -1,5 +1,5 @@
-//! The simulation crate's error type: what was wrong with which scenario key, world,
-//! file or input slice.
+//! The simulation crate's error type: what was wrong with which scenario key, world or
+//! file.
 
 use std::path::PathBuf;
 
@@ -58,23 +58,7 @@ pub enum SimError {
         /// The underlying error.
         source: std::io::Error,
     },
-    /// Drawing a figure failed.
-    #[error("{}: drawing failed: {message}", path.display())]
-    Plot {
-        /// The figure file.
-        path: PathBuf,
-        /// The plotting library's message.
-        message: String,
-    },
-    /// Serializing to JSON failed.
-    #[error("{}: {source}", path.display())]
-    Json {
-        /// The file.
-        path: PathBuf,
-        /// The underlying error.
-        source: serde_json::Error,
-    },
-    /// Input data for metrics or figures is inconsistent (e.g. runs of different length).
+    /// An input the simulation cannot use (the reason says which).
     #[error("invalid input: {reason}")]
     InvalidInput {
         /// What was wrong.

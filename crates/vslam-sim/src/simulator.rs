@@ -1,10 +1,11 @@
 //! The simulator: true motion, odometry with Gaussian velocity noise (paper eq. 5) and
-//! fault events, and noisy PTZ camera observations of the world's landmarks, step by step.
+//! fault events, and the noisy measurements of a simulated sensor ([`Sensing`]: the PTZ
+//! camera, or any observation model fixed to the robot), step by step.
 //!
 //! Step 0 is the initial frame at t = 0 (dt = 0, zero odometry, the start pose). Step k ≥ 1
 //! covers the motion from t = (k−1)·dt to k·dt and the image taken at k·dt:
 //!
-//! - the true pose integrates the **true velocities** with [`Unicycle::propagate`];
+//! - the true pose integrates the **true velocities** with [`Unicycle::propagate_pose`];
 //! - the odometry reports the **wheel velocities** plus zero-mean Gaussian noise with
 //!   σ_v² = sigma_v² + (k_v v)², σ_ω² = sigma_omega² + (k_ω ω)² (eq. 5). Normally the true
 //!   velocities are the wheel velocities (the commanded ones), so the filter's model
@@ -14,19 +15,19 @@
 //!   carried by (dx, dy, dθ) (spread evenly over the event's steps) while the wheels are
 //!   still, so the odometry reports only its noise around zero.
 
-use nalgebra::{Vector2, Vector3};
+use nalgebra::Vector3;
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use vslam_geometry::{PanTilt, Pose2, wrap_angle};
-use vslam_sensors::{MotionModel, Odometry, PtzCamera, SensorError, Unicycle};
+use vslam_geometry::{Pose2, wrap_angle};
+use vslam_map::World;
+use vslam_sensors::{MotionModel, Odometry, SensorError, Unicycle};
 
 use crate::SimError;
-use crate::pantilt::PanTiltSchedule;
 use crate::rng::{ODOMETRY_STREAM, PIXEL_STREAM, stream};
 use crate::scenario::{FaultConfig, Scenario, fault_window};
+use crate::sensing::{PtzSensing, Sensing, SimObservation};
 use crate::trajectory::WaypointController;
-use crate::world::World;
 
 /// The kind of a fault event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -106,18 +107,9 @@ impl FaultEvent {
     }
 }
 
-/// One image point of a landmark.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SimObservation {
-    /// The landmark's identity ([`crate::WorldLandmark::id`]).
-    pub feature_id: u64,
-    /// The noisy pixel (u, v), inside the image.
-    pub pixel: Vector2<f64>,
-}
-
 /// One simulation step: what happened (truth) and what the sensors reported.
 #[derive(Debug, Clone, PartialEq)]
-pub struct SimStep {
+pub struct SimStep<S, const Z: usize> {
     /// Step index: 0 is the initial frame.
     pub index: u64,
     /// Time of the image and of the true pose \[s\].
@@ -131,58 +123,76 @@ pub struct SimStep {
     pub true_velocity: Odometry,
     /// What the wheels reported over the step (noisy; faults applied).
     pub odometry: Odometry,
-    /// The pan–tilt setting at which this step's image was taken.
-    pub pan_tilt: PanTilt,
-    /// Every landmark seen in this step's image.
-    pub observations: Vec<SimObservation>,
+    /// The sensor's setting at this step's frame (pan–tilt for the camera).
+    pub setting: S,
+    /// Every landmark the sensor saw in this step's frame.
+    pub observations: Vec<SimObservation<Z>>,
     /// The fault active over this step's motion, if any.
     pub fault: Option<FaultKind>,
 }
 
-/// The simulator of a scenario; iterate it (or call [`Simulator::next_step`]) for
-/// `scenario.step_count() + 1` steps.
+/// The simulator of a scenario with a simulated sensor; iterate it (or call
+/// [`Simulator::next_step`]) for `scenario.step_count() + 1` steps.
 ///
 /// ```
 /// use vslam_sim::{Scenario, Simulator};
 /// let s = Scenario::default_scenario();
-/// let mut sim = Simulator::new(&s).unwrap();
+/// let mut sim = Simulator::ptz(&s).unwrap();
 /// let first = sim.next_step().unwrap();
 /// assert_eq!((first.index, first.t, first.dt), (0, 0.0, 0.0));
 /// assert!(!first.observations.is_empty());
 /// assert_eq!(sim.count(), s.step_count() as usize);
 /// ```
 #[derive(Debug, Clone)]
-pub struct Simulator {
+pub struct Simulator<S, const Z: usize> {
     scenario: Scenario,
     world: World,
-    camera: PtzCamera,
+    sensing: S,
     model: Unicycle,
     controller: WaypointController,
-    schedule: PanTiltSchedule,
     faults: Vec<FaultEvent>,
     odometry_rng: ChaCha8Rng,
-    pixel_rng: ChaCha8Rng,
-    max_range: f64,
+    sensor_rng: ChaCha8Rng,
     total_steps: u64,
     index: u64,
     pose: Pose2,
 }
 
-impl Simulator {
-    /// A simulator for a (validated) scenario: builds the world, the camera, the
-    /// controller, the schedule and the random streams from the seed.
-    pub fn new(scenario: &Scenario) -> Result<Self, SimError> {
+impl Simulator<PtzSensing, 2> {
+    /// The scenario's simulation with its pan–tilt camera ([`PtzSensing::from_scenario`]).
+    ///
+    /// # Errors
+    /// As [`Simulator::new`], and the camera's parameter errors.
+    pub fn ptz(scenario: &Scenario) -> Result<Self, SimError> {
+        Self::new(scenario, PtzSensing::from_scenario(scenario)?)
+    }
+
+    /// The camera model (as the estimator should use it).
+    pub fn camera(&self) -> &vslam_sensors::PtzCamera {
+        &self.sensing.camera
+    }
+
+    /// The pan–tilt schedule.
+    pub fn schedule(&self) -> &crate::PanTiltSchedule {
+        &self.sensing.schedule
+    }
+}
+
+impl<S: Sensing<Z>, const Z: usize> Simulator<S, Z> {
+    /// A simulator for a scenario (validated here) and a simulated sensor: builds the
+    /// world, the controller and the random streams from the seed.
+    ///
+    /// # Errors
+    /// The scenario's validation errors naming the key, [`SimError::InvalidWorld`].
+    pub fn new(scenario: &Scenario, sensing: S) -> Result<Self, SimError> {
         scenario.validate()?;
-        let camera = scenario.camera.to_camera();
-        camera.validate()?;
         let model = Unicycle::new(scenario.odometry.to_noise())?;
         let start = scenario.start.pose();
         Ok(Self {
-            world: World::from_config(&scenario.world, scenario.seed)?,
-            camera,
+            world: crate::world::from_config(&scenario.world, scenario.seed)?,
+            sensing,
             model,
             controller: WaypointController::from_config(&scenario.trajectory, &start)?,
-            schedule: PanTiltSchedule::from_scenario(scenario),
             faults: scenario
                 .faults
                 .iter()
@@ -190,8 +200,7 @@ impl Simulator {
                 .map(|(i, f)| FaultEvent::from_config(i, f, scenario.dt))
                 .collect::<Result<_, _>>()?,
             odometry_rng: stream(scenario.seed, ODOMETRY_STREAM),
-            pixel_rng: stream(scenario.seed, PIXEL_STREAM),
-            max_range: scenario.camera.max_range,
+            sensor_rng: stream(scenario.seed, PIXEL_STREAM),
             total_steps: scenario.step_count(),
             index: 0,
             pose: start,
@@ -209,19 +218,14 @@ impl Simulator {
         &self.world
     }
 
-    /// The camera model (as the estimator should use it).
-    pub fn camera(&self) -> &PtzCamera {
-        &self.camera
+    /// The simulated sensor.
+    pub fn sensing(&self) -> &S {
+        &self.sensing
     }
 
     /// The odometry model (noise as the estimator should use it).
     pub fn motion_model(&self) -> &Unicycle {
         &self.model
-    }
-
-    /// The pan–tilt schedule (for an active runner to call [`PanTiltSchedule::choose`]).
-    pub fn schedule(&self) -> &PanTiltSchedule {
-        &self.schedule
     }
 
     /// The fault events as applied, in scenario order.
@@ -250,36 +254,36 @@ impl Simulator {
         self.index
     }
 
-    /// The time of the next step's image \[s\].
+    /// The time of the next step's frame \[s\].
     pub fn next_time(&self) -> f64 {
         self.index as f64 * self.scenario.dt
     }
 
-    /// The next step with the schedule's open-loop pan–tilt setting; `None` after the last.
-    pub fn next_step(&mut self) -> Option<SimStep> {
+    /// The next step with the sensor's open-loop setting; `None` after the last.
+    pub fn next_step(&mut self) -> Option<SimStep<S::Setting, Z>> {
         self.take_step(None)
     }
 
-    /// The next step, its image taken at `pan_tilt` if given (e.g. from
-    /// [`PanTiltSchedule::choose`] with the estimator's state) or else at the schedule's
-    /// open-loop setting; `Ok(None)` after the last step.
+    /// The next step, its frame taken at `setting` if given (e.g. from
+    /// [`Sensing::choose`] with the estimate) or else at the open-loop setting; `Ok(None)`
+    /// after the last step.
     ///
     /// # Errors
-    /// [`SimError::Sensor`] naming `pan` or `tilt` when `pan_tilt` is NaN or infinite; the
-    /// simulator is unchanged (the step is not taken).
-    pub fn step_with(&mut self, pan_tilt: Option<PanTilt>) -> Result<Option<SimStep>, SimError> {
-        if let Some(pt) = pan_tilt {
-            for (what, value) in [("pan", pt.pan), ("tilt", pt.tilt)] {
-                if !value.is_finite() {
-                    return Err(SensorError::NonFinite { what, value }.into());
-                }
-            }
+    /// [`SimError::Sensor`] naming the value when `setting` is refused
+    /// ([`Sensing::check_setting`], e.g. a NaN pan); the simulator is unchanged (the step
+    /// is not taken).
+    pub fn step_with(
+        &mut self,
+        setting: Option<S::Setting>,
+    ) -> Result<Option<SimStep<S::Setting, Z>>, SimError> {
+        if let Some(s) = &setting {
+            self.sensing.check_setting(s)?;
         }
-        Ok(self.take_step(pan_tilt))
+        Ok(self.take_step(setting))
     }
 
-    /// The next step at a (finite) setting, or the open-loop one.
-    fn take_step(&mut self, pan_tilt: Option<PanTilt>) -> Option<SimStep> {
+    /// The next step at a (checked) setting, or the open-loop one.
+    fn take_step(&mut self, setting: Option<S::Setting>) -> Option<SimStep<S::Setting, Z>> {
         if self.index > self.total_steps {
             return None;
         }
@@ -292,8 +296,10 @@ impl Simulator {
             let (tv, odo, fault) = self.advance(k - 1, dt);
             (dt, tv, odo, fault)
         };
-        let pan_tilt = pan_tilt.unwrap_or_else(|| self.schedule.open_loop(t));
-        let observations = self.observe(&pan_tilt);
+        let setting = setting.unwrap_or_else(|| self.sensing.open_loop(t));
+        let observations =
+            self.sensing
+                .observe(&setting, &self.pose, &self.world, &mut self.sensor_rng);
         self.index += 1;
         Some(SimStep {
             index: k,
@@ -302,7 +308,7 @@ impl Simulator {
             true_pose: self.pose,
             true_velocity,
             odometry,
-            pan_tilt,
+            setting,
             observations,
             fault,
         })
@@ -324,10 +330,10 @@ impl Simulator {
             let odometry = self.noisy(Odometry::default(), dt);
             return (Odometry::default(), odometry, Some(FaultKind::Lift));
         }
-        // The controller only refuses a non-finite pose (dt is validated), which a validated
+        // The robot stands still during the start's still phase. The controller only refuses a non-finite pose (dt is validated), which a validated
         // scenario cannot produce (bounded speeds, steps and lifts); should it happen, the
         // wheels stay still rather than the run panicking.
-        let wheels = if self.schedule.in_still_phase(t0) {
+        let wheels = if t0 < self.scenario.start.still_seconds {
             Odometry::default()
         } else {
             self.controller.command(&self.pose, dt).unwrap_or_default()
@@ -338,10 +344,7 @@ impl Simulator {
             None => wheels,
         };
         // Fails only for a non-finite pose (unreachable, see above), which then stays.
-        if let Ok(pose) = self
-            .model
-            .propagate(&self.pose, &true_velocity.to_vector(), dt)
-        {
+        if let Ok(pose) = self.model.propagate_pose(&self.pose, &true_velocity, dt) {
             self.pose = pose;
         }
         (true_velocity, odometry, fault.map(|f| f.kind))
@@ -357,47 +360,12 @@ impl Simulator {
             wheels.omega + n[(1, 1)].sqrt() * ew,
         )
     }
-
-    /// Every landmark within range, in front of the camera and inside the image, with
-    /// pixel noise; points pushed outside the image by the noise are dropped.
-    fn observe(&mut self, pan_tilt: &PanTilt) -> Vec<SimObservation> {
-        let camera_from_world = self.camera.camera_from_world(*pan_tilt, &self.pose);
-        let centre = self
-            .camera
-            .mount
-            .world_from_camera(&self.pose, *pan_tilt)
-            .translation();
-        let noise = self.camera.noise;
-        let mut out = Vec::new();
-        for l in &self.world.landmarks {
-            if (l.position - centre).norm() > self.max_range {
-                continue;
-            }
-            // Cheap rejection before the full projection.
-            if camera_from_world.transform_point(&l.position).z < self.camera.min_depth {
-                continue;
-            }
-            let Ok(pixel) = self.camera.project(*pan_tilt, &self.pose, &l.position) else {
-                continue;
-            };
-            let eu: f64 = self.pixel_rng.sample(StandardNormal);
-            let ev: f64 = self.pixel_rng.sample(StandardNormal);
-            let noisy = pixel + Vector2::new(noise.sigma_u * eu, noise.sigma_v * ev);
-            if self.camera.check_in_image(&noisy).is_ok() {
-                out.push(SimObservation {
-                    feature_id: l.id,
-                    pixel: noisy,
-                });
-            }
-        }
-        out
-    }
 }
 
-impl Iterator for Simulator {
-    type Item = SimStep;
+impl<S: Sensing<Z>, const Z: usize> Iterator for Simulator<S, Z> {
+    type Item = SimStep<S::Setting, Z>;
 
-    fn next(&mut self) -> Option<SimStep> {
+    fn next(&mut self) -> Option<Self::Item> {
         self.next_step()
     }
 
@@ -407,7 +375,7 @@ impl Iterator for Simulator {
     }
 }
 
-impl ExactSizeIterator for Simulator {}
+impl<S: Sensing<Z>, const Z: usize> ExactSizeIterator for Simulator<S, Z> {}
 
 /// Odometry-only dead reckoning: integrates reported odometry with the unicycle model
 /// from a start pose, as a filter's prediction alone would.
@@ -448,9 +416,7 @@ impl DeadReckoning {
     /// is NaN or infinite, or `dt` is NaN, infinite or negative; the pose is then
     /// unchanged.
     pub fn update(&mut self, odometry: &Odometry, dt: f64) -> Result<Pose2, SensorError> {
-        self.pose = self
-            .model
-            .propagate(&self.pose, &odometry.to_vector(), dt)?;
+        self.pose = self.model.propagate_pose(&self.pose, odometry, dt)?;
         Ok(self.pose)
     }
 }

@@ -318,7 +318,7 @@ impl WaypointController {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use vslam_sensors::{MotionModel, Unicycle};
+    use vslam_sensors::Unicycle;
 
     fn square() -> WaypointController {
         WaypointController::new(
@@ -356,7 +356,7 @@ mod tests {
             assert!((u.v - last.v).abs() <= 0.5 * dt + 1e-12);
             assert!((u.omega - last.omega).abs() <= 2.0 * dt + 1e-12);
             last = u;
-            pose = model.propagate(&pose, &u.to_vector(), dt).unwrap();
+            pose = model.propagate_pose(&pose, &u, dt).unwrap();
             visited_far_corner |= (pose.x - 4.0).hypot(pose.y - 4.0) < 0.5;
             // The path stays near the square.
             assert!(pose.x > -1.0 && pose.x < 5.0 && pose.y > -1.0 && pose.y < 5.0);

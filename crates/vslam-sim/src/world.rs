@@ -9,139 +9,87 @@ use crate::SimError;
 use crate::rng::stream;
 use crate::scenario::{RandomFieldConfig, RoomConfig, WorldConfig, validate_world_config};
 
-/// One true landmark.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WorldLandmark {
-    /// Its identity (what a simulated feature detector reports), unique in the world.
-    pub id: u64,
-    /// Its position in the world frame \[m\].
-    pub position: Vector3<f64>,
+pub use vslam_map::{World, WorldLandmark};
+
+/// Builds the world a scenario's `world` table describes; the same seed gives the same
+/// world.
+///
+/// # Errors
+/// [`SimError::OutOfRange`] (or [`SimError::MissingKey`]) naming the key if the table is
+/// invalid as [`crate::Scenario::validate`] checks it (e.g. a non-finite or too large
+/// extent: at most 10⁶ m along any axis), [`SimError::InvalidWorld`] if it has no
+/// landmarks.
+pub fn from_config(config: &WorldConfig, seed: u64) -> Result<World, SimError> {
+    validate_world_config(config)?;
+    let mut rng = stream(seed, crate::rng::WORLD_STREAM);
+    let world = match config {
+        WorldConfig::Room(r) => room(r, &mut rng),
+        WorldConfig::Random(f) => random(f, &mut rng),
+    };
+    if world.landmarks.is_empty() {
+        return Err(SimError::InvalidWorld {
+            reason: "the world has no landmarks".into(),
+        });
+    }
+    Ok(world)
 }
 
-/// The set of true landmarks, with ids 0, 1, 2, … in order.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct World {
-    /// The landmarks.
-    pub landmarks: Vec<WorldLandmark>,
-    /// The room's outline (x_min, y_min, x_max, y_max), when the world is a room (for figures).
-    pub room: Option<[f64; 4]>,
-}
-
-impl World {
-    /// Builds the world a scenario's `world` table describes; the same seed gives the same
-    /// world.
-    ///
-    /// # Errors
-    /// [`SimError::OutOfRange`] (or [`SimError::MissingKey`]) naming the key if the table is
-    /// invalid as [`crate::Scenario::validate`] checks it (e.g. a non-finite or too large
-    /// extent: at most 10⁶ m along any axis), [`SimError::InvalidWorld`] if it has no
-    /// landmarks.
-    pub fn from_config(config: &WorldConfig, seed: u64) -> Result<Self, SimError> {
-        validate_world_config(config)?;
-        let mut rng = stream(seed, crate::rng::WORLD_STREAM);
-        let world = match config {
-            WorldConfig::Room(r) => Self::room(r, &mut rng),
-            WorldConfig::Random(f) => Self::random(f, &mut rng),
+fn room(r: &RoomConfig, rng: &mut ChaCha8Rng) -> World {
+    let (cx, cy) = (r.center[0], r.center[1]);
+    let (hx, hy) = (r.width / 2.0, r.depth / 2.0);
+    let corners = [
+        (cx - hx, cy - hy),
+        (cx + hx, cy - hy),
+        (cx + hx, cy + hy),
+        (cx - hx, cy + hy),
+    ];
+    let mut positions = Vec::new();
+    // Walls counter-clockwise from the south-west corner.
+    for w in 0..4 {
+        let (a, b) = (corners[w], corners[(w + 1) % 4]);
+        let length = (b.0 - a.0).hypot(b.1 - a.1);
+        let n = match (r.per_wall, r.spacing) {
+            (Some(n), _) => n as usize,
+            (None, Some(s)) => ((length / s).floor() as usize).max(1),
+            (None, None) => 1,
         };
-        if world.landmarks.is_empty() {
-            return Err(SimError::InvalidWorld {
-                reason: "the world has no landmarks".into(),
-            });
-        }
-        Ok(world)
-    }
-
-    /// A world from given positions (ids 0, 1, … in order).
-    pub fn from_positions(positions: impl IntoIterator<Item = Vector3<f64>>) -> Self {
-        Self {
-            landmarks: positions
-                .into_iter()
-                .enumerate()
-                .map(|(i, position)| WorldLandmark {
-                    id: i as u64,
-                    position,
-                })
-                .collect(),
-            room: None,
-        }
-    }
-
-    /// The landmark with this id.
-    pub fn get(&self, id: u64) -> Option<&WorldLandmark> {
-        // Ids are indices unless the world was assembled by hand.
-        match self.landmarks.get(id as usize) {
-            Some(l) if l.id == id => Some(l),
-            _ => self.landmarks.iter().find(|l| l.id == id),
-        }
-    }
-
-    /// Number of landmarks.
-    pub fn len(&self) -> usize {
-        self.landmarks.len()
-    }
-
-    /// True when there are no landmarks.
-    pub fn is_empty(&self) -> bool {
-        self.landmarks.is_empty()
-    }
-
-    fn room(r: &RoomConfig, rng: &mut ChaCha8Rng) -> Self {
-        let (cx, cy) = (r.center[0], r.center[1]);
-        let (hx, hy) = (r.width / 2.0, r.depth / 2.0);
-        let corners = [
-            (cx - hx, cy - hy),
-            (cx + hx, cy - hy),
-            (cx + hx, cy + hy),
-            (cx - hx, cy + hy),
-        ];
-        let mut positions = Vec::new();
-        // Walls counter-clockwise from the south-west corner.
-        for w in 0..4 {
-            let (a, b) = (corners[w], corners[(w + 1) % 4]);
-            let length = (b.0 - a.0).hypot(b.1 - a.1);
-            let n = match (r.per_wall, r.spacing) {
-                (Some(n), _) => n as usize,
-                (None, Some(s)) => ((length / s).floor() as usize).max(1),
-                (None, None) => 1,
+        let step = 1.0 / n as f64;
+        for i in 0..n {
+            let jitter = if r.jitter > 0.0 {
+                rng.random_range(-0.5..0.5) * r.jitter
+            } else {
+                0.0
             };
-            let step = 1.0 / n as f64;
-            for i in 0..n {
-                let jitter = if r.jitter > 0.0 {
-                    rng.random_range(-0.5..0.5) * r.jitter
-                } else {
-                    0.0
-                };
-                let s = (i as f64 + 0.5 + jitter) * step;
-                let z = if r.max_height > r.min_height {
-                    rng.random_range(r.min_height..r.max_height)
-                } else {
-                    r.min_height
-                };
-                positions.push(Vector3::new(
-                    a.0 + s * (b.0 - a.0),
-                    a.1 + s * (b.1 - a.1),
-                    z,
-                ));
-            }
-        }
-        Self {
-            room: Some([cx - hx, cy - hy, cx + hx, cy + hy]),
-            ..Self::from_positions(positions)
+            let s = (i as f64 + 0.5 + jitter) * step;
+            let z = if r.max_height > r.min_height {
+                rng.random_range(r.min_height..r.max_height)
+            } else {
+                r.min_height
+            };
+            positions.push(Vector3::new(
+                a.0 + s * (b.0 - a.0),
+                a.1 + s * (b.1 - a.1),
+                z,
+            ));
         }
     }
+    World {
+        room: Some([cx - hx, cy - hy, cx + hx, cy + hy]),
+        ..World::from_positions(positions)
+    }
+}
 
-    fn random(f: &RandomFieldConfig, rng: &mut ChaCha8Rng) -> Self {
-        let positions: Vec<_> = (0..f.count)
-            .map(|_| {
-                Vector3::new(
-                    rng.random_range(f.x[0]..f.x[1]),
-                    rng.random_range(f.y[0]..f.y[1]),
-                    rng.random_range(f.z[0]..f.z[1]),
-                )
-            })
-            .collect();
-        Self::from_positions(positions)
-    }
+fn random(f: &RandomFieldConfig, rng: &mut ChaCha8Rng) -> World {
+    let positions: Vec<_> = (0..f.count)
+        .map(|_| {
+            Vector3::new(
+                rng.random_range(f.x[0]..f.x[1]),
+                rng.random_range(f.y[0]..f.y[1]),
+                rng.random_range(f.z[0]..f.z[1]),
+            )
+        })
+        .collect();
+    World::from_positions(positions)
 }
 
 #[cfg(test)]
@@ -164,7 +112,7 @@ mod tests {
 
     #[test]
     fn room_landmarks_lie_on_the_walls() {
-        let w = World::from_config(&WorldConfig::Room(room(1.0)), 7).unwrap();
+        let w = from_config(&WorldConfig::Room(room(1.0)), 7).unwrap();
         assert_eq!(w.len(), 10 + 8 + 10 + 8);
         for l in &w.landmarks {
             let p = l.position;
@@ -184,9 +132,9 @@ mod tests {
     #[test]
     fn same_seed_same_world_other_seed_other_heights() {
         let c = WorldConfig::Room(room(0.8));
-        let a = World::from_config(&c, 1).unwrap();
-        assert_eq!(a, World::from_config(&c, 1).unwrap());
-        assert_ne!(a, World::from_config(&c, 2).unwrap());
+        let a = from_config(&c, 1).unwrap();
+        assert_eq!(a, from_config(&c, 1).unwrap());
+        assert_ne!(a, from_config(&c, 2).unwrap());
     }
 
     #[test]
@@ -197,7 +145,7 @@ mod tests {
             y: [2.0, 3.0],
             z: [0.0, 0.5],
         });
-        let w = World::from_config(&c, 3).unwrap();
+        let w = from_config(&c, 3).unwrap();
         assert_eq!(w.len(), 200);
         assert!(w.landmarks.iter().all(|l| {
             (-1.0..1.0).contains(&l.position.x)
@@ -217,7 +165,7 @@ mod tests {
                 y: [0.0, 1.0],
                 z: [0.0, 1.0],
             });
-            let err = World::from_config(&c, 3).unwrap_err();
+            let err = from_config(&c, 3).unwrap_err();
             assert_eq!(err.key(), Some("world.x"), "{err}");
             assert!(
                 matches!(err, SimError::OutOfRange { value, .. } if value == span),
@@ -232,16 +180,16 @@ mod tests {
     fn huge_room_is_an_error() {
         let mut r = room(1e303);
         r.width = 1e308;
-        let err = World::from_config(&WorldConfig::Room(r), 7).unwrap_err();
+        let err = from_config(&WorldConfig::Room(r), 7).unwrap_err();
         assert_eq!(err.key(), Some("world.width"), "{err}");
         let mut r = room(1.0);
         r.height = f64::NAN;
-        let err = World::from_config(&WorldConfig::Room(r), 7).unwrap_err();
+        let err = from_config(&WorldConfig::Room(r), 7).unwrap_err();
         assert_eq!(err.key(), Some("world.height"), "{err}");
         // The largest room allowed builds, with its per-wall cap.
         let mut r = room(10.0);
         r.width = 1e6;
-        let w = World::from_config(&WorldConfig::Room(r), 7).unwrap();
+        let w = from_config(&WorldConfig::Room(r), 7).unwrap();
         assert_eq!(w.len(), 2 * 100_000 + 2);
     }
 }

@@ -1,8 +1,14 @@
 //! Scenario parsing and validation: the default parses and round-trips; unknown keys,
 //! missing keys and out-of-range values are errors naming the dotted key.
 
+use nalgebra::Matrix3;
+use vslam_eval::RunOptions;
+use vslam_map::{
+    Association, FaultRecovery, Jacobians, MapError, PastPose, Recovery, Slam, SlamConfig,
+    StepSource, UpdateConfig,
+};
 use vslam_sim::scenario::{FaultConfig, PanTiltConfig, WorldConfig};
-use vslam_sim::{Scenario, SimError};
+use vslam_sim::{Scenario, SimError, SimSource, Simulator};
 
 fn default_text() -> &'static str {
     Scenario::default_toml()
@@ -41,7 +47,22 @@ fn default_scenario_is_the_papers_setting() {
     assert!(matches!(s.pan_tilt, PanTiltConfig::Sweep(_)));
     assert!(matches!(s.faults[0], FaultConfig::Slip(_)));
     assert!(matches!(s.faults[1], FaultConfig::Lift(_)));
-    assert!(s.slam.block_update);
+    // The `[slam]` table is the pipeline's `SlamConfig`: a block update, known
+    // association, the cloned past pose without replay, 8° of parallax.
+    assert_eq!(
+        s.slam.update,
+        UpdateConfig::Block {
+            iterations: std::num::NonZeroUsize::MIN,
+            joseph: false
+        }
+    );
+    assert_eq!(s.slam.gate_probability, 0.999);
+    assert_eq!(s.slam.jacobians, Jacobians::Standard);
+    assert_eq!(s.slam.association, Association::Known);
+    assert!(matches!(s.slam.recovery, Recovery::InflatePose(_)));
+    assert_eq!(s.slam.init.min_parallax_deg, 8.0);
+    assert_eq!(s.slam.init.past_pose, PastPose::Cloned { replay_views: 0 });
+    assert_eq!(s.slam.retire, SlamConfig::default().retire);
 }
 
 #[test]
@@ -81,6 +102,32 @@ fn unknown_keys_are_named_with_their_table() {
             "pan_tilt.amplitude",
         ),
         ("[slam]\n", "[slam]\ngate = 0.9\n", "slam.gate"),
+        // Every `[slam.*]` table names its dotted path.
+        (
+            "[slam.association]\n",
+            "[slam.association]\nmax_node = 5\n",
+            "slam.association.max_node",
+        ),
+        (
+            "[slam.recovery]\n",
+            "[slam.recovery]\nsigma_z = 0.1\n",
+            "slam.recovery.sigma_z",
+        ),
+        (
+            "[slam.update]\n",
+            "[slam.update]\niteration = 2\n",
+            "slam.update.iteration",
+        ),
+        (
+            "[slam.retire]\n",
+            "[slam.retire]\ndrop_after = 3\n",
+            "slam.retire.drop_after",
+        ),
+        (
+            "[slam.init]\n",
+            "[slam.init]\nparallax_deg = 8.0\n",
+            "slam.init.parallax_deg",
+        ),
         ("[start]\n", "[start]\nz = 0.0\n", "start.z"),
     ];
     for (old, new, key) in cases {
@@ -197,10 +244,46 @@ fn out_of_range_values_are_named() {
             "(0, 1)",
         ),
         (
-            "parallax_deg = 8.0\n",
-            "parallax_deg = -2.0\n",
-            "slam.parallax_deg",
-            "(0, 90)",
+            "min_parallax_deg = 8.0\n",
+            "min_parallax_deg = -2.0\n",
+            "slam.init.min_parallax_deg",
+            "[0, 180)",
+        ),
+        (
+            "min_parallax_deg = 8.0\n",
+            "min_parallax_deg = 180.0\n",
+            "slam.init.min_parallax_deg",
+            "[0, 180)",
+        ),
+        (
+            "gated_fraction = 0.5\n",
+            "gated_fraction = 0.0\n",
+            "slam.recovery.gated_fraction",
+            "(0, 1]",
+        ),
+        (
+            "sigma_xy = 0.5\n",
+            "sigma_xy = -0.5\n",
+            "slam.recovery.sigma_xy",
+            "≥ 0",
+        ),
+        (
+            "sigma_theta = 0.3\n",
+            "sigma_theta = inf\n",
+            "slam.recovery.sigma_theta",
+            "finite",
+        ),
+        (
+            "max_age_s = 30.0,",
+            "max_age_s = 0.0,",
+            "slam.init.buffer.max_age_s",
+            "must be > 0",
+        ),
+        (
+            "max_entries = 200 }",
+            "max_entries = 0 }",
+            "slam.init.buffer.max_entries",
+            "≥ 1",
         ),
         (
             "at = 75.0\n",
@@ -294,17 +377,158 @@ fn other_worlds_and_schedules_parse() {
     assert!(text.contains("kind = \"random\"") && text.contains("kind = \"fixed\""));
 }
 
-/// Replaying later views needs the cloned form; the seed's form with replay is refused,
-/// naming the key.
+/// Replaying later views needs the cloned form: the seed's form has no `replay_views`, so
+/// writing one is refused as an unknown key.
 #[test]
 fn replay_with_the_seed_form_is_refused() {
-    let text = edited("replay_views = 0\n", "replay_views = 4\n")
-        .replace("init_form = \"cloned\"\n", "init_form = \"seed\"\n");
+    let old = "past_pose = { kind = \"cloned\", replay_views = 0 }\n";
+    let text = edited(old, "past_pose = { kind = \"seed\", replay_views = 4 }\n");
     let err = parse_err(&text);
-    assert_eq!(err.key(), Some("slam.replay_views"), "{err}");
-    assert!(err.to_string().contains("cloned"), "{err}");
+    assert!(matches!(err, SimError::UnknownKey { .. }), "{err:?}");
+    assert!(
+        err.key().is_some_and(|k| k.ends_with("replay_views")),
+        "{err}"
+    );
     // Either change alone is accepted.
-    Scenario::from_toml_str(&edited("replay_views = 0\n", "replay_views = 4\n")).unwrap();
+    let s = Scenario::from_toml_str(&edited(
+        old,
+        "past_pose = { kind = \"cloned\", replay_views = 4 }\n",
+    ))
+    .unwrap();
+    assert_eq!(s.slam.init.past_pose, PastPose::Cloned { replay_views: 4 });
+    let s = Scenario::from_toml_str(&edited(old, "past_pose = { kind = \"seed\" }\n")).unwrap();
+    assert_eq!(s.slam.init.past_pose, PastPose::Seed);
+}
+
+/// An unknown key in one of the inline tables of `[slam.init]` (as the default scenario
+/// writes `past_pose` and `buffer`) is named with its whole dotted path and its line, as
+/// in any other table.
+#[test]
+fn unknown_keys_in_inline_slam_tables_name_their_dotted_path() {
+    for (old, new, key) in [
+        (
+            "past_pose = { kind = \"cloned\", replay_views = 0 }\n",
+            "past_pose = { kind = \"seed\", replay_views = 4 }\n",
+            "slam.init.past_pose.replay_views",
+        ),
+        (
+            "past_pose = { kind = \"cloned\", replay_views = 0 }\n",
+            "past_pose = { kind = \"cloned\", replay = 4 }\n",
+            "slam.init.past_pose.replay",
+        ),
+        (
+            "buffer = { max_age_s = 30.0, max_entries = 200 }\n",
+            "buffer = { max_age = 30.0, max_entries = 200 }\n",
+            "slam.init.buffer.max_age",
+        ),
+    ] {
+        let text = edited(old, new);
+        let err = parse_err(&text);
+        let SimError::UnknownKey { line, .. } = &err else {
+            panic!("{key}: expected UnknownKey, got {err:?}")
+        };
+        assert_eq!(err.key(), Some(key), "{err}");
+        let prefix = old.split_once(' ').unwrap().0;
+        let want_line = text.lines().position(|l| l.starts_with(prefix)).unwrap() + 1;
+        assert_eq!(*line, Some(want_line), "{err}");
+    }
+}
+
+/// Every validation error of the `[slam]` table (`SlamConfig::validate`) surfaces from
+/// the scenario as `slam.<its dotted key>`, with its value and reason.
+#[test]
+fn every_slam_config_error_is_named_under_slam() {
+    let mut broken: Vec<(SlamConfig, &str)> = Vec::new();
+    let base = SlamConfig::default();
+    for p in [0.0, 1.0, -0.5, f64::NAN] {
+        broken.push((
+            SlamConfig {
+                gate_probability: p,
+                ..base.clone()
+            },
+            "gate_probability",
+        ));
+    }
+    type Break = fn(&mut FaultRecovery);
+    let recovery: [(Break, &str); 3] = [
+        (|r| r.gated_fraction = 1.5, "recovery.gated_fraction"),
+        (|r| r.sigma_xy = f64::NAN, "recovery.sigma_xy"),
+        (|r| r.sigma_theta = -1.0, "recovery.sigma_theta"),
+    ];
+    for (f, key) in recovery {
+        let mut settings = FaultRecovery::default();
+        f(&mut settings);
+        broken.push((
+            SlamConfig {
+                recovery: Recovery::InflatePose(settings),
+                ..base.clone()
+            },
+            key,
+        ));
+    }
+    for p in [-1.0, 180.0, f64::INFINITY] {
+        let mut c = base.clone();
+        c.init.min_parallax_deg = p;
+        broken.push((c, "init.min_parallax_deg"));
+    }
+    let mut c = base.clone();
+    c.init.buffer.max_age_s = -1.0;
+    broken.push((c, "init.buffer.max_age_s"));
+    let mut c = base.clone();
+    c.init.buffer.max_entries = 0;
+    broken.push((c, "init.buffer.max_entries"));
+
+    for (config, key) in broken {
+        let Err(MapError::InvalidConfig {
+            name,
+            value,
+            reason,
+        }) = config.validate()
+        else {
+            panic!("{key}: SlamConfig::validate accepts {config:?}")
+        };
+        assert_eq!(name, key);
+        let mut s = Scenario::default_scenario();
+        s.slam = config;
+        // Through `validate`, and through the TOML text of the same scenario.
+        let text = s.to_toml_string().unwrap();
+        for err in [s.validate().unwrap_err(), parse_err(&text)] {
+            let SimError::OutOfRange {
+                key: got,
+                value: got_value,
+                reason: got_reason,
+            } = &err
+            else {
+                panic!("{key}: expected OutOfRange, got {err:?}")
+            };
+            assert_eq!(got, &format!("slam.{key}"));
+            assert!(
+                got_value == &value || (got_value.is_nan() && value.is_nan()),
+                "{err}"
+            );
+            assert_eq!(got_reason, reason);
+        }
+    }
+    // The recovery's settings are not checked when it is off.
+    let mut s = Scenario::default_scenario();
+    s.slam.recovery = Recovery::Off;
+    s.validate().unwrap();
+}
+
+/// The scenario's run through the PTZ pipeline it configures (as the `vslam sim` command
+/// wires it).
+fn run(s: &Scenario) -> vslam_eval::RunResult {
+    let mut source = SimSource::new(Simulator::ptz(s).unwrap());
+    let sim = source.simulator();
+    let mut slam = Slam::new(
+        *sim.motion_model(),
+        *sim.camera(),
+        s.slam.clone(),
+        source.start(),
+        Matrix3::zeros(),
+    )
+    .unwrap();
+    vslam_eval::run(&mut slam, &mut source, &RunOptions::default(), |_| {}).unwrap()
 }
 
 /// The default scenario, 3 s long, with one 0.5 s lift from `at`.
@@ -330,7 +554,7 @@ fn lift_from(at: f64) -> Scenario {
 fn a_fault_span_is_the_configured_interval() {
     for at in [0.0, 1.0] {
         let s = lift_from(at);
-        let lifted: Vec<(u64, f64)> = vslam_sim::Simulator::new(&s)
+        let lifted: Vec<(u64, f64)> = Simulator::ptz(&s)
             .unwrap()
             .filter(|step| step.fault.is_some())
             .map(|step| (step.index, step.t))
@@ -338,14 +562,15 @@ fn a_fault_span_is_the_configured_interval() {
         let first = (at / s.dt).round() as u64 + 1;
         let indices: Vec<u64> = lifted.iter().map(|l| l.0).collect();
         assert_eq!(indices, (first..first + 5).collect::<Vec<_>>(), "at {at}");
-        let r = vslam_sim::run(&s, |_, _| {}).unwrap();
+        let r = run(&s);
         assert_eq!(r.events.len(), 1);
         let e = &r.events[0];
         assert!(
             (e.start - at).abs() < 1e-12 && (e.end - (at + 0.5)).abs() < 1e-12,
             "{e:?}"
         );
-        assert_eq!(r.recoveries[0].start_s, e.start);
+        assert_eq!(r.summary.faults.len(), 1);
+        assert_eq!(r.summary.faults[0].start_s, e.start);
         assert!(
             lifted
                 .iter()
@@ -416,7 +641,7 @@ fn worlds_with_infinite_or_huge_extents_are_refused() {
     });
     let err = s.validate().unwrap_err();
     assert_eq!(err.key(), Some("world.x"), "{err}");
-    assert!(vslam_sim::Simulator::new(&s).is_err());
+    assert!(Simulator::ptz(&s).is_err());
 
     let text =
         edited("width = 10.0\n", "width = 1e308\n").replace("spacing = 0.5\n", "spacing = 1e303\n");

@@ -6,10 +6,14 @@
 use vslam_geometry::{PanTilt, Pose2, angle_diff};
 use vslam_sensors::{MotionModel, ObservationModel};
 use vslam_sim::scenario::{FixedPanTiltConfig, PanTiltConfig, RandomFieldConfig, WorldConfig};
-use vslam_sim::{DeadReckoning, FaultKind, Scenario, SimStep, Simulator};
+use vslam_sim::{DeadReckoning, FaultKind, PtzSensing, Scenario, SimStep, Simulator};
 
-fn run(s: &Scenario) -> (Simulator, Vec<SimStep>) {
-    let mut sim = Simulator::new(s).unwrap();
+/// The simulator with the scenario's pan–tilt camera, and its steps.
+type PtzSim = Simulator<PtzSensing, 2>;
+type PtzStep = SimStep<PanTilt, 2>;
+
+fn run(s: &Scenario) -> (PtzSim, Vec<PtzStep>) {
+    let mut sim = Simulator::ptz(s).unwrap();
     let mut steps = Vec::new();
     while let Some(step) = sim.next_step() {
         steps.push(step);
@@ -17,17 +21,17 @@ fn run(s: &Scenario) -> (Simulator, Vec<SimStep>) {
     (sim, steps)
 }
 
-fn default_steps() -> (Simulator, Vec<SimStep>) {
+fn default_steps() -> (PtzSim, Vec<PtzStep>) {
     run(&Scenario::default_scenario())
 }
 
 #[test]
 fn same_seed_same_run_other_seed_other_run() {
     let s = Scenario::default_scenario();
-    let a: Vec<SimStep> = Simulator::new(&s).unwrap().collect();
-    let b: Vec<SimStep> = Simulator::new(&s).unwrap().collect();
+    let a: Vec<PtzStep> = Simulator::ptz(&s).unwrap().collect();
+    let b: Vec<PtzStep> = Simulator::ptz(&s).unwrap().collect();
     assert_eq!(a, b);
-    let c: Vec<SimStep> = Simulator::new(&Scenario { seed: 1, ..s })
+    let c: Vec<PtzStep> = Simulator::ptz(&Scenario { seed: 1, ..s })
         .unwrap()
         .collect();
     assert_ne!(a, c);
@@ -40,7 +44,7 @@ fn steps_are_numbered_and_timed() {
     assert_eq!(sim.total_steps(), steps.len() as u64);
     assert_eq!(sim.len(), 0, "none left");
     assert_eq!(
-        Simulator::new(&Scenario::default_scenario()).unwrap().len(),
+        Simulator::ptz(&Scenario::default_scenario()).unwrap().len(),
         1201
     );
     for (k, s) in steps.iter().enumerate() {
@@ -65,7 +69,7 @@ fn truth_integrates_the_true_velocities_and_odometry_reports_them_outside_faults
             continue;
         }
         let p = model
-            .propagate(&prev.true_pose, &s.true_velocity.to_vector(), s.dt)
+            .propagate_pose(&prev.true_pose, &s.true_velocity, s.dt)
             .unwrap();
         assert_eq!(p, s.true_pose, "step {}", s.index);
         if s.t - s.dt < still - 1e-9 {
@@ -153,30 +157,30 @@ fn observations_are_visible_landmarks_inside_the_image() {
             "one observation per landmark"
         );
         for o in &s.observations {
-            assert!((0.0..=w).contains(&o.pixel.x) && (0.0..=h).contains(&o.pixel.y));
+            assert!((0.0..=w).contains(&o.z.x) && (0.0..=h).contains(&o.z.y));
             let l = sim.world().get(o.feature_id).unwrap().position;
             let p = cam
-                .project_with_jacobians(s.pan_tilt, &s.true_pose, &l)
+                .project_with_jacobians(s.setting, &s.true_pose, &l)
                 .unwrap();
             assert!(p.point_in_camera.z >= cam.min_depth);
             let centre = cam
                 .mount
-                .world_from_camera(&s.true_pose, s.pan_tilt)
+                .world_from_camera(&s.true_pose, s.setting)
                 .translation();
             assert!((l - centre).norm() <= max_range);
-            assert!((p.pixel - o.pixel).norm() < 8.0, "noise is about 1 px");
+            assert!((p.pixel - o.z).norm() < 8.0, "noise is about 1 px");
             total += 1;
         }
         // Conversely: every landmark that projects well inside the image is observed.
         for l in &sim.world().landmarks {
             let centre = cam
                 .mount
-                .world_from_camera(&s.true_pose, s.pan_tilt)
+                .world_from_camera(&s.true_pose, s.setting)
                 .translation();
             if (l.position - centre).norm() > max_range {
                 continue;
             }
-            if let Ok(px) = cam.project(s.pan_tilt, &s.true_pose, &l.position)
+            if let Ok(px) = cam.project(s.setting, &s.true_pose, &l.position)
                 && px.x > 10.0
                 && px.x < w - 10.0
                 && px.y > 10.0
@@ -204,9 +208,9 @@ fn noise_statistics_match_sigma() {
     for st in &steps {
         for o in &st.observations {
             let l = sim.world().get(o.feature_id).unwrap().position;
-            let p = sim.camera().project(st.pan_tilt, &st.true_pose, &l);
+            let p = sim.camera().project(st.setting, &st.true_pose, &l);
             let Ok(p) = p else { continue };
-            let d = o.pixel - p;
+            let d = o.z - p;
             su += d.x;
             su2 += d.x * d.x;
             sv += d.y;
@@ -275,7 +279,7 @@ fn still_phase_sweeps_the_pan_both_ways() {
     let pans: Vec<f64> = steps
         .iter()
         .filter(|s| s.t < still)
-        .map(|s| s.pan_tilt.pan)
+        .map(|s| s.setting.pan)
         .collect();
     let amp = sim.scenario().start.sweep_pan_deg.to_radians();
     assert!(pans.iter().any(|&p| p > 0.9 * amp) && pans.iter().any(|&p| p < -0.9 * amp));
@@ -296,12 +300,12 @@ fn given_pan_tilt_is_used_and_other_worlds_run() {
         tilt_deg: 5.0,
     });
     s.start.still_seconds = 0.0;
-    let mut sim = Simulator::new(&s).unwrap();
+    let mut sim = Simulator::ptz(&s).unwrap();
     let a = sim.next_step().unwrap();
-    assert!((a.pan_tilt.pan - 30f64.to_radians()).abs() < 1e-12);
+    assert!((a.setting.pan - 30f64.to_radians()).abs() < 1e-12);
     let chosen = PanTilt::new(-0.5, 0.2);
     let b = sim.step_with(Some(chosen)).unwrap().unwrap();
-    assert_eq!(b.pan_tilt, chosen);
+    assert_eq!(b.setting, chosen);
     for o in &b.observations {
         let l = sim.world().get(o.feature_id).unwrap().position;
         assert!(sim.camera().observe(&chosen, &b.true_pose, &l).is_ok());
@@ -375,8 +379,8 @@ fn dead_reckoning_refuses_bad_readings_unchanged() {
 /// next step is the same as without the bad call.
 #[test]
 fn non_finite_pan_tilt_is_refused_and_takes_no_step() {
-    let mut sim = Simulator::new(&Scenario::default_scenario()).unwrap();
-    let mut reference = Simulator::new(&Scenario::default_scenario()).unwrap();
+    let mut sim = Simulator::ptz(&Scenario::default_scenario()).unwrap();
+    let mut reference = Simulator::ptz(&Scenario::default_scenario()).unwrap();
     for (pt, what) in [
         (PanTilt::new(f64::NAN, 0.0), "pan"),
         (PanTilt::new(0.0, f64::INFINITY), "tilt"),

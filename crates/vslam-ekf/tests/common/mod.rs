@@ -4,9 +4,9 @@
 #![allow(dead_code, missing_docs, clippy::type_complexity)]
 
 use faer::{Mat, MatRef};
-use vslam_ekf::{Block, Ekf, LandmarkId, Observation, wrap_angle};
+use vslam_ekf::{Block, BlockId, BlockKind, Ekf, wrap_angle};
 
-use crate::reference::NaiveEkf;
+use crate::reference::{NaiveEkf, RefObs};
 
 /// SplitMix64: small, deterministic, good enough for test data.
 #[derive(Debug, Clone)]
@@ -48,16 +48,30 @@ impl Rng {
     }
 }
 
-/// A random observation of `id` for a filter with robot dimension `r` and landmark dim `d`.
-pub fn random_obs(rng: &mut Rng, id: LandmarkId, r: usize, d: usize, m: usize) -> Observation {
-    Observation::new(
-        id,
-        rng.vec(m, 0.3),
-        rng.mat(m, r, 1.0),
-        rng.jac(m, d),
-        rng.spd(m, 0.3, 0.05),
-    )
-    .unwrap()
+/// A random observation over `blocks` (block, dimension), in that order: innovation,
+/// one Jacobian per block (the last one near the identity pattern, so that S is well
+/// conditioned), noise.
+pub fn random_obs_over(rng: &mut Rng, blocks: &[(Block, usize)], m: usize) -> RefObs {
+    let innovation = rng.vec(m, 0.3);
+    let last = blocks.len() - 1;
+    let jacobians = blocks
+        .iter()
+        .enumerate()
+        .map(|(k, &(b, d))| {
+            let h = if k == last {
+                rng.jac(m, d)
+            } else {
+                rng.mat(m, d, 1.0)
+            };
+            (b, h)
+        })
+        .collect();
+    RefObs::new(innovation, jacobians, rng.spd(m, 0.3, 0.05))
+}
+
+/// A random observation of landmark `id` (dimension `d`) from the robot (dimension `r`).
+pub fn random_obs(rng: &mut Rng, id: BlockId, r: usize, d: usize, m: usize) -> RefObs {
+    random_obs_over(rng, &[(Block::Robot, r), (Block::Id(id), d)], m)
 }
 
 /// Both filters with the same robot block: r-dimensional, last component an angle.
@@ -72,7 +86,7 @@ pub fn pair(rng: &mut Rng, r: usize, joseph: bool) -> (Ekf, NaiveEkf) {
     (fast, naive)
 }
 
-/// Random insertion arguments: sources are the robot and sometimes an existing landmark.
+/// Random insertion arguments: sources are the robot and sometimes an existing block.
 pub fn random_insert(
     rng: &mut Rng,
     ekf: &Ekf,
@@ -85,17 +99,17 @@ pub fn random_insert(
         vec![]
     };
     let mut sources = vec![(Block::Robot, rng.jac(d, ekf.robot_dim()))];
-    let ids: Vec<LandmarkId> = ekf.ids().collect();
+    let ids: Vec<BlockId> = ekf.blocks().map(|b| b.0).collect();
     if !ids.is_empty() && rng.below(2) == 0 {
         let id = ids[rng.below(ids.len())];
-        let dl = ekf.landmark_dim(id).unwrap();
-        sources.push((Block::Landmark(id), rng.mat(d, dl, 0.5)));
+        let dl = ekf.block_dim(id).unwrap();
+        sources.push((Block::Id(id), rng.mat(d, dl, 0.5)));
     }
     let added = rng.spd(d, 0.4, 0.02);
     (mean, angles, sources, added)
 }
 
-pub fn insert_both(rng: &mut Rng, fast: &mut Ekf, naive: &mut NaiveEkf, d: usize) -> LandmarkId {
+pub fn insert_both(rng: &mut Rng, fast: &mut Ekf, naive: &mut NaiveEkf, d: usize) -> BlockId {
     let (mean, angles, sources, added) = random_insert(rng, fast, d);
     let srcs: Vec<(Block, MatRef<'_, f64>)> =
         sources.iter().map(|(b, j)| (*b, j.as_ref())).collect();
@@ -105,6 +119,28 @@ pub fn insert_both(rng: &mut Rng, fast: &mut Ekf, naive: &mut NaiveEkf, d: usize
     let id2 = naive.insert(&mean, &angles, &srcs, added.as_ref());
     assert_eq!(id, id2);
     id
+}
+
+/// Clones components `components` of `source` in both filters.
+pub fn clone_both(
+    fast: &mut Ekf,
+    naive: &mut NaiveEkf,
+    source: Block,
+    components: core::ops::Range<usize>,
+) -> BlockId {
+    let id = fast.clone_block(source, components.clone()).unwrap();
+    let id2 = naive.clone_block(source, components);
+    assert_eq!(id, id2);
+    assert_eq!(fast.kind(id), Ok(BlockKind::Clone));
+    id
+}
+
+/// The dimension of every added block of `kind`, by id.
+pub fn blocks_of(ekf: &Ekf, kind: BlockKind) -> Vec<(BlockId, usize)> {
+    ekf.blocks()
+        .filter(|b| b.1 == kind)
+        .map(|b| (b.0, ekf.block_dim(b.0).unwrap()))
+        .collect()
 }
 
 /// Largest absolute entry.
@@ -121,9 +157,15 @@ pub fn max_abs(m: MatRef<'_, f64>) -> f64 {
 /// Asserts the fast filter equals the reference to `tol` relative (angles compared wrapped).
 pub fn assert_close(fast: &Ekf, naive: &NaiveEkf, tol: f64, ctx: &str) {
     assert_eq!(fast.dim(), naive.dim(), "{ctx}: dim");
-    let ids: Vec<LandmarkId> = fast.ids().collect();
-    let nids: Vec<LandmarkId> = naive.blocks.iter().map(|b| b.0).collect();
-    assert_eq!(ids, nids, "{ctx}: ids");
+    let ids: Vec<(BlockId, BlockKind)> = fast.blocks().collect();
+    assert_eq!(ids, naive.ids(), "{ctx}: ids and kinds");
+    for (id, _) in &ids {
+        let b = Block::Id(*id);
+        assert_eq!(fast.block_range(b).unwrap(), naive.range(b), "{ctx}: range");
+        let mut angles = naive.angles(b);
+        angles.sort_unstable();
+        assert_eq!(fast.block_angles(b).unwrap(), angles, "{ctx}: angles");
+    }
     let p = fast.covariance();
     let scale = max_abs(naive.p.as_ref()).max(1.0);
     for j in 0..p.ncols() {
@@ -162,5 +204,54 @@ pub fn assert_sym_psd(p: MatRef<'_, f64>, tol: f64, ctx: &str) {
     assert!(
         min >= -tol * max_abs(p).max(1e-300),
         "{ctx}: min eigenvalue {min}"
+    );
+}
+
+/// Asserts |a − b| ≤ tol · max(max|b|, 1) entrywise (and equal shapes).
+pub fn assert_mat_close(a: MatRef<'_, f64>, b: MatRef<'_, f64>, tol: f64, ctx: &str) {
+    assert_eq!(
+        (a.nrows(), a.ncols()),
+        (b.nrows(), b.ncols()),
+        "{ctx}: shape"
+    );
+    let scale = max_abs(b).max(1.0);
+    for j in 0..a.ncols() {
+        for i in 0..a.nrows() {
+            assert!(
+                (a[(i, j)] - b[(i, j)]).abs() <= tol * scale,
+                "{ctx}: ({i},{j}) = {} vs {} (scale {scale})",
+                a[(i, j)],
+                b[(i, j)]
+            );
+        }
+    }
+}
+
+/// Asserts two matrices are bit-for-bit equal.
+pub fn assert_mat_bits(a: MatRef<'_, f64>, b: MatRef<'_, f64>, ctx: &str) {
+    assert_eq!(
+        (a.nrows(), a.ncols()),
+        (b.nrows(), b.ncols()),
+        "{ctx}: shape"
+    );
+    for j in 0..a.ncols() {
+        for i in 0..a.nrows() {
+            assert_eq!(
+                a[(i, j)].to_bits(),
+                b[(i, j)].to_bits(),
+                "{ctx}: ({i},{j}) = {} vs {}",
+                a[(i, j)],
+                b[(i, j)]
+            );
+        }
+    }
+}
+
+/// Asserts a NIS (or any non-negative scalar) equals the reference to `tol` relative
+/// (absolute below 1).
+pub fn assert_scalar_close(got: f64, want: f64, tol: f64, ctx: &str) {
+    assert!(
+        (got - want).abs() <= tol * want.abs().max(1.0),
+        "{ctx}: {got} vs reference {want}"
     );
 }

@@ -9,7 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use vslam_geometry::{PanTilt, Pose2};
 use vslam_map::{FeatureId, Measurement};
-use vslam_sensors::{MotionModel, ObservationModel, Unicycle, UnicycleNoise};
+use vslam_sensors::{ObservationModel, Odometry, Unicycle, UnicycleNoise};
 
 /// Deterministic landmark ring: `n` landmarks at `radius`, heights in [0, 1.2].
 pub fn ring3(n: usize, radius: f64) -> Vec<Vector3<f64>> {
@@ -59,7 +59,9 @@ pub fn circle(
     let mut out = Vec::with_capacity(steps);
     for _ in 0..steps {
         let true_u = Vector2::new(v, v / r);
-        pose = model.propagate(&pose, &true_u, dt).unwrap();
+        pose = model
+            .propagate_pose(&pose, &Odometry::new(true_u[0], true_u[1]), dt)
+            .unwrap();
         let measured = if noise.sigma_v > 0.0 || noise.sigma_omega > 0.0 {
             Vector2::new(
                 true_u[0] + nv.sample(&mut rng),
@@ -119,7 +121,7 @@ pub fn slam_at_origin<O, const Z: usize, const L: usize>(
     noise: UnicycleNoise,
     sensor: O,
     config: vslam_map::SlamConfig,
-) -> vslam_map::Slam<Unicycle, O, 2, Z, L>
+) -> vslam_map::Slam<Unicycle, O, 3, 2, Z, L>
 where
     O: vslam_sensors::InverseModel<Z, L>,
 {
@@ -131,4 +133,19 @@ where
         nalgebra::Matrix3::zeros(),
     )
     .unwrap()
+}
+
+/// Odometry noise with these σ per step (no velocity-proportional part, no density).
+pub fn per_step_noise(sigma_v: f64, sigma_omega: f64) -> UnicycleNoise {
+    UnicycleNoise {
+        sigma_v,
+        sigma_omega,
+        k_v: 0.0,
+        k_omega: 0.0,
+        reference_dt: None,
+    }
+}
+
+pub fn filter_noise() -> UnicycleNoise {
+    per_step_noise(0.02, 0.02)
 }

@@ -1,14 +1,21 @@
-//! Estimator benchmark (`cargo bench --bench ekf`, or `cargo xtask bench-ekf`, which also
-//! writes `target/bench/ekf.json`).
+//! The estimator's benchmark (`cargo bench -p vslam-ekf --bench ekf`, or
+//! `cargo xtask bench-ekf`, which also writes `target/bench/ekf.json`).
 //!
 //! Question asked: how close to this machine's limits do predict, the sequential update,
 //! the stacked (block) update and the naive dense update run, as the map grows?
 //!
 //! Setting: robot dimension r = 3, N point landmarks of dimension d = 3 (n = 3 + 3N),
-//! observations of dimension 2; N = 10, 100, 1000, 3000 and m = 1, 20 observations per
-//! step, plus one N = 10,000 step (predict + block update of m = 20) timed with three
-//! samples, reporting its memory. All filter kernels run on one core (`Par::Seq`); the
-//! naive reference is also run with faer's global parallelism set to `Par::Seq`.
+//! observations of dimension 2, each over the robot block and one landmark block;
+//! N = 10, 100, 1000, 3000 and m = 1, 20 observations (of distinct landmarks) per step,
+//! plus one N = 10,000 step (predict + block update of m = 20) timed with three samples,
+//! reporting its memory. All filter kernels run on one core (`Par::Seq`); the naive
+//! reference is also run with faer's global parallelism set to `Par::Seq`.
+//!
+//! Each timed update is what a pipeline does each step: it refills one reused
+//! [`Observations`] batch (`clear`, then one `push` per observation) and calls
+//! [`Ekf::update`] on it. The block update pushes the m observations into one batch; the
+//! sequential update pushes one observation per batch and updates m times (so "block",
+//! m = 1 and "sequential", m = 1 are the same call, both kept as records).
 //!
 //! In the same run the bench measures
 //! - memory bandwidth B: a STREAM triad a[i] = b[i] + s·c[i] over three arrays of 2²⁵
@@ -16,6 +23,10 @@
 //!   element (write-allocate traffic not counted), best of 5;
 //! - matmul throughput F: faer's dense matmul C = A·B of 1000×1000 matrices, `Par::Seq`,
 //!   2·1000³ flops per product, best of 3;
+//! - at N = 1000, the heap allocations (allocations + reallocations, counted by the
+//!   `stats_alloc` global allocator) per block update (m = 20) in the steady state: over
+//!   many iterations after a few warm-up ones (which may grow buffers), of the batch
+//!   refill + update and of the update alone;
 //!
 //! and prints each case's median beside its lower bound and their ratio. The models:
 //! - predict (run back to back, so its rows and columns stay in cache up to N = 3000; the
@@ -27,12 +38,15 @@
 //!   any update of a full-storage P must move) + 8·n·(r + d) per observation (the two
 //!   column blocks gathered for P Hᵀ); flops = n²·k (the multiply-adds of one triangle of the
 //!   rank-k product, 2 flops each, n(n+1)/2·k·2 ≈ n²k) → bound = max(bytes / B, flops / F);
+//!   the batch refill (O(m), no n) is not in the bound;
 //! - m sequential updates: m times the bound of one (k = 2) update;
 //! - the naive dense update is given the bound of the task it performs (the same as the
 //!   fast update with the same m), so its ratio says how far it is from the machine's limit.
 //!
-//! Environment: `EKF_BENCH_JSON=<path>` writes the records as JSON; `EKF_BENCH_N=10,100`
-//! restricts the map sizes; `EKF_BENCH_BIG=0` skips the N = 10,000 case.
+//! Environment: `EKF_BENCH_JSON=<path>` writes the records as JSON (the N = 1000, m = 20
+//! block record carries `allocations` and `allocations_including_batch_refill`, per
+//! update); `EKF_BENCH_N=10,100` restricts the map sizes; `EKF_BENCH_BIG=0` skips the
+//! N = 10,000 case.
 
 #![allow(clippy::print_stdout, clippy::print_stderr, missing_docs)]
 
@@ -41,68 +55,30 @@ use std::time::{Duration, Instant};
 
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, Criterion, SamplingMode};
-use faer::{Accum, Mat, Par};
-use vslam_ekf::{Block, Ekf, LandmarkId, Observation};
+use faer::{Mat, Par};
+use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
+use std::alloc::System;
+use vslam_ekf::{Block, BlockId, Ekf, Observations};
 
-#[path = "../crates/vslam-ekf/tests/reference/mod.rs"]
+#[path = "../../tests/reference/mod.rs"]
 mod reference;
+
+use reference::RefObs;
+
+mod machine;
+mod report;
+
+use machine::{Machine, matmul_throughput, triad_bandwidth};
+use report::report;
+
+/// Counts every heap allocation of the bench (for the allocations per update).
+#[global_allocator]
+static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
 const R: usize = 3;
 const D: usize = 3;
 const M: usize = 2;
 const SAMPLES: usize = 10;
-
-/// This machine's measured limits.
-#[derive(Clone, Copy)]
-struct Machine {
-    /// Bytes per second (STREAM triad).
-    bandwidth: f64,
-    /// Flops per second (faer matmul, one core).
-    flops: f64,
-}
-
-fn triad_bandwidth() -> f64 {
-    let len = 1 << 25;
-    let mut a = vec![0.0f64; len];
-    let b = vec![1.0f64; len];
-    let c = vec![2.0f64; len];
-    let mut best = f64::INFINITY;
-    for rep in 0..6 {
-        let s = 3.0 + rep as f64;
-        let t = Instant::now();
-        for ((x, &y), &z) in a.iter_mut().zip(&b).zip(&c) {
-            *x = y + s * z;
-        }
-        black_box(&mut a);
-        if rep > 0 {
-            best = best.min(t.elapsed().as_secs_f64());
-        }
-    }
-    24.0 * len as f64 / best
-}
-
-fn matmul_throughput(size: usize) -> f64 {
-    let a = Mat::<f64>::from_fn(size, size, |i, j| ((i * 31 + j * 17) % 100) as f64 * 1e-2);
-    let b = Mat::<f64>::from_fn(size, size, |i, j| ((i * 7 + j * 13) % 100) as f64 * 1e-2);
-    let mut c = Mat::<f64>::zeros(size, size);
-    let mut best = f64::INFINITY;
-    for rep in 0..4 {
-        let t = Instant::now();
-        faer::linalg::matmul::matmul(
-            c.as_mut(),
-            Accum::Replace,
-            a.as_ref(),
-            b.as_ref(),
-            1.0,
-            Par::Seq,
-        );
-        black_box(&mut c);
-        if rep > 0 {
-            best = best.min(t.elapsed().as_secs_f64());
-        }
-    }
-    2.0 * (size as f64).powi(3) / best
-}
 
 /// A deterministic LCG for the synthetic problems.
 struct Lcg(u64);
@@ -120,7 +96,7 @@ impl Lcg {
 }
 
 /// A map of `n_lm` 3-D landmarks, each inserted from the robot pose (so all correlated).
-fn build(n_lm: usize, rng: &mut Lcg) -> (Ekf, Vec<LandmarkId>) {
+fn build(n_lm: usize, rng: &mut Lcg) -> (Ekf, Vec<BlockId>) {
     let n = R + D * n_lm;
     let p0 = Mat::<f64>::from_fn(R, R, |i, j| if i == j { 0.1 } else { 0.0 });
     let mut ekf = Ekf::with_capacity(&[0.0, 0.0, 0.0], p0.as_ref(), &[2], n).expect("filter");
@@ -137,35 +113,46 @@ fn build(n_lm: usize, rng: &mut Lcg) -> (Ekf, Vec<LandmarkId>) {
     (ekf, ids)
 }
 
-/// `m` observations of distinct landmarks spread over the map.
-fn observations(ids: &[LandmarkId], m: usize, rng: &mut Lcg) -> Vec<Observation> {
+/// `m` observations of distinct landmarks spread over the map, each over the robot block
+/// and one landmark block (owned, so that each step can push them into a batch).
+fn observations(ids: &[BlockId], m: usize, rng: &mut Lcg) -> Vec<RefObs> {
     (0..m)
         .map(|i| {
             let id = ids[(i * ids.len()) / m];
             let noise = Mat::<f64>::from_fn(M, M, |a, b| if a == b { 0.01 } else { 0.0 });
-            Observation::new(
-                id,
-                vec![0.01 * rng.next(), 0.01 * rng.next()],
-                rng.mat(M, R),
-                rng.mat(M, D),
+            let innovation = vec![0.01 * rng.next(), 0.01 * rng.next()];
+            let h_robot = rng.mat(M, R);
+            let h_landmark = rng.mat(M, D);
+            RefObs::new(
+                innovation,
+                vec![(Block::Robot, h_robot), (Block::Id(id), h_landmark)],
                 noise,
             )
-            .expect("observation")
         })
         .collect()
 }
 
-fn naive_from(ekf: &Ekf) -> reference::NaiveEkf {
-    let mut naive = reference::NaiveEkf::new(ekf.mean(), ekf.covariance(), &[2]);
-    naive.r = ekf.robot_dim();
-    naive.blocks = ekf
-        .ids()
-        .map(|id| {
-            let rg = ekf.block_range(Block::Landmark(id)).expect("block");
-            (id, rg.start, rg.len(), Vec::new())
-        })
-        .collect();
-    naive
+/// Appends one observation (robot and one landmark block) to `batch`, as a pipeline does:
+/// the Jacobians are borrowed from a fixed-size array, no allocation of our own.
+fn push(batch: &mut Observations, o: &RefObs) {
+    let [(b0, h0), (b1, h1)] = &o.jacobians[..] else {
+        unreachable!("two blocks per observation")
+    };
+    batch
+        .push(
+            &o.innovation,
+            &[(*b0, h0.as_ref()), (*b1, h1.as_ref())],
+            o.noise.as_ref(),
+        )
+        .expect("observation");
+}
+
+/// Refills the reused `batch` with `obs` (one step's observations).
+fn refill(batch: &mut Observations, obs: &[RefObs]) {
+    batch.clear();
+    for o in obs {
+        push(batch, o);
+    }
 }
 
 fn bound_predict(n: usize, mc: Machine) -> f64 {
@@ -187,6 +174,82 @@ struct Record {
     median_s: f64,
     bound_s: f64,
     samples: usize,
+    allocations: Option<Allocations>,
+}
+
+/// Heap allocations (allocations + reallocations) per block update, steady state.
+#[derive(Clone, Copy)]
+struct Allocations {
+    /// Per `update` call alone (the batch already filled).
+    update: f64,
+    /// Per step: batch refill (`clear` + m `push`) + `update`.
+    with_refill: f64,
+    /// Per step, of the refill alone, and per `clear` and per `push`.
+    refill: f64,
+    clear: f64,
+    push: f64,
+    /// Bytes requested per step (refill + update).
+    bytes_with_refill: f64,
+    /// Iterations counted (after `WARMUP` uncounted ones).
+    iterations: usize,
+}
+
+/// Uncounted iterations before the allocation count (they may grow buffers).
+const WARMUP: usize = 5;
+/// Counted iterations.
+const COUNTED: usize = 100;
+
+fn allocs(s: stats_alloc::Stats) -> usize {
+    s.allocations + s.reallocations
+}
+
+/// Counts the heap allocations of the block update of `obs` on a copy of `ekf0`.
+fn count_allocations(ekf0: &Ekf, obs: &[RefObs]) -> Allocations {
+    let mut ekf = ekf0.clone();
+    let mut batch = Observations::new();
+    for _ in 0..WARMUP {
+        refill(&mut batch, obs);
+        black_box(ekf.update(&batch).expect("update"));
+    }
+    let per = |count: usize, calls: usize| count as f64 / calls as f64;
+    let region = Region::new(GLOBAL);
+    for _ in 0..COUNTED {
+        refill(&mut batch, obs);
+        black_box(ekf.update(&batch).expect("update"));
+    }
+    let step = region.change();
+    let region = Region::new(GLOBAL);
+    for _ in 0..COUNTED {
+        black_box(ekf.update(&batch).expect("update"));
+    }
+    let update = allocs(region.change());
+    // Bisection of the refill: the whole refill, then `clear` and `push` apart.
+    let region = Region::new(GLOBAL);
+    for _ in 0..COUNTED {
+        refill(&mut batch, obs);
+        black_box(&batch);
+    }
+    let refill_count = allocs(region.change());
+    let (mut clear, mut pushes) = (0, 0);
+    for _ in 0..COUNTED {
+        let region = Region::new(GLOBAL);
+        batch.clear();
+        clear += allocs(region.change());
+        let region = Region::new(GLOBAL);
+        for o in obs {
+            push(&mut batch, o);
+        }
+        pushes += allocs(region.change());
+    }
+    Allocations {
+        update: per(update, COUNTED),
+        with_refill: per(allocs(step), COUNTED),
+        refill: per(refill_count, COUNTED),
+        clear: per(clear, COUNTED),
+        push: per(pushes, COUNTED * obs.len()),
+        bytes_with_refill: per(step.bytes_allocated, COUNTED),
+        iterations: COUNTED,
+    }
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -269,13 +332,15 @@ fn big_case(mc: Machine) -> BigCase {
     });
     let q = Mat::<f64>::from_fn(R, R, |i, j| if i == j { 1e-4 } else { 0.0 });
     let (mut tp, mut tu) = (Vec::new(), Vec::new());
+    let mut batch = Observations::new();
     for _ in 0..3 {
         let mean = ekf.robot_mean().to_vec();
         let t = Instant::now();
         ekf.predict(&mean, g.as_ref(), q.as_ref()).expect("predict");
         tp.push(t.elapsed().as_secs_f64());
         let t = Instant::now();
-        ekf.update_block(&obs).expect("update");
+        refill(&mut batch, &obs);
+        ekf.update(&batch).expect("update");
         tu.push(t.elapsed().as_secs_f64());
     }
     let n = ekf.dim();
@@ -335,7 +400,7 @@ fn main() {
         let obs1 = observations(&ids, 1, &mut rng);
         let mut group = c.benchmark_group(format!("ekf/N={n_lm}"));
         group.sampling_mode(SamplingMode::Flat);
-        let mut push = |m_obs, method, r: Option<(f64, usize)>, bound_s| {
+        let mut record = |m_obs, method, r: Option<(f64, usize)>, bound_s| {
             if let Some((median_s, samples)) = r {
                 records.push(Record {
                     n_landmarks: n_lm,
@@ -344,6 +409,7 @@ fn main() {
                     median_s,
                     bound_s,
                     samples,
+                    allocations: None,
                 });
             }
         };
@@ -366,232 +432,77 @@ fn main() {
             let r = run_case(&mut group, "predict", || {
                 ekf.predict(&mean, g.as_ref(), q.as_ref()).expect("predict")
             });
-            push(0, "predict", r, bound_predict(n, mc));
+            record(0, "predict", r, bound_predict(n, mc));
         }
+        // One reused batch, refilled at every step (sequential: one observation per batch).
+        let mut batch = Observations::new();
         {
             let mut ekf = ekf0.clone();
             let r = run_case(&mut group, "sequential/m=1", || {
-                black_box(ekf.update(&obs1[0]).expect("update"));
+                refill(&mut batch, &obs1);
+                black_box(ekf.update(&batch).expect("update"));
             });
-            push(1, "sequential", r, bound_update(n, M, 1, mc));
+            record(1, "sequential", r, bound_update(n, M, 1, mc));
         }
         {
             let mut ekf = ekf0.clone();
             let r = run_case(&mut group, "sequential/m=20", || {
                 for o in &obs20 {
-                    black_box(ekf.update(o).expect("update"));
+                    refill(&mut batch, core::slice::from_ref(o));
+                    black_box(ekf.update(&batch).expect("update"));
                 }
             });
-            push(20, "sequential", r, 20.0 * bound_update(n, M, 1, mc));
+            record(20, "sequential", r, 20.0 * bound_update(n, M, 1, mc));
         }
         {
             let mut ekf = ekf0.clone();
             let r = run_case(&mut group, "block/m=1", || {
-                black_box(ekf.update_block(&obs1).expect("update"));
+                refill(&mut batch, &obs1);
+                black_box(ekf.update(&batch).expect("update"));
             });
-            push(1, "block", r, bound_update(n, M, 1, mc));
+            record(1, "block", r, bound_update(n, M, 1, mc));
         }
         {
             let mut ekf = ekf0.clone();
             let r = run_case(&mut group, "block/m=20", || {
-                black_box(ekf.update_block(&obs20).expect("update"));
+                refill(&mut batch, &obs20);
+                black_box(ekf.update(&batch).expect("update"));
             });
-            push(20, "block", r, bound_update(n, 20 * M, 20, mc));
+            record(20, "block", r, bound_update(n, 20 * M, 20, mc));
         }
         {
             let mut ekf = ekf0
                 .clone()
                 .with_options(vslam_ekf::UpdateOptions { joseph: true });
             let r = run_case(&mut group, "block-joseph/m=20", || {
-                black_box(ekf.update_block(&obs20).expect("update"));
+                refill(&mut batch, &obs20);
+                black_box(ekf.update(&batch).expect("update"));
             });
-            push(20, "block-joseph", r, bound_update(n, 20 * M, 20, mc));
+            record(20, "block-joseph", r, bound_update(n, 20 * M, 20, mc));
         }
         if n_lm <= 1000 {
-            let mut naive = naive_from(&ekf0);
+            let mut naive = reference::NaiveEkf::from_filter(&ekf0);
             let r = run_case(&mut group, "naive/m=1", || {
                 black_box(naive.update(&obs1));
             });
-            push(1, "naive", r, bound_update(n, M, 1, mc));
-            let mut naive = naive_from(&ekf0);
+            record(1, "naive", r, bound_update(n, M, 1, mc));
+            let mut naive = reference::NaiveEkf::from_filter(&ekf0);
             let r = run_case(&mut group, "naive/m=20", || {
                 black_box(naive.update(&obs20));
             });
-            push(20, "naive", r, bound_update(n, 20 * M, 20, mc));
+            record(20, "naive", r, bound_update(n, 20 * M, 20, mc));
         }
         group.finish();
+        // The allocation count, on the record of the case it counts (if that case ran).
+        if n_lm == 1000
+            && let Some(r) = records
+                .iter_mut()
+                .find(|r| r.n_landmarks == 1000 && r.m_obs == 20 && r.method == "block")
+        {
+            r.allocations = Some(count_allocations(&ekf0, &obs20));
+        }
     }
     c.final_summary();
 
     report(&records, big.as_ref(), mc, flops_500);
-}
-
-fn find<'a>(records: &'a [Record], n_lm: usize, m: usize, method: &str) -> Option<&'a Record> {
-    records
-        .iter()
-        .find(|r| r.n_landmarks == n_lm && r.m_obs == m && r.method == method)
-}
-
-fn report(records: &[Record], big: Option<&BigCase>, mc: Machine, flops_500: f64) {
-    println!();
-    println!(
-        "machine: STREAM triad {:.2} GB/s, faer matmul (Par::Seq) {:.1} GFlop/s at 1000² ({:.1} at 500²)",
-        mc.bandwidth / 1e9,
-        mc.flops / 1e9,
-        flops_500 / 1e9
-    );
-    println!(
-        "{:>6} {:>4} {:<13} {:>12} {:>12} {:>7}",
-        "N", "m", "method", "median", "bound", "ratio"
-    );
-    for r in records {
-        println!(
-            "{:>6} {:>4} {:<13} {:>10.3}ms {:>10.3}ms {:>7.2}",
-            r.n_landmarks,
-            r.m_obs,
-            r.method,
-            r.median_s * 1e3,
-            r.bound_s * 1e3,
-            r.median_s / r.bound_s
-        );
-    }
-    if let Some(b) = big {
-        println!(
-            "{:>6} {:>4} {:<13} {:>10.3}ms {:>10.3}ms {:>7.2}",
-            b.n_landmarks,
-            0,
-            "predict",
-            b.predict_s * 1e3,
-            bound_predict(b.n, mc) * 1e3,
-            b.predict_s / bound_predict(b.n, mc)
-        );
-        println!(
-            "{:>6} {:>4} {:<13} {:>10.3}ms {:>10.3}ms {:>7.2}",
-            b.n_landmarks,
-            20,
-            "block",
-            b.update_s * 1e3,
-            b.bound_update_s * 1e3,
-            b.update_s / b.bound_update_s
-        );
-        let gib = |x: f64| x / (1u64 << 30) as f64;
-        println!(
-            "N = {}: n = {}, one n×n matrix = {:.2} GiB, covariance allocation = {:.2} GiB, RSS growth while building = {}, peak RSS = {}",
-            b.n_landmarks,
-            b.n,
-            gib(b.matrix_bytes),
-            gib(b.allocated_bytes),
-            b.rss_delta_bytes
-                .map_or("n/a".into(), |x| format!("{:.2} GiB", gib(x))),
-            b.peak_rss_bytes
-                .map_or("n/a".into(), |x| format!("{:.2} GiB", gib(x))),
-        );
-    }
-    // The targets of the issue.
-    println!("targets:");
-    // Predict: the work is 2·r·n entries; print the time per state component for each size.
-    let mut pr: Vec<(usize, f64)> = records
-        .iter()
-        .filter(|r| r.method == "predict")
-        .map(|r| (R + D * r.n_landmarks, r.median_s))
-        .collect();
-    if let Some(b) = big {
-        pr.push((b.n, b.predict_s));
-    }
-    let per_n: Vec<String> = pr
-        .iter()
-        .map(|(n, t)| format!("n={n}: {:.1} ns", t / *n as f64 * 1e9))
-        .collect();
-    println!("  predict time per state component: {}", per_n.join(", "));
-    for w in pr.windows(2) {
-        let (a, b) = (w[0], w[1]);
-        println!(
-            "  predict n {}→{}: time ×{:.2} for n ×{:.2}",
-            a.0,
-            b.0,
-            b.1 / a.1,
-            b.0 as f64 / a.0 as f64
-        );
-    }
-    for n_lm in [1000, 3000] {
-        if let Some(s) = find(records, n_lm, 1, "sequential") {
-            println!(
-                "  N={n_lm}: sequential update / bound = {:.2} (target ≤ 2)",
-                s.median_s / s.bound_s
-            );
-        }
-        if let (Some(s), Some(bk)) = (
-            find(records, n_lm, 20, "sequential"),
-            find(records, n_lm, 20, "block"),
-        ) {
-            println!(
-                "  N={n_lm}: 20 sequential / block(m=20) = {:.1}× (target ≥ 4), block / bound = {:.2} (target ≤ 2)",
-                s.median_s / bk.median_s,
-                bk.median_s / bk.bound_s
-            );
-        }
-        if let (Some(nv), Some(bk)) = (
-            find(records, n_lm, 20, "naive"),
-            find(records, n_lm, 20, "block"),
-        ) {
-            println!(
-                "  N={n_lm}: naive / block (m=20) = {:.0}× (target ≥ 50)",
-                nv.median_s / bk.median_s
-            );
-        }
-        if let (Some(nv), Some(s)) = (
-            find(records, n_lm, 1, "naive"),
-            find(records, n_lm, 1, "sequential"),
-        ) {
-            println!(
-                "  N={n_lm}: naive / sequential (m=1) = {:.0}×",
-                nv.median_s / s.median_s
-            );
-        }
-    }
-    if let Ok(path) = std::env::var("EKF_BENCH_JSON") {
-        let cases: Vec<serde_json::Value> = records
-            .iter()
-            .map(|r| {
-                serde_json::json!({
-                    "n_landmarks": r.n_landmarks, "m_obs": r.m_obs, "method": r.method,
-                    "median_s": r.median_s, "bound_s": r.bound_s, "ratio": r.median_s / r.bound_s,
-                    "samples": r.samples,
-                })
-            })
-            .chain(big.into_iter().flat_map(|b| {
-                [
-                    serde_json::json!({
-                        "n_landmarks": b.n_landmarks, "m_obs": 0, "method": "predict",
-                        "median_s": b.predict_s, "bound_s": bound_predict(b.n, mc),
-                        "ratio": b.predict_s / bound_predict(b.n, mc), "samples": 3,
-                    }),
-                    serde_json::json!({
-                        "n_landmarks": b.n_landmarks, "m_obs": 20, "method": "block",
-                        "median_s": b.update_s, "bound_s": b.bound_update_s,
-                        "ratio": b.update_s / b.bound_update_s, "samples": 3,
-                        "state_dim": b.n, "matrix_bytes": b.matrix_bytes,
-                        "allocated_bytes": b.allocated_bytes, "rss_growth_bytes": b.rss_delta_bytes,
-                        "peak_rss_bytes": b.peak_rss_bytes,
-                    }),
-                ]
-            }))
-            .collect();
-        let doc = serde_json::json!({
-            "machine": {
-                "triad_bandwidth_bytes_per_s": mc.bandwidth,
-                "matmul_flops_per_s": mc.flops,
-                "matmul_500_flops_per_s": flops_500,
-            },
-            "cases": cases,
-        });
-        let text = serde_json::to_string_pretty(&doc).expect("json");
-        if let Some(dir) = std::path::Path::new(&path).parent() {
-            let _ = std::fs::create_dir_all(dir);
-        }
-        match std::fs::write(&path, text) {
-            Ok(()) => eprintln!("ekf bench: wrote {path}"),
-            Err(e) => eprintln!("ekf bench: cannot write {path}: {e}"),
-        }
-    }
 }

@@ -8,9 +8,9 @@ use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 use vslam_geometry::{Pose2, angle_diff};
 
-use crate::SimError;
-use crate::world::World;
+use crate::EvalError;
 use vslam_ekf::chi2_quantile;
+use vslam_map::World;
 
 /// What a run records at each step.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -70,7 +70,7 @@ pub fn heading_error(truth: &Pose2, other: &Pose2) -> f64 {
 /// positive definite (e.g. the zero covariance at the start) or not finite.
 ///
 /// ```
-/// use vslam_sim::robot_nees;
+/// use vslam_eval::robot_nees;
 /// use vslam_geometry::Pose2;
 /// use nalgebra::Matrix3;
 /// let p = Matrix3::from_diagonal(&nalgebra::Vector3::new(0.25, 1.0, 0.01));
@@ -160,11 +160,11 @@ pub fn landmark_rmse(errors: &[LandmarkError]) -> Option<f64> {
     rms(errors.iter().filter_map(|e| e.error))
 }
 
-fn rms(values: impl Iterator<Item = f64>) -> Option<f64> {
+pub(crate) fn rms(values: impl Iterator<Item = f64>) -> Option<f64> {
     mean(values.map(|v| v * v)).map(f64::sqrt)
 }
 
-fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
+pub(crate) fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
     let (mut sum, mut n) = (0.0, 0usize);
     for v in values {
         sum += v;
@@ -194,32 +194,32 @@ impl NeesBand {
     /// The band for `runs` runs of `dof`-dimensional NEES at confidence `confidence`.
     ///
     /// # Errors
-    /// [`SimError::InvalidInput`] if `runs` or `dof` is 0, `runs · dof` overflows `usize`,
+    /// [`EvalError::InvalidInput`] if `runs` or `dof` is 0, `runs · dof` overflows `usize`,
     /// or `confidence` is not in (0, 1).
     ///
     /// ```
-    /// use vslam_sim::NeesBand;
+    /// use vslam_eval::NeesBand;
     /// let b = NeesBand::new(20, 3, 0.95).unwrap();
     /// assert!((b.lower - 40.48175 / 20.0).abs() < 1e-5 && (b.upper - 83.29767 / 20.0).abs() < 1e-5);
     /// ```
-    pub fn new(runs: usize, dof: usize, confidence: f64) -> Result<Self, SimError> {
+    pub fn new(runs: usize, dof: usize, confidence: f64) -> Result<Self, EvalError> {
         if runs == 0 || dof == 0 {
-            return Err(SimError::InvalidInput {
+            return Err(EvalError::InvalidInput {
                 reason: format!("a NEES band needs runs ≥ 1 and dof ≥ 1 (got {runs}, {dof})"),
             });
         }
         if !(confidence > 0.0 && confidence < 1.0) {
-            return Err(SimError::InvalidInput {
+            return Err(EvalError::InvalidInput {
                 reason: format!("confidence {confidence} is not in (0, 1)"),
             });
         }
         let k = runs
             .checked_mul(dof)
-            .ok_or_else(|| SimError::InvalidInput {
+            .ok_or_else(|| EvalError::InvalidInput {
                 reason: format!("a NEES band of {runs} runs × {dof} dof overflows the χ² dof"),
             })?;
         let quantile = |p: f64| {
-            chi2_quantile(k, p).map_err(|e| SimError::InvalidInput {
+            chi2_quantile(k, p).map_err(|e| EvalError::InvalidInput {
                 reason: format!("χ² quantile: {e}"),
             })
         };
@@ -255,7 +255,7 @@ pub struct MonteCarloNees {
 /// Monte Carlo NEES: `runs[k][i]` is run k's NEES at step i (all runs equally long).
 ///
 /// ```
-/// use vslam_sim::monte_carlo_nees;
+/// use vslam_eval::monte_carlo_nees;
 /// let runs = vec![vec![None, Some(2.0), Some(3.0)], vec![None, Some(4.0), Some(30.0)]];
 /// let mc = monte_carlo_nees(&runs, 3, 0.95).unwrap();
 /// assert_eq!(mc.mean, vec![None, Some(3.0), Some(16.5)]);
@@ -266,11 +266,11 @@ pub fn monte_carlo_nees(
     runs: &[Vec<Option<f64>>],
     dof: usize,
     confidence: f64,
-) -> Result<MonteCarloNees, SimError> {
+) -> Result<MonteCarloNees, EvalError> {
     let band = NeesBand::new(runs.len(), dof, confidence)?;
     let n = runs[0].len();
     if let Some((k, r)) = runs.iter().enumerate().find(|(_, r)| r.len() != n) {
-        return Err(SimError::InvalidInput {
+        return Err(EvalError::InvalidInput {
             reason: format!("run {k} has {} steps, run 0 has {n}", r.len()),
         });
     }
@@ -293,121 +293,13 @@ pub fn monte_carlo_nees(
     })
 }
 
-/// The summary of a run, written as `summary.json`. Optional values are `null` when
-/// undefined (no landmarks mapped, no NEES, no update).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Summary {
-    /// Number of step records.
-    pub steps: usize,
-    /// Time of the last record \[s\].
-    pub duration_s: f64,
-    /// Landmarks in the world.
-    pub landmarks_true: usize,
-    /// Landmarks estimated at the end.
-    pub landmarks_mapped: usize,
-    /// ATE of the odometry: RMSE of its position error over the steps \[m\].
-    pub ate_odometry_m: f64,
-    /// ATE of the estimate \[m\].
-    pub ate_estimate_m: f64,
-    /// Final position error of the odometry \[m\].
-    pub final_error_odometry_m: f64,
-    /// Final position error of the estimate \[m\].
-    pub final_error_estimate_m: f64,
-    /// Largest position error of the odometry \[m\].
-    pub max_error_odometry_m: f64,
-    /// Largest position error of the estimate \[m\].
-    pub max_error_estimate_m: f64,
-    /// RMSE of the odometry's heading error \[deg\].
-    pub heading_rmse_odometry_deg: f64,
-    /// RMSE of the estimate's heading error \[deg\].
-    pub heading_rmse_estimate_deg: f64,
-    /// |final heading error| of the odometry \[deg\].
-    pub final_heading_error_odometry_deg: f64,
-    /// |final heading error| of the estimate \[deg\].
-    pub final_heading_error_estimate_deg: f64,
-    /// RMSE of the mapped landmarks' position errors \[m\].
-    pub landmark_rmse_m: Option<f64>,
-    /// Mean robot NEES over the steps where it is defined (3 for a consistent filter).
-    pub mean_nees: Option<f64>,
-    /// Steps with a defined NEES.
-    pub nees_steps: usize,
-    /// Fraction of those steps with NEES inside the two-sided 95 % χ²(3) interval.
-    pub nees_fraction_in_95: Option<f64>,
-    /// Mean NIS over the steps with an update.
-    pub mean_nis: Option<f64>,
-    /// Mean of NIS / dof over the steps with an update (1 for a consistent filter).
-    pub mean_nis_per_dof: Option<f64>,
-    /// Mean wall-clock time per step \[ms\].
-    pub ms_per_step: f64,
-    /// Total wall-clock time of the steps \[s\].
-    pub total_seconds: f64,
-}
-
-impl Summary {
-    /// Summarizes a run; errors on an empty record list.
-    pub fn compute(
-        records: &[StepRecord],
-        landmarks: &[EstimatedLandmark],
-        world: &World,
-    ) -> Result<Self, SimError> {
-        let (Some(first), Some(last)) = (records.first(), records.last()) else {
-            return Err(SimError::InvalidInput {
-                reason: "no step records".into(),
-            });
-        };
-        let _ = first;
-        let errors = step_errors(records);
-        let fin = errors.last().expect("non-empty");
-        let nees: Vec<f64> = errors.iter().filter_map(|e| e.nees).collect();
-        let band3 = NeesBand::new(1, 3, 0.95)?;
-        let nis: Vec<(f64, usize)> = records
-            .iter()
-            .filter_map(|r| r.nis.map(|n| (n, r.nis_dof)))
-            .collect();
-        let total: f64 = records.iter().map(|r| r.step_seconds).sum();
-        let max = |f: fn(&StepErrors) -> f64| errors.iter().map(f).fold(0.0, f64::max);
-        Ok(Self {
-            steps: records.len(),
-            duration_s: last.t,
-            landmarks_true: world.len(),
-            landmarks_mapped: landmarks.len(),
-            ate_odometry_m: rms(errors.iter().map(|e| e.odometry_error)).unwrap_or(0.0),
-            ate_estimate_m: rms(errors.iter().map(|e| e.estimate_error)).unwrap_or(0.0),
-            final_error_odometry_m: fin.odometry_error,
-            final_error_estimate_m: fin.estimate_error,
-            max_error_odometry_m: max(|e| e.odometry_error),
-            max_error_estimate_m: max(|e| e.estimate_error),
-            heading_rmse_odometry_deg: rms(errors.iter().map(|e| e.odometry_heading_error))
-                .unwrap_or(0.0)
-                .to_degrees(),
-            heading_rmse_estimate_deg: rms(errors.iter().map(|e| e.estimate_heading_error))
-                .unwrap_or(0.0)
-                .to_degrees(),
-            final_heading_error_odometry_deg: fin.odometry_heading_error.abs().to_degrees(),
-            final_heading_error_estimate_deg: fin.estimate_heading_error.abs().to_degrees(),
-            landmark_rmse_m: landmark_rmse(&landmark_errors(landmarks, world)),
-            mean_nees: mean(nees.iter().copied()),
-            nees_steps: nees.len(),
-            nees_fraction_in_95: (!nees.is_empty()).then(|| {
-                nees.iter().filter(|&&n| band3.contains(n)).count() as f64 / nees.len() as f64
-            }),
-            mean_nis: mean(nis.iter().map(|(n, _)| *n)),
-            mean_nis_per_dof: mean(
-                nis.iter()
-                    .filter(|(_, d)| *d > 0)
-                    .map(|(n, d)| n / *d as f64),
-            ),
-            ms_per_step: 1e3 * total / records.len() as f64,
-            total_seconds: total,
-        })
-    }
-}
-
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn record(t: f64, truth: Pose2, odometry: Pose2, estimate: Pose2) -> StepRecord {
+    /// A record with a fixed covariance diag(0.01, 0.04, 0.0025) and 2 ms of step time
+    /// (shared with the summary's tests).
+    pub(crate) fn record(t: f64, truth: Pose2, odometry: Pose2, estimate: Pose2) -> StepRecord {
         StepRecord {
             t,
             truth,
@@ -422,79 +314,26 @@ mod tests {
     }
 
     #[test]
-    fn hand_computed_summary() {
-        let o = Pose2::identity();
-        let records = [
-            // Odometry errors 0, 3, 4 → ATE √(25/3); estimate errors 0, 0.1, 0.2.
-            record(0.0, o, o, o),
-            StepRecord {
-                nis: Some(4.0),
-                nis_dof: 2,
-                ..record(0.1, o, Pose2::new(3.0, 0.0, 0.0), Pose2::new(0.1, 0.0, 0.0))
-            },
-            StepRecord {
-                nis: Some(2.0),
-                nis_dof: 4,
-                ..record(
-                    0.2,
-                    Pose2::new(1.0, 1.0, 3.1),
-                    Pose2::new(1.0, 5.0, -3.1),
-                    Pose2::new(1.0, 1.2, 3.0),
-                )
-            },
-        ];
-        let world = World::from_positions([Vector3::new(1.0, 2.0, 3.0), Vector3::zeros()]);
-        let landmarks = [
-            EstimatedLandmark {
-                feature_id: 0,
-                mean: Vector3::new(1.0, 2.0, 3.3),
-                cov: Matrix3::identity() * 0.04,
-            },
-            EstimatedLandmark {
-                feature_id: 1,
-                mean: Vector3::new(0.4, 0.0, 0.0),
-                cov: Matrix3::identity(),
-            },
-        ];
-        let s = Summary::compute(&records, &landmarks, &world).unwrap();
-        assert_eq!(s.steps, 3);
-        assert_eq!((s.landmarks_true, s.landmarks_mapped), (2, 2));
-        assert!((s.ate_odometry_m - (25.0f64 / 3.0).sqrt()).abs() < 1e-12);
-        assert!((s.ate_estimate_m - (0.05f64 / 3.0).sqrt()).abs() < 1e-12);
-        assert!((s.final_error_odometry_m - 4.0).abs() < 1e-12);
-        assert!((s.final_error_estimate_m - 0.2).abs() < 1e-12);
-        assert!((s.max_error_odometry_m - 4.0).abs() < 1e-12);
-        // Heading errors wrap: −3.1 − 3.1 = −6.2 ≡ 2π − 6.2 ≈ 0.0832.
+    fn step_errors_of_one_record() {
+        let r = record(
+            0.5,
+            Pose2::new(1.0, 1.0, 3.1),
+            Pose2::new(4.0, 5.0, -3.1),
+            Pose2::new(1.1, 1.2, 3.0),
+        );
+        let e = StepErrors::of(&r);
+        assert_eq!(e.t, 0.5);
+        assert!((e.odometry_error - 5.0).abs() < 1e-12);
+        assert!((e.odometry_sq_error - 25.0).abs() < 1e-12);
+        assert!((e.estimate_sq_error - 0.05).abs() < 1e-12);
+        assert!((e.estimate_error - 0.05f64.sqrt()).abs() < 1e-12);
+        // −3.1 − 3.1 wraps to 2π − 6.2.
         let wrapped = 2.0 * std::f64::consts::PI - 6.2;
-        assert!((s.final_heading_error_odometry_deg - wrapped.to_degrees()).abs() < 1e-9);
-        assert!((s.final_heading_error_estimate_deg - 0.1f64.to_degrees()).abs() < 1e-9);
-        // NEES: 0, 0.01/0.01 = 1, 0.04/0.04 + 0.01/0.0025 = 5.
-        assert!((s.mean_nees.unwrap() - 2.0).abs() < 1e-9);
-        assert_eq!(s.nees_steps, 3);
-        // 0 is outside [0.2158, 9.348]; 1 and 5 are inside.
-        assert!((s.nees_fraction_in_95.unwrap() - 2.0 / 3.0).abs() < 1e-12);
-        assert_eq!(s.mean_nis, Some(3.0));
-        assert_eq!(s.mean_nis_per_dof, Some(1.25));
-        // Landmark errors 0.3 and 0.4: RMSE √(0.125).
-        assert!((s.landmark_rmse_m.unwrap() - 0.125f64.sqrt()).abs() < 1e-12);
-        assert!((s.ms_per_step - 2.0).abs() < 1e-12);
-        let json = serde_json::to_value(&s).unwrap();
-        for key in [
-            "steps",
-            "landmarks_true",
-            "landmarks_mapped",
-            "ate_odometry_m",
-            "ate_estimate_m",
-            "final_error_odometry_m",
-            "final_error_estimate_m",
-            "landmark_rmse_m",
-            "mean_nees",
-            "mean_nis",
-            "ms_per_step",
-            "heading_rmse_estimate_deg",
-        ] {
-            assert!(json.get(key).is_some(), "summary.json lacks {key}");
-        }
+        assert!((e.odometry_heading_error - wrapped).abs() < 1e-12);
+        assert!((e.estimate_heading_error + 0.1).abs() < 1e-12);
+        // 0.1²/0.01 + 0.2²/0.04 + 0.1²/0.0025 = 1 + 1 + 4.
+        assert!((e.nees.unwrap() - 6.0).abs() < 1e-9);
+        assert_eq!(step_errors(&[r, r]), vec![e, e]);
     }
 
     #[test]
@@ -516,7 +355,6 @@ mod tests {
         let bad = vec![vec![Some(1.0)], vec![Some(1.0), Some(2.0)]];
         assert!(monte_carlo_nees(&bad, 3, 0.95).is_err());
         assert!(monte_carlo_nees(&[], 3, 0.95).is_err());
-        assert!(Summary::compute(&[], &[], &World::default()).is_err());
     }
 
     /// `runs · dof` was an unchecked multiply (a panic in debug builds, a wrong band in
@@ -524,7 +362,7 @@ mod tests {
     #[test]
     fn nees_band_with_overflowing_dof_is_an_error() {
         let err = NeesBand::new(usize::MAX, 3, 0.95).unwrap_err();
-        assert!(matches!(err, SimError::InvalidInput { .. }), "{err:?}");
+        assert!(matches!(err, EvalError::InvalidInput { .. }), "{err:?}");
         let message = err.to_string();
         assert!(
             message.contains(&usize::MAX.to_string()) && message.contains("overflows"),

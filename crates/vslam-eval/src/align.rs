@@ -13,7 +13,7 @@ use vslam_geometry::Pose2;
 /// `None` when the slices are empty, differ in length, or hold a non-finite value.
 ///
 /// ```
-/// use vslam_datasets::best_fit_se2;
+/// use vslam_eval::best_fit_se2;
 /// use vslam_geometry::Pose2;
 /// let estimate = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)];
 /// let truth_from_estimate = Pose2::new(2.0, -1.0, 0.5);

@@ -14,21 +14,13 @@ use nalgebra::{Matrix2, SymmetricEigen};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::SimError;
+use crate::EvalError;
 use crate::metrics::{EstimatedLandmark, MonteCarloNees, StepRecord, step_errors};
 use crate::output::Track;
-use crate::world::World;
+use vslam_map::World;
 
-/// A time interval to mark on a time plot (e.g. a fault event).
-#[derive(Debug, Clone, PartialEq)]
-pub struct TimeSpan {
-    /// Start \[s\].
-    pub start: f64,
-    /// End \[s\].
-    pub end: f64,
-    /// Label, e.g. `slip`.
-    pub label: String,
-}
+/// A time interval to mark on a time plot: the runner's events (faults).
+pub use vslam_map::Event as TimeSpan;
 
 const TRUTH: RGBColor = RGBColor(0, 0, 0);
 const ODOMETRY: RGBColor = RGBColor(214, 39, 40);
@@ -38,8 +30,8 @@ const LANDMARK_EST: RGBColor = RGBColor(148, 103, 189);
 const EVENT: RGBColor = RGBColor(255, 127, 14);
 const FONT: &str = "sans-serif";
 
-fn plot_err(path: &Path) -> impl Fn(Box<dyn std::error::Error>) -> SimError + '_ {
-    move |e| SimError::Plot {
+fn plot_err(path: &Path) -> impl Fn(Box<dyn std::error::Error>) -> EvalError + '_ {
+    move |e| EvalError::Plot {
         path: path.to_path_buf(),
         message: e.to_string(),
     }
@@ -50,7 +42,7 @@ fn draw_svg(
     path: &Path,
     size: (u32, u32),
     f: impl FnOnce(&DrawingArea<SVGBackend<'_>, Shift>) -> Result<(), Box<dyn std::error::Error>>,
-) -> Result<(), SimError> {
+) -> Result<(), EvalError> {
     let err = plot_err(path);
     let root = SVGBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(Box::new(e)))?;
@@ -173,7 +165,7 @@ fn map_chart(
     records: &[StepRecord],
     landmarks: &[EstimatedLandmark],
     world: &World,
-) -> Result<(), SimError> {
+) -> Result<(), EvalError> {
     let points = records
         .iter()
         .flat_map(|r| [r.truth, r.odometry, r.estimate])
@@ -243,7 +235,7 @@ pub fn map_svg(
     records: &[StepRecord],
     landmarks: &[EstimatedLandmark],
     world: &World,
-) -> Result<(), SimError> {
+) -> Result<(), EvalError> {
     map_chart(path.as_ref(), "Map and paths", records, landmarks, world)
 }
 
@@ -252,7 +244,7 @@ pub fn paths_svg(
     path: impl AsRef<Path>,
     records: &[StepRecord],
     world: &World,
-) -> Result<(), SimError> {
+) -> Result<(), EvalError> {
     let outline = World {
         landmarks: Vec::new(),
         room: world.room,
@@ -300,7 +292,7 @@ pub fn error_svg(
     records: &[StepRecord],
     which: Track,
     events: &[TimeSpan],
-) -> Result<(), SimError> {
+) -> Result<(), EvalError> {
     let path = path.as_ref();
     let errors = step_errors(records);
     let sq: Vec<(f64, f64)> = errors
@@ -372,10 +364,10 @@ pub fn nees_svg(
     path: impl AsRef<Path>,
     times: &[f64],
     mc: &MonteCarloNees,
-) -> Result<(), SimError> {
+) -> Result<(), EvalError> {
     let path = path.as_ref();
     if times.len() != mc.mean.len() {
-        return Err(SimError::InvalidInput {
+        return Err(EvalError::InvalidInput {
             reason: format!(
                 "{} times for {} mean NEES values",
                 times.len(),

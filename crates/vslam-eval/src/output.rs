@@ -8,15 +8,15 @@ use std::path::{Path, PathBuf};
 
 use vslam_geometry::Pose2;
 
-use crate::SimError;
-use crate::figures::{self, TimeSpan};
-use crate::metrics::{
-    EstimatedLandmark, StepErrors, StepRecord, Summary, landmark_errors, step_errors,
-};
-use crate::world::World;
+use crate::EvalError;
+use crate::figures;
+use crate::metrics::{EstimatedLandmark, StepErrors, StepRecord, landmark_errors, step_errors};
+use crate::runner::RunResult;
+use crate::summary::Summary;
+use vslam_map::World;
 
-fn write(path: &Path, text: &str) -> Result<(), SimError> {
-    std::fs::write(path, text).map_err(|e| SimError::io(path, e))
+fn write(path: &Path, text: &str) -> Result<(), EvalError> {
+    std::fs::write(path, text).map_err(|e| EvalError::io(path, e))
 }
 
 fn opt(v: Option<f64>) -> String {
@@ -113,7 +113,7 @@ pub fn map_csv(landmarks: &[EstimatedLandmark], world: &World) -> String {
 /// tz = qx = qy = 0, q = (0, 0, sin θ/2, cos θ/2)), after one `#` comment line.
 ///
 /// ```
-/// use vslam_sim::tum;
+/// use vslam_eval::tum;
 /// use vslam_geometry::Pose2;
 /// let text = tum(&[(0.5, Pose2::new(1.0, 2.0, std::f64::consts::PI))]);
 /// let row: Vec<f64> = text.lines().nth(1).unwrap().split(' ').map(|v| v.parse().unwrap()).collect();
@@ -165,10 +165,26 @@ pub fn track(records: &[StepRecord], which: Track) -> Vec<(f64, Pose2)> {
     records.iter().map(|r| (r.t, which.of(r))).collect()
 }
 
-/// Writes `summary.json` (pretty-printed).
-pub fn write_summary_json(path: impl AsRef<Path>, summary: &Summary) -> Result<(), SimError> {
+/// `summary.json` of a run: the [`Summary`] and, flattened into the same object, what the
+/// source says about itself (`info`, e.g. the seed of a simulation or the robot and
+/// options of a data-set run).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SummaryFile<'a, I: serde::Serialize> {
+    /// The source's description.
+    #[serde(flatten)]
+    pub info: &'a I,
+    /// The run's summary.
+    #[serde(flatten)]
+    pub summary: &'a Summary,
+}
+
+/// Writes a value as pretty-printed JSON.
+///
+/// # Errors
+/// [`EvalError::Json`], [`EvalError::Io`].
+pub fn write_json(path: impl AsRef<Path>, value: &impl serde::Serialize) -> Result<(), EvalError> {
     let path = path.as_ref();
-    let text = serde_json::to_string_pretty(summary).map_err(|source| SimError::Json {
+    let text = serde_json::to_string_pretty(value).map_err(|source| EvalError::Json {
         path: path.to_path_buf(),
         source,
     })?;
@@ -176,7 +192,7 @@ pub fn write_summary_json(path: impl AsRef<Path>, summary: &Summary) -> Result<(
 }
 
 /// Writes `steps.csv` (see [`steps_csv`]).
-pub fn write_steps_csv(path: impl AsRef<Path>, records: &[StepRecord]) -> Result<(), SimError> {
+pub fn write_steps_csv(path: impl AsRef<Path>, records: &[StepRecord]) -> Result<(), EvalError> {
     write(path.as_ref(), &steps_csv(records))
 }
 
@@ -185,7 +201,7 @@ pub fn write_map_csv(
     path: impl AsRef<Path>,
     landmarks: &[EstimatedLandmark],
     world: &World,
-) -> Result<(), SimError> {
+) -> Result<(), EvalError> {
     write(path.as_ref(), &map_csv(landmarks, world))
 }
 
@@ -194,40 +210,39 @@ pub fn write_tum(
     path: impl AsRef<Path>,
     records: &[StepRecord],
     which: Track,
-) -> Result<(), SimError> {
+) -> Result<(), EvalError> {
     write(path.as_ref(), &tum(&track(records, which)))
 }
 
-/// What a run writes: the files and the summary.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RunOutputs {
-    /// The run's summary (also in `summary.json`).
-    pub summary: Summary,
-    /// Every file written, in order.
-    pub files: Vec<PathBuf>,
-}
-
-/// Writes every output of one run into `dir` (created if needed): `summary.json`,
-/// `steps.csv`, `map.csv`, `truth.tum`, `odometry.tum`, `estimate.tum`, `map.svg`,
-/// `paths.svg`, `error_odometry.svg`, `error_estimate.svg`. `events` (e.g. fault
-/// intervals) are marked on the error figures.
+/// Writes every output of one run into `dir` (created if needed): `summary.json` (the
+/// summary with `info` flattened into it), `steps.csv`, `map.csv`, `truth.tum`,
+/// `odometry.tum`, `estimate.tum`, `map.svg`, `paths.svg`, `error_odometry.svg`,
+/// `error_estimate.svg`. The run's events (faults) are marked on the error figures.
+/// Returns the files written, in order.
+///
+/// # Errors
+/// [`EvalError::Io`], [`EvalError::Json`], [`EvalError::Plot`].
 pub fn write_run_outputs(
     dir: impl AsRef<Path>,
-    records: &[StepRecord],
-    landmarks: &[EstimatedLandmark],
-    world: &World,
-    events: &[TimeSpan],
-) -> Result<RunOutputs, SimError> {
+    run: &RunResult,
+    info: &impl serde::Serialize,
+) -> Result<Vec<PathBuf>, EvalError> {
     let dir = dir.as_ref();
-    std::fs::create_dir_all(dir).map_err(|e| SimError::io(dir, e))?;
-    let summary = Summary::compute(records, landmarks, world)?;
+    std::fs::create_dir_all(dir).map_err(|e| EvalError::io(dir, e))?;
     let mut files = Vec::new();
     let mut file = |name: &str| {
         let p = dir.join(name);
         files.push(p.clone());
         p
     };
-    write_summary_json(file("summary.json"), &summary)?;
+    let (records, landmarks, world) = (&run.records, &run.landmarks, &run.world);
+    write_json(
+        file("summary.json"),
+        &SummaryFile {
+            info,
+            summary: &run.summary,
+        },
+    )?;
     write_steps_csv(file("steps.csv"), records)?;
     write_map_csv(file("map.csv"), landmarks, world)?;
     for t in [Track::Truth, Track::Odometry, Track::Estimate] {
@@ -235,7 +250,17 @@ pub fn write_run_outputs(
     }
     figures::map_svg(file("map.svg"), records, landmarks, world)?;
     figures::paths_svg(file("paths.svg"), records, world)?;
-    figures::error_svg(file("error_odometry.svg"), records, Track::Odometry, events)?;
-    figures::error_svg(file("error_estimate.svg"), records, Track::Estimate, events)?;
-    Ok(RunOutputs { summary, files })
+    figures::error_svg(
+        file("error_odometry.svg"),
+        records,
+        Track::Odometry,
+        &run.events,
+    )?;
+    figures::error_svg(
+        file("error_estimate.svg"),
+        records,
+        Track::Estimate,
+        &run.events,
+    )?;
+    Ok(files)
 }

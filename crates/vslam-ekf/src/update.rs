@@ -1,0 +1,510 @@
+//! The measurement side of the filter: the stacked update, the NIS of one observation or
+//! of a set, the innovation covariance from the small blocks of P, and the guarded
+//! iterated update.
+
+use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::{Accum, Mat, MatRef, Par};
+
+use crate::error::{EkfError, Result};
+use crate::filter::{Ekf, Workspace, check_finite_mat, panel};
+use crate::kernel::sym_rank_update;
+use crate::observations::Observations;
+use crate::small::{
+    backward_solve_in_place, cholesky_into, forward_solve_into, quadratic_form_inverse,
+};
+use crate::types::{IteratedReport, IterationStop, UpdateReport};
+use crate::validate::{check_finite_slice, check_len, wrap_angle};
+
+impl Ekf {
+    /// Checks every Jacobian of `obs` against the state (known block, as many columns as
+    /// the block's dimension) and records the blocks' ranges in the workspace.
+    fn check_batch(&mut self, obs: &Observations) -> Result<()> {
+        let mut ranges = core::mem::take(&mut self.ws.ranges);
+        ranges.clear();
+        let mut result = Ok(());
+        for (i, block, cols) in obs.all_entries() {
+            // (Error messages are built only on failure: this runs on every update.)
+            let checked = self.block_range(block).and_then(|r| {
+                if r.len() != cols {
+                    return Err(EkfError::DimensionMismatch {
+                        what: format!("jacobian of {block} columns"),
+                        expected: r.len(),
+                        got: cols,
+                    });
+                }
+                Ok((r.start, r.len()))
+            });
+            match checked {
+                Ok(r) => ranges.push(r),
+                Err(e) => {
+                    result = Err(e.in_context(|| format!("observation {i}")));
+                    break;
+                }
+            }
+        }
+        self.ws.ranges = ranges;
+        result
+    }
+
+    /// The innovation covariance S = H P Hᵀ + R of observations `which` of `obs`, stacked
+    /// in that order, from the covariance blocks they touch: O(1) in n.
+    fn small_innovation_covariance(&self, obs: &Observations, which: &[usize]) -> Result<Mat<f64>> {
+        let p = self.p.view();
+        let mut ranges = Vec::new();
+        for &i in which {
+            let mut rs = Vec::new();
+            for (block, h) in obs.jacobians(i) {
+                let r = self
+                    .block_range(block)
+                    .map_err(|e| e.in_context(|| format!("observation {i}")))?;
+                check_len(&format!("jacobian of {block} columns"), r.len(), h.ncols())
+                    .map_err(|e| e.in_context(|| format!("observation {i}")))?;
+                rs.push(r);
+            }
+            ranges.push(rs);
+        }
+        let k: usize = which.iter().map(|&i| obs.obs_dim(i)).sum();
+        let mut s = Mat::<f64>::zeros(k, k);
+        let mut row = 0;
+        for (a, &ia) in which.iter().enumerate() {
+            let ma = obs.obs_dim(ia);
+            let mut col = 0;
+            for (b, &ib) in which.iter().enumerate() {
+                let mb = obs.obs_dim(ib);
+                // S_ab = Σ_q (Σ_p H_ap P_pq) H_bqᵀ (+ R_a when a = b).
+                let mut sab: Option<Mat<f64>> = None;
+                for ((_, hq), rq) in obs.jacobians(ib).zip(&ranges[b]) {
+                    let mut t: Option<Mat<f64>> = None;
+                    for ((_, hp), rp) in obs.jacobians(ia).zip(&ranges[a]) {
+                        let prod = hp * p.submatrix(rp.start, rq.start, rp.len(), rq.len());
+                        t = Some(match t {
+                            None => prod,
+                            Some(t) => t + prod,
+                        });
+                    }
+                    let Some(t) = t else { continue };
+                    let prod = &t * hq.transpose();
+                    sab = Some(match sab {
+                        None => prod,
+                        Some(s) => s + prod,
+                    });
+                }
+                let mut sab = sab.unwrap_or_else(|| Mat::zeros(ma, mb));
+                if a == b {
+                    sab += obs.noise(ia);
+                }
+                s.as_mut().submatrix_mut(row, col, ma, mb).copy_from(&sab);
+                col += mb;
+            }
+            row += ma;
+        }
+        Ok(Mat::from_fn(k, k, |i, j| 0.5 * (s[(i, j)] + s[(j, i)])))
+    }
+
+    /// The innovation covariance S = H P Hᵀ + R of the whole batch (Σ mᵢ square, with the
+    /// cross terms between observations), from the covariance blocks it touches: O(1) in n.
+    ///
+    /// # Errors
+    /// [`EkfError::UnknownBlock`], [`EkfError::DimensionMismatch`] (a Jacobian's columns
+    /// against its block).
+    pub fn innovation_covariance(&self, obs: &Observations) -> Result<Mat<f64>> {
+        let all: Vec<usize> = (0..obs.len()).collect();
+        self.small_innovation_covariance(obs, &all)
+    }
+
+    /// The normalized innovation squared yᵢᵀ Sᵢ⁻¹ yᵢ of observation `i` alone, without
+    /// changing anything (for gating against [`crate::chi2_quantile`] with mᵢ degrees of
+    /// freedom). O(1) in n.
+    ///
+    /// # Errors
+    /// [`EkfError::UnknownBlock`], [`EkfError::DimensionMismatch`],
+    /// [`EkfError::NotPositiveDefinite`] (S).
+    ///
+    /// # Panics
+    /// If `i ≥ obs.len()`.
+    pub fn nis(&self, obs: &Observations, i: usize) -> Result<f64> {
+        let s = self.small_innovation_covariance(obs, &[i])?;
+        quadratic_form_inverse(s.as_ref(), obs.innovation(i)).ok_or_else(|| not_pd(&s))
+    }
+
+    /// The joint NIS yᵀ S⁻¹ y of the whole batch with the full, correlated S (its χ²
+    /// degrees of freedom are [`Observations::dim`]): what joint-compatibility data
+    /// association tests. O(1) in n.
+    ///
+    /// # Errors
+    /// As [`nis`](Self::nis).
+    pub fn joint_nis(&self, obs: &Observations) -> Result<f64> {
+        let s = self.innovation_covariance(obs)?;
+        quadratic_form_inverse(s.as_ref(), obs.stacked_innovation()).ok_or_else(|| not_pd(&s))
+    }
+
+    /// The stacked update of every observation in the batch at once (several of the same
+    /// block are allowed): one rank-k update of P with k = Σ mᵢ, one pass over P instead
+    /// of one per observation. Equal, on linear problems, to the sequential updates.
+    ///
+    /// With C = P Hᵀ (n×k, gathered from each observation's listed column blocks),
+    /// S = H C + R = L Lᵀ, W = C L⁻ᵀ and v = L⁻¹ y: x ← x + W v, P ← P − W Wᵀ
+    /// (= P − K S Kᵀ with K = C S⁻¹), and NIS = vᵀ v. The Joseph form is an option
+    /// ([`UpdateOptions`](crate::UpdateOptions)). The updated mean is checked to be finite
+    /// before anything is committed. Once its buffers have grown to the largest problem
+    /// seen, the update allocates nothing.
+    ///
+    /// # Errors
+    /// [`EkfError::UnknownBlock`], [`EkfError::DimensionMismatch`], [`EkfError::NonFinite`]
+    /// (an intermediate result, or an updated mean that overflows),
+    /// [`EkfError::NotPositiveDefinite`] (S); the filter is unchanged on error.
+    pub fn update(&mut self, obs: &Observations) -> Result<UpdateReport> {
+        if obs.is_empty() {
+            return Ok(UpdateReport::default());
+        }
+        self.check_batch(obs)?;
+        let (n, k) = (self.dim(), obs.dim());
+        let joseph = self.options.joseph;
+        let p = self.p.view();
+        let Workspace {
+            c: cbuf,
+            w: wbuf,
+            k: kbuf,
+            u: ubuf,
+            s: sbuf,
+            l: lbuf,
+            ks: ksbuf,
+            a: abuf,
+            v,
+            dx,
+            signs,
+            ranges,
+            kernel,
+            ..
+        } = &mut self.ws;
+        // C = P Hᵀ from the non-zero column blocks of each observation's H.
+        let mut c = panel(cbuf, n, k);
+        let mut e = 0;
+        for i in 0..obs.len() {
+            let rows = obs.rows(i);
+            let mut cm = c.as_mut().subcols_mut(rows.start, rows.len());
+            for (q, (_, h)) in obs.jacobians(i).enumerate() {
+                let (start, len) = ranges[e + q];
+                matmul(
+                    cm.as_mut(),
+                    if q == 0 { Accum::Replace } else { Accum::Add },
+                    p.subcols(start, len),
+                    h.transpose(),
+                    1.0,
+                    Par::Seq,
+                );
+            }
+            e += obs.jacobians(i).len();
+        }
+        let c = MatRef::from_column_major_slice(cbuf, n, k);
+        check_finite_mat("P Hᵀ", c)?;
+        // S = H C + R, symmetrized.
+        let mut s = panel(sbuf, k, k);
+        let mut e = 0;
+        for i in 0..obs.len() {
+            let rows = obs.rows(i);
+            let m = rows.len();
+            let mut sm = s.as_mut().subrows_mut(rows.start, m);
+            for (q, (_, h)) in obs.jacobians(i).enumerate() {
+                let (start, len) = ranges[e + q];
+                matmul(
+                    sm.as_mut(),
+                    if q == 0 { Accum::Replace } else { Accum::Add },
+                    h,
+                    c.subrows(start, len),
+                    1.0,
+                    Par::Seq,
+                );
+            }
+            e += obs.jacobians(i).len();
+            let r = obs.noise(i);
+            for j in 0..m {
+                for ii in 0..m {
+                    s[(rows.start + ii, rows.start + j)] += r[(ii, j)];
+                }
+            }
+        }
+        for j in 0..k {
+            for i in 0..=j {
+                let m = 0.5 * (s[(i, j)] + s[(j, i)]);
+                s[(i, j)] = m;
+                s[(j, i)] = m;
+            }
+        }
+        let s = MatRef::from_column_major_slice(sbuf, k, k);
+        check_finite_mat("innovation covariance S", s)?;
+        cholesky_into(s, lbuf).map_err(|pivot| EkfError::NotPositiveDefinite {
+            what: "innovation covariance S".into(),
+            pivot,
+        })?;
+        let l = MatRef::from_column_major_slice(lbuf, k, k);
+        let y = obs.stacked_innovation();
+        forward_solve_into(lbuf, k, y, v);
+        let step_nis = v.iter().map(|x| x * x).sum::<f64>();
+        // W = C L⁻ᵀ, i.e. Wᵀ = L⁻¹ Cᵀ.
+        let mut w = panel(wbuf, n, k);
+        w.copy_from(c);
+        solve_lower_triangular_in_place(l, w.as_mut().transpose_mut(), Par::Seq);
+        let w = MatRef::from_column_major_slice(wbuf, n, k);
+        dx.clear();
+        dx.resize(n, 0.0);
+        signs.clear();
+        if !joseph {
+            for (kk, &vk) in v.iter().enumerate() {
+                let col = w.col(kk);
+                for (i, d) in dx.iter_mut().enumerate() {
+                    *d += col[i] * vk;
+                }
+            }
+            check_finite_mat("update factor W", w)?;
+            signs.resize(k, 1.0);
+            let mut u = panel(ubuf, n, k);
+            u.copy_from(w);
+        } else {
+            // K = C S⁻¹: Kᵀ = L⁻ᵀ Wᵀ.
+            let mut kg = panel(kbuf, n, k);
+            kg.copy_from(w);
+            solve_upper_triangular_in_place(l.transpose(), kg.as_mut().transpose_mut(), Par::Seq);
+            let kg = MatRef::from_column_major_slice(kbuf, n, k);
+            for (kk, &yk) in y.iter().enumerate() {
+                let col = kg.col(kk);
+                for (i, d) in dx.iter_mut().enumerate() {
+                    *d += col[i] * yk;
+                }
+            }
+            // A = C − ½ K S; P⁺ = P − (A Kᵀ + K Aᵀ) = P − X Xᵀ + Y Yᵀ with, per column,
+            // X = (αK + A/α)/√2, Y = (αK − A/α)/√2 and α balancing the two norms.
+            let mut ks = panel(ksbuf, n, k);
+            matmul(ks.as_mut(), Accum::Replace, kg, s, 1.0, Par::Seq);
+            let ks = MatRef::from_column_major_slice(ksbuf, n, k);
+            let mut u = panel(ubuf, n, 2 * k);
+            let h = core::f64::consts::FRAC_1_SQRT_2;
+            for kk in 0..k {
+                let (kc, cc, ksc) = (kg.col(kk), c.col(kk), ks.col(kk));
+                abuf.clear();
+                abuf.extend((0..n).map(|i| cc[i] - 0.5 * ksc[i]));
+                let na = abuf.iter().map(|x| x * x).sum::<f64>().sqrt();
+                let nk = (0..n).map(|i| kc[i] * kc[i]).sum::<f64>().sqrt();
+                let alpha = if na > 0.0 && nk > 0.0 {
+                    (na / nk).sqrt()
+                } else {
+                    1.0
+                };
+                for (i, &ai) in abuf.iter().enumerate() {
+                    let (p1, p2) = (alpha * kc[i], ai / alpha);
+                    u[(i, kk)] = h * (p1 + p2);
+                    u[(i, k + kk)] = h * (p1 - p2);
+                }
+            }
+            let u = MatRef::from_column_major_slice(ubuf, n, 2 * k);
+            check_finite_mat("Joseph update factor", u)?;
+            signs.extend((0..2 * k).map(|kk| if kk < k { 1.0 } else { -1.0 }));
+        }
+        check_finite_slice("state correction", dx)?;
+        // The new mean, x + dx, in place of dx (same rounding as x += dx).
+        for (d, x) in dx.iter_mut().zip(&self.x) {
+            *d += *x;
+        }
+        check_finite_slice("updated mean", dx)?;
+        let u = MatRef::from_column_major_slice(ubuf, n, signs.len());
+        // Validation is over: mutate.
+        let (data, ld, np) = self.p.raw_mut();
+        sym_rank_update(data, ld, np, u, signs, kernel);
+        self.x.copy_from_slice(dx);
+        self.wrap_angles();
+        Ok(UpdateReport {
+            step_nis,
+            step_dof: k,
+        })
+    }
+
+    /// After [`update`](Self::update) of `obs` (nothing in between): the prior term of the
+    /// MAP cost at the updated estimate, ‖x⁺ − x₀‖²_{P₀⁻¹} = wᵀ H P₀ Hᵀ w = wᵀ (S − R) w
+    /// with w = S⁻¹ y, from the update's own S factor: no P⁻¹ is formed.
+    fn last_prior_term(&self, obs: &Observations) -> f64 {
+        let k = obs.dim();
+        let mut w = self.ws.v.clone();
+        backward_solve_in_place(&self.ws.l, k, &mut w);
+        let s = MatRef::from_column_major_slice(&self.ws.s, k, k);
+        // (S − R) w, then wᵀ of it; R is block diagonal.
+        let mut total = 0.0;
+        for i in 0..obs.len() {
+            let rows = obs.rows(i);
+            let r = obs.noise(i);
+            for (ii, row) in rows.clone().enumerate() {
+                let mut t = 0.0;
+                for (j, wj) in w.iter().enumerate() {
+                    let rij = if rows.contains(&j) {
+                        r[(ii, j - rows.start)]
+                    } else {
+                        0.0
+                    };
+                    t += (s[(row, j)] - rij) * wj;
+                }
+                total += w[row] * t;
+            }
+        }
+        total
+    }
+
+    /// The measurement term of the MAP cost: Σ eᵢᵀ Rᵢ⁻¹ eᵢ over a linearization whose
+    /// innovations are the residuals eᵢ = zᵢ ⊖ hᵢ(x) at the iterate.
+    fn residual_cost(lin: &Observations) -> Option<f64> {
+        (0..lin.len())
+            .map(|i| quadratic_form_inverse(lin.noise(i), lin.innovation(i)))
+            .sum()
+    }
+
+    /// The iterated EKF's innovations for an update from this (prior) state that lands on
+    /// the next Gauss–Newton iterate: yᵢ = eᵢ − Σ_b H_b (x₀_b ⊟ x_b), with eᵢ and H at the
+    /// iterate `at` (angle differences wrapped).
+    fn iterated_innovations(&self, at: &Ekf, lin: &Observations, out: &mut Observations) {
+        out.clear();
+        for i in 0..lin.len() {
+            out.push_from(lin, i);
+        }
+        let rows_total = out.dim();
+        let mut y = out.stacked_innovation().to_vec();
+        debug_assert_eq!(y.len(), rows_total);
+        for i in 0..lin.len() {
+            let rows = lin.rows(i);
+            let mut t = vec![0.0; rows.len()];
+            let mut first = true;
+            for (block, h) in lin.jacobians(i) {
+                // (Blocks were checked by the update that produced `at`.)
+                let Ok(range) = self.block_range(block) else {
+                    continue;
+                };
+                let d: Vec<f64> = range
+                    .clone()
+                    .map(|idx| {
+                        let diff = self.x[idx] - at.x[idx];
+                        if self.is_angle(idx) {
+                            wrap_angle(diff)
+                        } else {
+                            diff
+                        }
+                    })
+                    .collect();
+                for (r, tr) in t.iter_mut().enumerate() {
+                    let mut acc = h[(r, 0)] * d[0];
+                    for (j, dj) in d.iter().enumerate().skip(1) {
+                        acc += h[(r, j)] * dj;
+                    }
+                    *tr = if first { acc } else { *tr + acc };
+                }
+                first = false;
+            }
+            for (r, tr) in t.iter().enumerate() {
+                y[rows.start + r] -= tr;
+            }
+        }
+        out.innovation_mut().copy_from_slice(&y);
+    }
+
+    /// The guarded iterated update (Gauss–Newton on the step's MAP cost
+    /// J(x) = ‖x − x₀‖²_{P₀⁻¹} + Σ ‖zᵢ ⊖ hᵢ(x)‖²_{Rᵢ⁻¹}, x₀ and P₀ this filter's state).
+    ///
+    /// `obs` is the batch linearized at the current state; the first update with it is the
+    /// plain EKF step. After each update, `relinearize(at, out)` is asked to push into
+    /// `out` (empty) the same observations — the same blocks, in the same order —
+    /// linearized at the new estimate `at`, with innovations that are the plain residuals
+    /// zᵢ ⊖ hᵢ(at); it returns `false` if it cannot (the iterations stop). Those residuals
+    /// give the cost J at `at`, and their linearization the iterated EKF's innovations of
+    /// the next update from the prior — up to `max_linearizations` updates in all, so the
+    /// callback is called at most `max_linearizations` times. A new iterate is kept only
+    /// if it lowers J; the first that does not ends the iterations. The kept iterate's
+    /// filter becomes the state. With `max_linearizations ≤ 1`, or an empty batch, this is
+    /// [`update`](Self::update) and the callback is not called.
+    ///
+    /// J needs no P⁻¹: an iterate is x₀ + P₀ Hᵀ w with w = S⁻¹ y, so its prior term is
+    /// wᵀ (S − R) w, from the small blocks of the update. Each relinearization costs a copy
+    /// of the filter and one update (O(n²)), kept or not.
+    ///
+    /// # Errors
+    /// The first update's errors ([`update`](Self::update)); the filter is unchanged then.
+    /// Later failures only end the iterations ([`IteratedReport::stop`]).
+    pub fn update_iterated<F>(
+        &mut self,
+        obs: &Observations,
+        max_linearizations: usize,
+        mut relinearize: F,
+    ) -> Result<IteratedReport>
+    where
+        F: FnMut(&Ekf, &mut Observations) -> bool,
+    {
+        let mut kept = self.clone();
+        let first = kept.update(obs)?;
+        let mut report = IteratedReport {
+            first,
+            last: first,
+            kept: 0,
+            cost: None,
+            stop: IterationStop::Limit,
+        };
+        if max_linearizations <= 1 || obs.is_empty() {
+            *self = kept;
+            return Ok(report);
+        }
+        let mut lin = Observations::new();
+        let plain = if relinearize(&kept, &mut lin) && lin.same_structure(obs) {
+            Self::residual_cost(&lin).map(|m| kept.last_prior_term(obs) + m)
+        } else {
+            None
+        };
+        let Some(plain) = plain else {
+            report.stop = IterationStop::Unlinearizable;
+            *self = kept;
+            return Ok(report);
+        };
+        let mut cost = plain;
+        let mut next = Observations::new();
+        let mut lin_next = Observations::new();
+        for _ in 1..max_linearizations {
+            self.iterated_innovations(&kept, &lin, &mut next);
+            let mut candidate = self.clone();
+            let Ok(candidate_report) = candidate.update(&next) else {
+                report.stop = IterationStop::UpdateRefused;
+                break;
+            };
+            lin_next.clear();
+            let c = if relinearize(&candidate, &mut lin_next) && lin_next.same_structure(obs) {
+                Self::residual_cost(&lin_next).map(|m| candidate.last_prior_term(&next) + m)
+            } else {
+                None
+            };
+            match c {
+                Some(c) if c < cost => {
+                    kept = candidate;
+                    cost = c;
+                    core::mem::swap(&mut lin, &mut lin_next);
+                    report.kept += 1;
+                    report.last = candidate_report;
+                }
+                Some(_) => {
+                    report.stop = IterationStop::CostRose;
+                    break;
+                }
+                None => {
+                    report.stop = IterationStop::Unlinearizable;
+                    break;
+                }
+            }
+        }
+        report.cost = Some((plain, cost));
+        *self = kept;
+        Ok(report)
+    }
+}
+
+fn not_pd(s: &Mat<f64>) -> EkfError {
+    let mut l = Vec::new();
+    let pivot = cholesky_into(s.as_ref(), &mut l).err().unwrap_or(0);
+    EkfError::NotPositiveDefinite {
+        what: "innovation covariance S".into(),
+        pivot,
+    }
+}

@@ -1,0 +1,312 @@
+//! The one summary of a run, whatever its source: accuracy (ATE, aligned ATE, final and
+//! largest errors, heading), consistency (NEES, NIS), the map, what the observations did,
+//! faults and time. Written as `summary.json`.
+
+use serde::Serialize;
+
+use crate::EvalError;
+use crate::align::{aligned_ate_rmse, ate_rmse};
+use crate::metrics::{
+    EstimatedLandmark, NeesBand, StepErrors, StepRecord, landmark_errors, landmark_rmse, mean, rms,
+    step_errors,
+};
+use crate::runner::FaultOutcome;
+use vslam_map::World;
+
+/// What the observations of a run did, summed over its steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct ObservationCounts {
+    /// Observations given to the pipeline.
+    #[serde(rename = "observations")]
+    pub total: usize,
+    /// Observations that updated a landmark.
+    #[serde(rename = "observations_matched")]
+    pub matched: usize,
+    /// Matches to a landmark of another true landmark (by the source's truth, where it
+    /// has one).
+    pub wrong_matches: usize,
+    /// Observations of a mapped landmark that failed the gate.
+    #[serde(rename = "observations_gated_out")]
+    pub gated_out: usize,
+    /// Observations the pipeline could not use.
+    #[serde(rename = "observations_rejected")]
+    pub rejected: usize,
+    /// Buffered later views applied after their landmark's initialization.
+    #[serde(rename = "observations_replayed")]
+    pub replayed: usize,
+    /// Buffered later views that failed the gate when replayed.
+    #[serde(rename = "observations_replay_gated")]
+    pub replay_gated: usize,
+    /// Landmarks created.
+    pub landmarks_initialized: usize,
+    /// Landmarks removed (retired or pushed out by the map limit).
+    pub landmarks_removed: usize,
+}
+
+/// The summary of a run. Optional values are `null` when undefined (no landmark with a
+/// known truth, no NEES, no update, an alignment that cannot be formed).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Summary {
+    /// Pipeline steps run.
+    pub steps: u64,
+    /// Records evaluated against the truth.
+    pub evaluated_records: usize,
+    /// Time from the first step to the last record \[s\].
+    pub duration_s: f64,
+    /// Landmarks in the true world.
+    pub landmarks_true: usize,
+    /// Landmarks in the map at the end.
+    pub landmarks_mapped: usize,
+    /// Landmarks in the map with no Euclidean point (an inverse depth ≤ 0), left out of
+    /// the map file and the landmark RMSE.
+    pub landmarks_without_position: usize,
+    /// ATE of the baseline (dead reckoning): RMSE of its position error \[m\].
+    pub ate_odometry_m: f64,
+    /// ATE of the estimate \[m\].
+    pub ate_estimate_m: f64,
+    /// ATE of the baseline after a best-fit SE(2) alignment (path shape only) \[m\].
+    pub ate_aligned_odometry_m: Option<f64>,
+    /// ATE of the estimate after a best-fit SE(2) alignment \[m\].
+    pub ate_aligned_estimate_m: Option<f64>,
+    /// Final position error of the baseline \[m\].
+    pub final_error_odometry_m: f64,
+    /// Final position error of the estimate \[m\].
+    pub final_error_estimate_m: f64,
+    /// Largest position error of the baseline \[m\].
+    pub max_error_odometry_m: f64,
+    /// Largest position error of the estimate \[m\].
+    pub max_error_estimate_m: f64,
+    /// RMSE of the baseline's heading error \[deg\].
+    pub heading_rmse_odometry_deg: f64,
+    /// RMSE of the estimate's heading error \[deg\].
+    pub heading_rmse_estimate_deg: f64,
+    /// |final heading error| of the baseline \[deg\].
+    pub final_heading_error_odometry_deg: f64,
+    /// |final heading error| of the estimate \[deg\].
+    pub final_heading_error_estimate_deg: f64,
+    /// RMSE of the mapped landmarks' position errors \[m\].
+    pub landmark_rmse_m: Option<f64>,
+    /// Mean robot NEES over the records where it is defined (3 for a consistent filter).
+    pub mean_nees: Option<f64>,
+    /// Records with a defined NEES.
+    pub nees_steps: usize,
+    /// Fraction of those records with NEES inside the two-sided 95 % χ²(3) interval.
+    pub nees_fraction_in_95: Option<f64>,
+    /// Mean NIS over the records with an update.
+    pub mean_nis: Option<f64>,
+    /// Mean of NIS / dof over the records with an update (1 for a consistent filter).
+    pub mean_nis_per_dof: Option<f64>,
+    /// Mean wall-clock time per pipeline step \[ms\].
+    pub ms_per_step: f64,
+    /// Total wall-clock time of the pipeline steps \[s\].
+    pub total_seconds: f64,
+    /// What the observations did.
+    #[serde(flatten)]
+    pub observations: ObservationCounts,
+    /// How the estimate recovered from each fault of the run.
+    pub faults: Vec<FaultOutcome>,
+    /// Times \[s\] of the steps where the pipeline suspected an odometry failure.
+    pub fault_detections_s: Vec<f64>,
+}
+
+/// What [`Summary::compute`] needs besides the records.
+#[derive(Debug, Clone, Copy)]
+pub struct RunTotals<'a> {
+    /// Pipeline steps run.
+    pub steps: u64,
+    /// Time of the first step \[s\].
+    pub first_t: f64,
+    /// Wall-clock time of all pipeline steps \[s\].
+    pub seconds: f64,
+    /// Landmarks in the map at the end.
+    pub landmarks_mapped: usize,
+    /// What the observations did.
+    pub observations: ObservationCounts,
+    /// Fault recoveries.
+    pub faults: &'a [FaultOutcome],
+    /// Fault detection times \[s\].
+    pub fault_detections: &'a [f64],
+}
+
+impl Summary {
+    /// Summarizes a run from its records, its final map (landmarks with a point), the true
+    /// world and its totals.
+    ///
+    /// # Errors
+    /// [`EvalError::InvalidInput`] on an empty record list.
+    pub fn compute(
+        records: &[StepRecord],
+        landmarks: &[EstimatedLandmark],
+        world: &World,
+        totals: &RunTotals<'_>,
+    ) -> Result<Self, EvalError> {
+        let Some(last) = records.last() else {
+            return Err(EvalError::InvalidInput {
+                reason: "no step records: nothing had a truth to evaluate against".into(),
+            });
+        };
+        let errors = step_errors(records);
+        let fin = errors.last().ok_or_else(|| EvalError::InvalidInput {
+            reason: "no step records".into(),
+        })?;
+        let nees: Vec<f64> = errors.iter().filter_map(|e| e.nees).collect();
+        let band3 = NeesBand::new(1, 3, 0.95)?;
+        let nis: Vec<(f64, usize)> = records
+            .iter()
+            .filter_map(|r| r.nis.map(|n| (n, r.nis_dof)))
+            .collect();
+        let max = |f: fn(&StepErrors) -> f64| errors.iter().map(f).fold(0.0, f64::max);
+        let xy = |p: &vslam_geometry::Pose2| (p.x, p.y);
+        let truth: Vec<_> = records.iter().map(|r| xy(&r.truth)).collect();
+        let est: Vec<_> = records.iter().map(|r| xy(&r.estimate)).collect();
+        let odo: Vec<_> = records.iter().map(|r| xy(&r.odometry)).collect();
+        Ok(Self {
+            steps: totals.steps,
+            evaluated_records: records.len(),
+            duration_s: last.t - totals.first_t,
+            landmarks_true: world.len(),
+            landmarks_mapped: totals.landmarks_mapped,
+            landmarks_without_position: totals.landmarks_mapped.saturating_sub(landmarks.len()),
+            ate_odometry_m: ate_rmse(&odo, &truth).unwrap_or(f64::NAN),
+            ate_estimate_m: ate_rmse(&est, &truth).unwrap_or(f64::NAN),
+            ate_aligned_odometry_m: aligned_ate_rmse(&odo, &truth),
+            ate_aligned_estimate_m: aligned_ate_rmse(&est, &truth),
+            final_error_odometry_m: fin.odometry_error,
+            final_error_estimate_m: fin.estimate_error,
+            max_error_odometry_m: max(|e| e.odometry_error),
+            max_error_estimate_m: max(|e| e.estimate_error),
+            heading_rmse_odometry_deg: rms(errors.iter().map(|e| e.odometry_heading_error))
+                .unwrap_or(0.0)
+                .to_degrees(),
+            heading_rmse_estimate_deg: rms(errors.iter().map(|e| e.estimate_heading_error))
+                .unwrap_or(0.0)
+                .to_degrees(),
+            final_heading_error_odometry_deg: fin.odometry_heading_error.abs().to_degrees(),
+            final_heading_error_estimate_deg: fin.estimate_heading_error.abs().to_degrees(),
+            landmark_rmse_m: landmark_rmse(&landmark_errors(landmarks, world)),
+            mean_nees: mean(nees.iter().copied()),
+            nees_steps: nees.len(),
+            nees_fraction_in_95: (!nees.is_empty()).then(|| {
+                nees.iter().filter(|&&n| band3.contains(n)).count() as f64 / nees.len() as f64
+            }),
+            mean_nis: mean(nis.iter().map(|(n, _)| *n)),
+            mean_nis_per_dof: mean(
+                nis.iter()
+                    .filter(|(_, d)| *d > 0)
+                    .map(|(n, d)| n / *d as f64),
+            ),
+            ms_per_step: 1e3 * totals.seconds / totals.steps.max(1) as f64,
+            total_seconds: totals.seconds,
+            observations: totals.observations,
+            faults: totals.faults.to_vec(),
+            fault_detections_s: totals.fault_detections.to_vec(),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::tests::record;
+    use nalgebra::{Matrix3, Vector3};
+    use vslam_geometry::Pose2;
+
+    #[test]
+    fn hand_computed_summary() {
+        let o = Pose2::identity();
+        let records = [
+            // Odometry errors 0, 3, 4 → ATE √(25/3); estimate errors 0, 0.1, 0.2.
+            record(0.0, o, o, o),
+            StepRecord {
+                nis: Some(4.0),
+                nis_dof: 2,
+                ..record(0.1, o, Pose2::new(3.0, 0.0, 0.0), Pose2::new(0.1, 0.0, 0.0))
+            },
+            StepRecord {
+                nis: Some(2.0),
+                nis_dof: 4,
+                ..record(
+                    0.2,
+                    Pose2::new(1.0, 1.0, 3.1),
+                    Pose2::new(1.0, 5.0, -3.1),
+                    Pose2::new(1.0, 1.2, 3.0),
+                )
+            },
+        ];
+        let world = World::from_positions([Vector3::new(1.0, 2.0, 3.0), Vector3::zeros()]);
+        let landmarks = [
+            EstimatedLandmark {
+                feature_id: 0,
+                mean: Vector3::new(1.0, 2.0, 3.3),
+                cov: Matrix3::identity() * 0.04,
+            },
+            EstimatedLandmark {
+                feature_id: 1,
+                mean: Vector3::new(0.4, 0.0, 0.0),
+                cov: Matrix3::identity(),
+            },
+        ];
+        let totals = RunTotals {
+            steps: 3,
+            first_t: 0.0,
+            seconds: 0.006,
+            landmarks_mapped: 2,
+            observations: ObservationCounts::default(),
+            faults: &[],
+            fault_detections: &[],
+        };
+        let s = Summary::compute(&records, &landmarks, &world, &totals).unwrap();
+        assert_eq!((s.steps, s.evaluated_records), (3, 3));
+        assert_eq!((s.landmarks_true, s.landmarks_mapped), (2, 2));
+        assert!((s.ate_odometry_m - (25.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!((s.ate_estimate_m - (0.05f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!((s.final_error_odometry_m - 4.0).abs() < 1e-12);
+        assert!((s.final_error_estimate_m - 0.2).abs() < 1e-12);
+        assert!((s.max_error_odometry_m - 4.0).abs() < 1e-12);
+        // Heading errors wrap: −3.1 − 3.1 = −6.2 ≡ 2π − 6.2 ≈ 0.0832.
+        let wrapped = 2.0 * std::f64::consts::PI - 6.2;
+        assert!((s.final_heading_error_odometry_deg - wrapped.to_degrees()).abs() < 1e-9);
+        assert!((s.final_heading_error_estimate_deg - 0.1f64.to_degrees()).abs() < 1e-9);
+        // NEES: 0, 0.01/0.01 = 1, 0.04/0.04 + 0.01/0.0025 = 5.
+        assert!((s.mean_nees.unwrap() - 2.0).abs() < 1e-9);
+        assert_eq!(s.nees_steps, 3);
+        // 0 is outside [0.2158, 9.348]; 1 and 5 are inside.
+        assert!((s.nees_fraction_in_95.unwrap() - 2.0 / 3.0).abs() < 1e-12);
+        assert_eq!(s.mean_nis, Some(3.0));
+        assert_eq!(s.mean_nis_per_dof, Some(1.25));
+        // Landmark errors 0.3 and 0.4: RMSE √(0.125).
+        assert!((s.landmark_rmse_m.unwrap() - 0.125f64.sqrt()).abs() < 1e-12);
+        assert!((s.ms_per_step - 2.0).abs() < 1e-12);
+        let json = serde_json::to_value(&s).unwrap();
+        for key in [
+            "steps",
+            "landmarks_true",
+            "landmarks_mapped",
+            "ate_odometry_m",
+            "ate_estimate_m",
+            "final_error_odometry_m",
+            "final_error_estimate_m",
+            "landmark_rmse_m",
+            "mean_nees",
+            "mean_nis",
+            "ms_per_step",
+            "heading_rmse_estimate_deg",
+        ] {
+            assert!(json.get(key).is_some(), "summary.json lacks {key}");
+        }
+    }
+
+    #[test]
+    fn an_empty_run_is_an_error() {
+        let totals = RunTotals {
+            steps: 0,
+            first_t: 0.0,
+            seconds: 0.0,
+            landmarks_mapped: 0,
+            observations: ObservationCounts::default(),
+            faults: &[],
+            fault_detections: &[],
+        };
+        assert!(Summary::compute(&[], &[], &World::default(), &totals).is_err());
+    }
+}

@@ -1,0 +1,83 @@
+//! The one place where a measurement becomes a linearized observation for the filter:
+//! the model's prediction and Jacobians at a state, the residual, the noise for that
+//! measurement, and — with observability-constrained Jacobians — the projection that
+//! makes them blind to the unobservable directions.
+
+use nalgebra::{SMatrix, SVector};
+use vslam_ekf::{Block, BlockId, Ekf, Observations};
+use vslam_sensors::ObservationModel;
+
+use crate::gauge::Gauge;
+use crate::state::view;
+use crate::{LandmarkId, MapError};
+
+/// Where the sensor was when the measurement was taken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Viewpoint {
+    /// The robot's current pose (the first three components of the robot block).
+    Robot,
+    /// A clone of a past pose (a buffered view replayed later).
+    Clone(BlockId),
+}
+
+/// Pushes onto `out` the observation `z` (taken at `setting` from `from`) of `landmark`,
+/// linearized at the state of `at`; its innovation is the residual z ⊖ h(at).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn push_observation<O, const R: usize, const Z: usize, const L: usize>(
+    sensor: &O,
+    gauge: Option<&Gauge<R>>,
+    at: &Ekf,
+    setting: &O::Setting,
+    z: &SVector<f64, Z>,
+    landmark: LandmarkId,
+    from: Viewpoint,
+    out: &mut Observations,
+) -> Result<(), MapError>
+where
+    O: ObservationModel<Z, L>,
+{
+    let l = SVector::<f64, L>::from_column_slice(at.block_mean(landmark)?);
+    let noise = sensor.noise_for(z);
+    match from {
+        Viewpoint::Robot => {
+            let r = at.robot_mean();
+            let pose = vslam_geometry::Pose2::new(r[0], r[1], r[2]);
+            let lin = sensor.linearize(setting, &pose, &l)?;
+            let y = sensor.residual(z, &lin.z);
+            // The pose is the first three components of the robot state.
+            let mut h_r = SMatrix::<f64, Z, R>::zeros();
+            h_r.fixed_view_mut::<Z, 3>(0, 0).copy_from(&lin.d_robot);
+            let mut h_l = lin.d_landmark;
+            if let Some(g) = gauge {
+                (h_r, h_l) = g.constrain(Block::Robot, landmark, &h_r, &h_l);
+            }
+            out.push(
+                y.as_slice(),
+                &[
+                    (Block::Robot, view(&h_r)),
+                    (Block::Id(landmark), view(&h_l)),
+                ],
+                view(&noise),
+            )?;
+        }
+        Viewpoint::Clone(clone) => {
+            let c = at.block_mean(clone)?;
+            let pose = vslam_geometry::Pose2::new(c[0], c[1], c[2]);
+            let lin = sensor.linearize(setting, &pose, &l)?;
+            let y = sensor.residual(z, &lin.z);
+            let (mut h_c, mut h_l) = (lin.d_robot, lin.d_landmark);
+            if let Some(g) = gauge {
+                (h_c, h_l) = g.constrain(Block::Id(clone), landmark, &h_c, &h_l);
+            }
+            out.push(
+                y.as_slice(),
+                &[
+                    (Block::Id(clone), view(&h_c)),
+                    (Block::Id(landmark), view(&h_l)),
+                ],
+                view(&noise),
+            )?;
+        }
+    }
+    Ok(())
+}

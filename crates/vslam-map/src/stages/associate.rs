@@ -1,0 +1,215 @@
+//! Stage 2: validate the step's observations and match them to mapped landmarks (paper
+//! §IV.A step 3) — by feature id, by nearest neighbour, or by joint compatibility — each
+//! match gated by its NIS. The matched observations' linearizations are left, in match
+//! order, in the batch the update will use.
+
+use std::collections::HashMap;
+
+use vslam_ekf::Observations;
+use vslam_sensors::InverseModel;
+
+use crate::association::{Candidate, jcbb, nearest_neighbour};
+use crate::config::Association;
+use crate::linearize::{Viewpoint, push_observation};
+use crate::report::{Measurement, Rejection};
+use crate::stages::Context;
+use crate::state::MapState;
+use crate::{LandmarkId, MapError};
+
+/// One observation matched to a landmark.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Matched {
+    /// Its index in the step's input.
+    pub(crate) index: usize,
+    /// The landmark.
+    pub(crate) landmark: LandmarkId,
+    /// Its NIS at the prior.
+    pub(crate) nis: f64,
+}
+
+/// The association's result.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub(crate) struct Matches {
+    /// Matched observations; the i-th is observation i of the linearized batch.
+    pub(crate) matched: Vec<Matched>,
+    /// Observations of a mapped landmark that failed the gate: (index, landmark, NIS).
+    pub(crate) gated: Vec<(usize, LandmarkId, f64)>,
+    /// Observations that could not be linearized or gated.
+    pub(crate) rejected: Vec<Rejection>,
+}
+
+impl Matches {
+    /// The usable observations (indices below `n`) that were not matched, gated or
+    /// rejected here: what the initialization gets.
+    pub(crate) fn unmatched(&self, usable: &[usize], n: usize) -> Vec<usize> {
+        let mut taken = vec![false; n];
+        let indices = self.matched.iter().map(|m| m.index);
+        let indices = indices.chain(self.gated.iter().map(|g| g.0));
+        for i in indices.chain(self.rejected.iter().map(|r| r.index)) {
+            if let Some(t) = taken.get_mut(i) {
+                *t = true;
+            }
+        }
+        usable.iter().copied().filter(|&i| !taken[i]).collect()
+    }
+}
+
+/// The indices of the usable observations, and the rejections of the others (a
+/// measurement or setting the model refuses).
+pub(crate) fn validate<O, const Z: usize, const L: usize>(
+    sensor: &O,
+    observations: &[Measurement<O::Setting, Z>],
+) -> (Vec<usize>, Vec<Rejection>)
+where
+    O: InverseModel<Z, L>,
+{
+    let mut usable = Vec::with_capacity(observations.len());
+    let mut rejected = Vec::new();
+    for (i, m) in observations.iter().enumerate() {
+        match sensor
+            .validate_measurement(&m.z)
+            .and_then(|_| sensor.validate_setting(&m.setting))
+        {
+            Ok(()) => usable.push(i),
+            Err(e) => rejected.push(Rejection {
+                index: i,
+                error: e.into(),
+            }),
+        }
+    }
+    (usable, rejected)
+}
+
+/// Matches the usable observations (`usable`, indices into `observations`) to the map,
+/// gating each at `gate` (the χ² threshold for Z degrees of freedom). `lin` is cleared
+/// and receives the matched observations' linearizations.
+pub(crate) fn run<O, const R: usize, const Z: usize, const L: usize>(
+    ctx: Context<'_, O>,
+    state: &MapState<R>,
+    observations: &[Measurement<O::Setting, Z>],
+    usable: &[usize],
+    lin: &mut Observations,
+) -> Matches
+where
+    O: InverseModel<Z, L>,
+{
+    let Context {
+        sensor,
+        config,
+        gate,
+    } = ctx;
+    lin.clear();
+    let mut out = Matches::default();
+    let gauge = state.gauge.as_ref();
+    let linearize = |m: &Measurement<O::Setting, Z>, id, batch: &mut Observations| {
+        push_observation::<O, R, Z, L>(
+            sensor,
+            gauge,
+            &state.ekf,
+            &m.setting,
+            &m.z,
+            id,
+            Viewpoint::Robot,
+            batch,
+        )
+    };
+    if config.association == Association::Known {
+        for &i in usable {
+            let m = &observations[i];
+            if m.feature.is_none() {
+                out.rejected.push(Rejection {
+                    index: i,
+                    error: MapError::NoFeatureId { index: i },
+                });
+                continue;
+            }
+            let Some(id) = state.landmark_of(m.feature) else {
+                continue;
+            };
+            if let Err(error) = linearize(m, id, lin) {
+                out.rejected.push(Rejection { index: i, error });
+                continue;
+            }
+            let j = lin.len() - 1;
+            match state.ekf.nis(lin, j) {
+                Ok(nis) if nis <= gate => out.matched.push(Matched {
+                    index: i,
+                    landmark: id,
+                    nis,
+                }),
+                Ok(nis) => {
+                    out.gated.push((i, id, nis));
+                    lin.truncate(j);
+                }
+                Err(e) => {
+                    out.rejected.push(Rejection {
+                        index: i,
+                        error: e.into(),
+                    });
+                    lin.truncate(j);
+                }
+            }
+        }
+        return out;
+    }
+    // Without identities: every (observation, landmark) pair inside the gate is a
+    // candidate, kept linearized in `cands`.
+    let ids: Vec<LandmarkId> = state.landmarks.keys().copied().collect();
+    let mut cands = Observations::new();
+    let mut at: HashMap<(usize, usize), (usize, f64)> = HashMap::new();
+    let mut candidates = Vec::with_capacity(usable.len());
+    for &i in usable {
+        let mut cs = Vec::new();
+        for (k, &id) in ids.iter().enumerate() {
+            if linearize(&observations[i], id, &mut cands).is_err() {
+                continue;
+            }
+            let j = cands.len() - 1;
+            match state.ekf.nis(&cands, j) {
+                Ok(nis) if nis <= gate => {
+                    cs.push(Candidate { landmark: k, nis });
+                    at.insert((i, k), (j, nis));
+                }
+                _ => cands.truncate(j),
+            }
+        }
+        candidates.push(cs);
+    }
+    let chosen = match config.association {
+        Association::Jcbb { max_nodes } => {
+            let p = config.gate_probability;
+            let limits = crate::association::JcbbConfig {
+                max_nodes: max_nodes.get(),
+            };
+            let mut joint = Observations::new();
+            jcbb(&candidates, &limits, |hyp| {
+                joint.clear();
+                for &(j, k) in hyp {
+                    joint.push_from(&cands, at.get(&(usable[j], k))?.0);
+                }
+                let nis = state.ekf.joint_nis(&joint).ok()?;
+                let threshold = vslam_ekf::chi2_quantile(Z * hyp.len(), p).ok()?;
+                (nis <= threshold).then_some(nis)
+            })
+        }
+        _ => nearest_neighbour(&candidates),
+    };
+    for (j, choice) in chosen.into_iter().enumerate() {
+        let i = usable[j];
+        if let Some(k) = choice
+            && let Some(&(c, nis)) = at.get(&(i, k))
+        {
+            lin.push_from(&cands, c);
+            out.matched.push(Matched {
+                index: i,
+                landmark: ids[k],
+                nis,
+            });
+        } else if let Some(id) = state.landmark_of(observations[i].feature) {
+            // Its feature is mapped but no landmark took it: do not buffer it (that
+            // would duplicate the landmark); report it as gated out.
+            out.gated.push((i, id, f64::INFINITY));
+        }
+    }
+    out
+}
