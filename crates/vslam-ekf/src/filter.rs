@@ -574,11 +574,16 @@ impl Ekf {
         if components.is_empty() {
             return Err(EkfError::EmptyBlock("cloned components".into()));
         }
-        check_len(
-            "cloned components (end within the source block)",
-            range.len(),
-            components.end.max(range.len()),
-        )?;
+        if components.end > range.len() {
+            return Err(EkfError::DimensionMismatch {
+                what: format!(
+                    "cloned components {}..{} of {source} (its dimension)",
+                    components.start, components.end
+                ),
+                expected: range.len(),
+                got: components.end,
+            });
+        }
         let (start, d) = (range.start + components.start, components.len());
         let angles: Vec<usize> = self
             .block_angles(source)?

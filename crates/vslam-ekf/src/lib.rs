@@ -128,6 +128,7 @@
 mod error;
 mod filter;
 mod gating;
+mod innovation;
 mod kernel;
 mod observations;
 mod small;

@@ -1,12 +1,11 @@
-//! The measurement side of the filter: the stacked update, the NIS of one observation or
-//! of a set, the innovation covariance from the small blocks of P, and the guarded
-//! iterated update.
+//! The update of the filter: the stacked update of a batch of observations (one
+//! symmetric rank-k pass over P, no allocation once warm) and the guarded iterated update.
 
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
-use faer::{Accum, Mat, MatRef, Par};
+use faer::{Accum, MatRef, Par};
 
 use crate::error::{EkfError, Result};
 use crate::filter::{Ekf, Workspace, check_finite_mat, panel};
@@ -16,7 +15,7 @@ use crate::small::{
     backward_solve_in_place, cholesky_into, forward_solve_into, quadratic_form_inverse,
 };
 use crate::types::{IteratedReport, IterationStop, UpdateReport};
-use crate::validate::{check_finite_slice, check_len, wrap_angle};
+use crate::validate::{check_finite_slice, wrap_angle};
 
 impl Ekf {
     /// Checks every Jacobian of `obs` against the state (known block, as many columns as
@@ -47,98 +46,6 @@ impl Ekf {
         }
         self.ws.ranges = ranges;
         result
-    }
-
-    /// The innovation covariance S = H P Hᵀ + R of observations `which` of `obs`, stacked
-    /// in that order, from the covariance blocks they touch: O(1) in n.
-    fn small_innovation_covariance(&self, obs: &Observations, which: &[usize]) -> Result<Mat<f64>> {
-        let p = self.p.view();
-        let mut ranges = Vec::new();
-        for &i in which {
-            let mut rs = Vec::new();
-            for (block, h) in obs.jacobians(i) {
-                let r = self
-                    .block_range(block)
-                    .map_err(|e| e.in_context(|| format!("observation {i}")))?;
-                check_len(&format!("jacobian of {block} columns"), r.len(), h.ncols())
-                    .map_err(|e| e.in_context(|| format!("observation {i}")))?;
-                rs.push(r);
-            }
-            ranges.push(rs);
-        }
-        let k: usize = which.iter().map(|&i| obs.obs_dim(i)).sum();
-        let mut s = Mat::<f64>::zeros(k, k);
-        let mut row = 0;
-        for (a, &ia) in which.iter().enumerate() {
-            let ma = obs.obs_dim(ia);
-            let mut col = 0;
-            for (b, &ib) in which.iter().enumerate() {
-                let mb = obs.obs_dim(ib);
-                // S_ab = Σ_q (Σ_p H_ap P_pq) H_bqᵀ (+ R_a when a = b).
-                let mut sab: Option<Mat<f64>> = None;
-                for ((_, hq), rq) in obs.jacobians(ib).zip(&ranges[b]) {
-                    let mut t: Option<Mat<f64>> = None;
-                    for ((_, hp), rp) in obs.jacobians(ia).zip(&ranges[a]) {
-                        let prod = hp * p.submatrix(rp.start, rq.start, rp.len(), rq.len());
-                        t = Some(match t {
-                            None => prod,
-                            Some(t) => t + prod,
-                        });
-                    }
-                    let Some(t) = t else { continue };
-                    let prod = &t * hq.transpose();
-                    sab = Some(match sab {
-                        None => prod,
-                        Some(s) => s + prod,
-                    });
-                }
-                let mut sab = sab.unwrap_or_else(|| Mat::zeros(ma, mb));
-                if a == b {
-                    sab += obs.noise(ia);
-                }
-                s.as_mut().submatrix_mut(row, col, ma, mb).copy_from(&sab);
-                col += mb;
-            }
-            row += ma;
-        }
-        Ok(Mat::from_fn(k, k, |i, j| 0.5 * (s[(i, j)] + s[(j, i)])))
-    }
-
-    /// The innovation covariance S = H P Hᵀ + R of the whole batch (Σ mᵢ square, with the
-    /// cross terms between observations), from the covariance blocks it touches: O(1) in n.
-    ///
-    /// # Errors
-    /// [`EkfError::UnknownBlock`], [`EkfError::DimensionMismatch`] (a Jacobian's columns
-    /// against its block).
-    pub fn innovation_covariance(&self, obs: &Observations) -> Result<Mat<f64>> {
-        let all: Vec<usize> = (0..obs.len()).collect();
-        self.small_innovation_covariance(obs, &all)
-    }
-
-    /// The normalized innovation squared yᵢᵀ Sᵢ⁻¹ yᵢ of observation `i` alone, without
-    /// changing anything (for gating against [`crate::chi2_quantile`] with mᵢ degrees of
-    /// freedom). O(1) in n.
-    ///
-    /// # Errors
-    /// [`EkfError::UnknownBlock`], [`EkfError::DimensionMismatch`],
-    /// [`EkfError::NotPositiveDefinite`] (S).
-    ///
-    /// # Panics
-    /// If `i ≥ obs.len()`.
-    pub fn nis(&self, obs: &Observations, i: usize) -> Result<f64> {
-        let s = self.small_innovation_covariance(obs, &[i])?;
-        quadratic_form_inverse(s.as_ref(), obs.innovation(i)).ok_or_else(|| not_pd(&s))
-    }
-
-    /// The joint NIS yᵀ S⁻¹ y of the whole batch with the full, correlated S (its χ²
-    /// degrees of freedom are [`Observations::dim`]): what joint-compatibility data
-    /// association tests. O(1) in n.
-    ///
-    /// # Errors
-    /// As [`nis`](Self::nis).
-    pub fn joint_nis(&self, obs: &Observations) -> Result<f64> {
-        let s = self.innovation_covariance(obs)?;
-        quadratic_form_inverse(s.as_ref(), obs.stacked_innovation()).ok_or_else(|| not_pd(&s))
     }
 
     /// The stacked update of every observation in the batch at once (several of the same
@@ -497,14 +404,5 @@ impl Ekf {
         report.cost = Some((plain, cost));
         *self = kept;
         Ok(report)
-    }
-}
-
-fn not_pd(s: &Mat<f64>) -> EkfError {
-    let mut l = Vec::new();
-    let pivot = cholesky_into(s.as_ref(), &mut l).err().unwrap_or(0);
-    EkfError::NotPositiveDefinite {
-        what: "innovation covariance S".into(),
-        pivot,
     }
 }
