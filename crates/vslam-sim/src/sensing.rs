@@ -160,7 +160,10 @@ impl Sensing<2> for PtzSensing {
 /// [`ObservationModel::observe`] accepts (its field of view), with Gaussian noise of the
 /// model's own covariance for that measurement ([`ObservationModel::noise_for`], drawn
 /// through its Cholesky factor). `to_landmark` writes a world point in the model's
-/// landmark parametrization ([`euclidean`] for points (x, y) or (x, y, z)).
+/// landmark parametrization ([`euclidean`] for points (x, y) or (x, y, z)). A planar
+/// model in a world with landmark heights sees their (x, y) only, and the evaluation
+/// compares its map (at z = 0) with the 3-D truth: give such a world heights of 0 (as
+/// MRCLAM's is), or read the landmark errors as including the heights.
 #[derive(Debug, Clone, Copy)]
 pub struct FixedSensing<O, const L: usize> {
     /// The observation model.
