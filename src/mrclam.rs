@@ -107,8 +107,26 @@ impl PlanarModel {
 
 /// Options of a MRCLAM run: the sensor model and its noise, the odometry's noise and
 /// corrections, what to run and evaluate, and the pipeline's configuration.
+///
+/// Deserializing (from TOML, JSON, any serde format) starts from the defaults of the
+/// `model` it names ([`MrclamOptions::for_model`]; range–bearing's when it names none)
+/// and writes every key it has over them: keys it leaves out keep that model's defaults,
+/// also inside `slam`. A table whose variant tag (`mode`, `kind`, `method`) differs from
+/// the default's replaces it whole.
+///
+/// ```
+/// use vslam::mrclam::{MrclamOptions, PlanarModel};
+/// let o: MrclamOptions = toml::from_str(r#"
+///     model = "bearing"
+///     [slam.retire]
+///     drop_after_gated = 0   # never; the bearing-only default is 5
+/// "#).unwrap();
+/// let mut want = MrclamOptions::for_model(PlanarModel::Bearing);
+/// want.slam.retire.drop_after_gated = None;
+/// assert_eq!(o, want);
+/// ```
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(remote = "Self", deny_unknown_fields)]
 pub struct MrclamOptions {
     /// Sensor model.
     pub model: PlanarModel,
@@ -139,6 +157,23 @@ pub struct MrclamOptions {
 impl Default for MrclamOptions {
     fn default() -> Self {
         Self::for_model(PlanarModel::RangeBearing)
+    }
+}
+
+impl Serialize for MrclamOptions {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        // The derived serialization (`remote = "Self"` makes it an inherent function).
+        MrclamOptions::serialize(self, s)
+    }
+}
+
+impl<'de> Deserialize<'de> for MrclamOptions {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error as _;
+        let given = toml::Table::deserialize(d)?;
+        let merged = Self::over_defaults(given, None).map_err(D::Error::custom)?;
+        // The derived deserialization of the complete table.
+        MrclamOptions::deserialize(toml::Value::Table(merged)).map_err(D::Error::custom)
     }
 }
 
@@ -264,42 +299,21 @@ impl MrclamOptions {
         path: &str,
         model: Option<PlanarModel>,
     ) -> Result<Self, Error> {
-        let file_error = |e: toml::de::Error| Error::OptionsFile {
+        let file_error = |line: Option<usize>, message: String| Error::OptionsFile {
             path: path.to_owned(),
-            line: e
+            line,
+            message,
+        };
+        let given: toml::Table = toml::from_str(text).map_err(|e: toml::de::Error| {
+            let line = e
                 .span()
-                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1),
-            message: e.message().trim().to_owned(),
-        };
-        let given: toml::Table = toml::from_str(text).map_err(file_error)?;
-        let model = match (model, given.get("model")) {
-            (Some(m), _) => m,
-            (None, Some(v)) => v.clone().try_into().map_err(file_error)?,
-            (None, None) => PlanarModel::default(),
-        };
-        let mut base =
-            toml::Table::try_from(Self::for_model(model)).map_err(|e| Error::OptionsFile {
-                path: path.to_owned(),
-                line: None,
-                message: e.to_string(),
-            })?;
-        merge(&mut base, given);
-        base.insert(
-            "model".into(),
-            toml::Value::try_from(model).map_err(|e| Error::OptionsFile {
-                path: path.to_owned(),
-                line: None,
-                message: e.to_string(),
-            })?,
-        );
-        let merged = toml::to_string(&base).map_err(|e| Error::OptionsFile {
-            path: path.to_owned(),
-            line: None,
-            message: e.to_string(),
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+            file_error(line, e.message().trim().to_owned())
         })?;
-        toml::from_str(&merged).map_err(|e: toml::de::Error| {
+        let merged = Self::over_defaults(given, model).map_err(|m| file_error(None, m))?;
+        MrclamOptions::deserialize(toml::Value::Table(merged)).map_err(|e: toml::de::Error| {
             let message = e.message().trim().to_owned();
-            // The merged text lost the file's lines: find the offending key in the file.
+            // The merged table has no lines: find the offending key in the file.
             let key = message
                 .split('`')
                 .nth(1)
@@ -311,12 +325,31 @@ impl MrclamOptions {
                         .is_some_and(|rest| rest.trim_start().starts_with('='))
                 })
             });
-            Error::OptionsFile {
-                path: path.to_owned(),
-                line: line.map(|l| l + 1),
-                message,
-            }
+            file_error(line.map(|l| l + 1), message)
         })
+    }
+
+    /// The table of the options: the defaults of the model `given` names (or `model`,
+    /// which overrides it) with every key of `given` written over them.
+    fn over_defaults(
+        given: toml::Table,
+        model: Option<PlanarModel>,
+    ) -> Result<toml::Table, String> {
+        let model = match (model, given.get("model")) {
+            (Some(m), _) => m,
+            (None, Some(v)) => v
+                .clone()
+                .try_into()
+                .map_err(|e: toml::de::Error| format!("model: {}", e.message().trim()))?,
+            (None, None) => PlanarModel::default(),
+        };
+        let mut base = toml::Table::try_from(Self::for_model(model)).map_err(|e| e.to_string())?;
+        merge(&mut base, given);
+        base.insert(
+            "model".into(),
+            toml::Value::try_from(model).map_err(|e| e.to_string())?,
+        );
+        Ok(base)
     }
 }
 

@@ -228,3 +228,75 @@ fn the_estimate_starts_at_the_truth_of_the_delayed_first_odometry_time() {
         );
     }
 }
+
+const MODELS: [PlanarModel; 4] = [
+    PlanarModel::RangeBearing,
+    PlanarModel::Bearing,
+    PlanarModel::BearingInverseDepth,
+    PlanarModel::BearingTwoViewInverseDepth,
+];
+
+#[test]
+fn deserializing_starts_from_the_named_models_defaults() {
+    for model in MODELS {
+        let want = MrclamOptions::for_model(model);
+        // Only the model named: exactly its defaults, from TOML, JSON and the file reader.
+        let text = format!("model = \"{}\"", model.name());
+        let from_toml: MrclamOptions = toml::from_str(&text).unwrap();
+        assert_eq!(from_toml, want, "{}", model.name());
+        let json = format!("{{\"model\": \"{}\"}}", model.name());
+        let from_json: MrclamOptions = serde_json::from_str(&json).unwrap();
+        assert_eq!(from_json, want, "{}", model.name());
+        let from_file = MrclamOptions::from_toml_str(&text, "o.toml", None).unwrap();
+        assert_eq!(from_file, want, "{}", model.name());
+        // The flag's model overrides the file's.
+        let other = MrclamOptions::from_toml_str("model = \"bearing\"", "o.toml", Some(model));
+        assert_eq!(other.unwrap(), want, "{}", model.name());
+        // A full serialization reads back as itself.
+        let back: MrclamOptions = toml::from_str(&toml::to_string(&want).unwrap()).unwrap();
+        assert_eq!(back, want, "{}", model.name());
+    }
+    // No model named: range–bearing's defaults.
+    let empty: MrclamOptions = toml::from_str("").unwrap();
+    assert_eq!(empty, MrclamOptions::for_model(PlanarModel::RangeBearing));
+}
+
+#[test]
+fn a_file_changes_only_the_keys_it_names() {
+    let text = "model = \"bearing\"\nsigma_bearing = 0.03\n[slam.retire]\ndrop_after_gated = 0\n";
+    let o = MrclamOptions::from_toml_str(text, "o.toml", None).unwrap();
+    let mut want = MrclamOptions::for_model(PlanarModel::Bearing);
+    assert_eq!(
+        want.slam.retire.drop_after_gated.map(|n| n.get()),
+        Some(5),
+        "the default this test switches off"
+    );
+    want.sigma_bearing = 0.03;
+    want.slam.retire.drop_after_gated = None; // 0 means never
+    assert_eq!(o, want);
+}
+
+#[test]
+fn an_unknown_or_mistyped_key_is_refused_with_its_line() {
+    let unknown =
+        MrclamOptions::from_toml_str("model = \"bearing\"\nsigma_bearng = 0.03\n", "o.toml", None);
+    match unknown {
+        Err(Error::OptionsFile {
+            path,
+            line,
+            message,
+        }) => {
+            assert_eq!(path, "o.toml");
+            assert_eq!(line, Some(2), "{message}");
+            assert!(message.contains("sigma_bearng"), "{message}");
+        }
+        other => panic!("expected an options-file error, got {other:?}"),
+    }
+    let bad_model = MrclamOptions::from_toml_str("model = \"sonar\"\n", "o.toml", None);
+    match bad_model {
+        Err(Error::OptionsFile { message, .. }) => assert!(message.contains("sonar"), "{message}"),
+        other => panic!("expected an options-file error, got {other:?}"),
+    }
+    let json: Result<MrclamOptions, _> = serde_json::from_str("{\"sigma_bearing\": \"wide\"}");
+    assert!(json.is_err());
+}

@@ -1,4 +1,4 @@
-//! `cargo xtask bench-ekf`: runs the estimator's benchmark, `crates/vslam-ekf/benches/ekf.rs`
+//! `cargo xtask bench-ekf`: runs the estimator's benchmark, `crates/vslam-ekf/benches/ekf/main.rs`
 //! (`cargo bench -p vslam-ekf --bench ekf`), and writes `target/bench/ekf.json`.
 //!
 //! The bench itself writes the JSON (to the path given in `EKF_BENCH_JSON`): an object with

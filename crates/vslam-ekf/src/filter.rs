@@ -41,9 +41,19 @@ pub(crate) struct Workspace {
     pub(crate) v: Vec<f64>,
     pub(crate) dx: Vec<f64>,
     pub(crate) signs: Vec<f64>,
+    /// The prediction's G P_RR and P_RR' (r×r, leading dimension rounded up to 8).
+    pub(crate) gp: Vec<f64>,
+    pub(crate) prr: Vec<f64>,
     /// Per Jacobian entry of the batch being applied: (first state index, length).
     pub(crate) ranges: Vec<(usize, usize)>,
     pub(crate) kernel: KernelWorkspace,
+}
+
+/// An n×k zeroed panel over `buf` with leading dimension `ld` ≥ n.
+fn padded_panel(buf: &mut Vec<f64>, n: usize, k: usize, ld: usize) -> MatMut<'_, f64> {
+    buf.clear();
+    buf.resize(ld * k, 0.0);
+    MatMut::from_column_major_slice_with_stride_mut(buf, n, k, ld)
 }
 
 /// An n×k zeroed panel over `buf` (which keeps its capacity between calls).
@@ -419,15 +429,43 @@ impl Ekf {
         check_matrix("motion jacobian", jacobian, r, r)?;
         check_covariance("motion noise", noise, r, false)?;
         let p = self.p.view();
-        // P_RR' = G P_RR Gᵀ + Q.
-        let gp = jacobian * p.submatrix(0, 0, r, r);
-        let mut prr = &gp * jacobian.transpose();
+        // P_RR' = G P_RR Gᵀ + Q, in the workspace (r×r buffers laid out as faer's own
+        // matrices, leading dimension rounded up to 8, so the products take the same
+        // kernels and give the same bits as owned matrices did).
+        let ld = r.next_multiple_of(8);
+        let Workspace { gp, prr, .. } = &mut self.ws;
+        let mut gpm = padded_panel(gp, r, r, ld);
+        matmul(
+            gpm.as_mut(),
+            Accum::Replace,
+            jacobian,
+            p.submatrix(0, 0, r, r),
+            1.0,
+            Par::Seq,
+        );
+        let gpm = MatRef::from_column_major_slice_with_stride(gp, r, r, ld);
+        let mut pm = padded_panel(prr, r, r, ld);
+        matmul(
+            pm.as_mut(),
+            Accum::Replace,
+            gpm,
+            jacobian.transpose(),
+            1.0,
+            Par::Seq,
+        );
         for j in 0..r {
             for i in 0..r {
-                prr[(i, j)] += noise[(i, j)];
+                pm[(i, j)] += noise[(i, j)];
             }
         }
-        let prr = Mat::from_fn(r, r, |i, j| 0.5 * (prr[(i, j)] + prr[(j, i)]));
+        for j in 0..r {
+            for i in 0..=j {
+                let m = 0.5 * (pm[(i, j)] + pm[(j, i)]);
+                pm[(i, j)] = m;
+                pm[(j, i)] = m;
+            }
+        }
+        let prr = MatRef::from_column_major_slice_with_stride(&self.ws.prr, r, r, ld);
         // P_BR' = P_BR Gᵀ ((n−r)×r), from the contiguous columns 0..r.
         let mut t = panel(&mut self.ws.c, n - r, r);
         matmul(
@@ -438,11 +476,11 @@ impl Ekf {
             1.0,
             Par::Seq,
         );
-        check_finite_mat("predicted covariance", prr.as_ref())?;
+        check_finite_mat("predicted covariance", prr)?;
         check_finite_mat("predicted cross-covariance", t.as_ref())?;
         let t = MatRef::from_column_major_slice(&self.ws.c, n - r, r);
         let mut v = self.p.view_mut();
-        v.as_mut().submatrix_mut(0, 0, r, r).copy_from(&prr);
+        v.as_mut().submatrix_mut(0, 0, r, r).copy_from(prr);
         v.as_mut().submatrix_mut(r, 0, n - r, r).copy_from(t);
         v.as_mut()
             .submatrix_mut(0, r, r, n - r)

@@ -255,6 +255,7 @@ mod tests {
             (8, vec![Block::Id(ids[2]), Block::Id(ids[3])]),
             // Beyond the fast path: 9 rows; then the robot and all five landmarks,
             // 3 + 2 + 3 + 4 + 3 + 2 = 17 columns.
+            (9, vec![Block::Robot, Block::Id(ids[1])]),
             (
                 2,
                 vec![

@@ -343,6 +343,16 @@ impl Ekf {
     where
         F: FnMut(&Ekf, &mut Observations) -> bool,
     {
+        if max_linearizations <= 1 || obs.is_empty() {
+            let first = self.update(obs)?;
+            return Ok(IteratedReport {
+                first,
+                last: first,
+                kept: 0,
+                cost: None,
+                stop: IterationStop::Limit,
+            });
+        }
         let mut kept = self.clone();
         let first = kept.update(obs)?;
         let mut report = IteratedReport {
@@ -352,10 +362,6 @@ impl Ekf {
             cost: None,
             stop: IterationStop::Limit,
         };
-        if max_linearizations <= 1 || obs.is_empty() {
-            *self = kept;
-            return Ok(report);
-        }
         let mut lin = Observations::new();
         let plain = if relinearize(&kept, &mut lin) && lin.same_structure(obs) {
             Self::residual_cost(&lin).map(|m| kept.last_prior_term(obs) + m)

@@ -33,7 +33,7 @@ impl Default for RunOptions {
 }
 
 /// How the estimate recovered from one fault event.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct FaultOutcome {
     /// The event's label (`slip`, `lift`, …).
     pub kind: String,
@@ -54,7 +54,8 @@ pub struct RunResult {
     /// One record per evaluated step.
     pub records: Vec<StepRecord>,
     /// The final map: every landmark with a Euclidean point, identified by the true
-    /// landmark it was initialized from (or its feature id where no truth is known).
+    /// landmark it was initialized from (or, where the source knows no truth, by its
+    /// feature id, which the evaluation then compares with the world's ids).
     pub landmarks: Vec<EstimatedLandmark>,
     /// The true world, as the source knows it.
     pub world: World,
@@ -164,15 +165,14 @@ where
                 truth_of.insert(id, t);
             }
         }
-        let baseline = match step.baseline {
-            Some(p) => p,
-            None => {
-                dead_reckoning =
-                    slam.motion()
-                        .propagate(&dead_reckoning, &step.control, step.dt)?;
-                Pose2::new(dead_reckoning[0], dead_reckoning[1], dead_reckoning[2])
-            }
-        };
+        // Dead reckoning advances on every step, so that it is whole where the source
+        // gives no baseline of its own.
+        dead_reckoning = slam
+            .motion()
+            .propagate(&dead_reckoning, &step.control, step.dt)?;
+        let baseline = step
+            .baseline
+            .unwrap_or_else(|| Pose2::new(dead_reckoning[0], dead_reckoning[1], dead_reckoning[2]));
         if step.t - last_record >= options.record_every_s
             && let Some(truth) = step.truth
         {
@@ -193,15 +193,20 @@ where
         }
         progress(steps);
     }
+    let mut unidentified = 0;
     let landmarks: Vec<EstimatedLandmark> = slam
         .landmarks()
         .into_iter()
         .filter_map(|l| {
             let (p, j) = slam.sensor().landmark_point(&l.mean)?;
-            let id = truth_of
+            let Some(id) = truth_of
                 .get(&l.info.id)
                 .copied()
-                .or(l.info.feature.map(|f| f.0))?;
+                .or(l.info.feature.map(|f| f.0))
+            else {
+                unidentified += 1;
+                return None;
+            };
             Some(EstimatedLandmark {
                 feature_id: id,
                 mean: p,
@@ -221,6 +226,7 @@ where
             first_t: first_t.unwrap_or(0.0),
             seconds: total_seconds,
             landmarks_mapped: slam.num_landmarks(),
+            landmarks_unidentified: unidentified,
             observations: counts,
             faults: &faults,
             fault_detections: &fault_detections,

@@ -14,7 +14,7 @@ use crate::runner::FaultOutcome;
 use vslam_map::World;
 
 /// What the observations of a run did, summed over its steps.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
 pub struct ObservationCounts {
     /// Observations given to the pipeline.
     #[serde(rename = "observations")]
@@ -45,7 +45,7 @@ pub struct ObservationCounts {
 
 /// The summary of a run. Optional values are `null` when undefined (no landmark with a
 /// known truth, no NEES, no update, an alignment that cannot be formed).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Summary {
     /// Pipeline steps run.
     pub steps: u64,
@@ -60,6 +60,9 @@ pub struct Summary {
     /// Landmarks in the map with no Euclidean point (an inverse depth ≤ 0), left out of
     /// the map file and the landmark RMSE.
     pub landmarks_without_position: usize,
+    /// Landmarks with a point but neither a truth nor a feature id to name them by, left
+    /// out of the map file and the landmark RMSE.
+    pub landmarks_unidentified: usize,
     /// ATE of the baseline (dead reckoning): RMSE of its position error \[m\].
     pub ate_odometry_m: f64,
     /// ATE of the estimate \[m\].
@@ -120,6 +123,8 @@ pub struct RunTotals<'a> {
     pub seconds: f64,
     /// Landmarks in the map at the end.
     pub landmarks_mapped: usize,
+    /// Landmarks with a point but no identity (see [`Summary::landmarks_unidentified`]).
+    pub landmarks_unidentified: usize,
     /// What the observations did.
     pub observations: ObservationCounts,
     /// Fault recoveries.
@@ -166,7 +171,10 @@ impl Summary {
             duration_s: last.t - totals.first_t,
             landmarks_true: world.len(),
             landmarks_mapped: totals.landmarks_mapped,
-            landmarks_without_position: totals.landmarks_mapped.saturating_sub(landmarks.len()),
+            landmarks_without_position: totals
+                .landmarks_mapped
+                .saturating_sub(landmarks.len() + totals.landmarks_unidentified),
+            landmarks_unidentified: totals.landmarks_unidentified,
             ate_odometry_m: ate_rmse(&odo, &truth).unwrap_or(f64::NAN),
             ate_estimate_m: ate_rmse(&est, &truth).unwrap_or(f64::NAN),
             ate_aligned_odometry_m: aligned_ate_rmse(&odo, &truth),
@@ -251,6 +259,7 @@ mod tests {
             first_t: 0.0,
             seconds: 0.006,
             landmarks_mapped: 2,
+            landmarks_unidentified: 0,
             observations: ObservationCounts::default(),
             faults: &[],
             fault_detections: &[],
@@ -303,6 +312,7 @@ mod tests {
             first_t: 0.0,
             seconds: 0.0,
             landmarks_mapped: 0,
+            landmarks_unidentified: 0,
             observations: ObservationCounts::default(),
             faults: &[],
             fault_detections: &[],

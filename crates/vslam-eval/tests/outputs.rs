@@ -133,6 +133,7 @@ fn stand_in_result(run: &StandIn, landmarks: Vec<EstimatedLandmark>) -> RunResul
             first_t: 0.0,
             seconds: 0.0,
             landmarks_mapped: landmarks.len(),
+            landmarks_unidentified: 0,
             observations: ObservationCounts {
                 total: run.observations,
                 ..ObservationCounts::default()

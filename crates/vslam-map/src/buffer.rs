@@ -72,7 +72,7 @@ pub struct BufferedObservation<S, const Z: usize> {
     /// The pose clone in the filter state (cloned form), if any.
     pub clone: Option<BlockId>,
     /// Later observations of the feature kept for replay, oldest first (see
-    /// `SlamConfig::replay_views`).
+    /// `PastPose::Cloned { replay_views }`).
     pub later: Vec<LaterView<S, Z>>,
 }
 

@@ -8,7 +8,7 @@
 //!
 //! ```
 //! use vslam_map::{Association, Jacobians, PastPose, SlamConfig, UpdateConfig};
-//! // The defaults, as TOML would write them (every key is optional).
+//! // A bearing-only setup in TOML (every key is optional; absent ones take the defaults).
 //! let config: SlamConfig = toml::from_str(r#"
 //!     gate_probability = 0.999
 //!     jacobians = "observability_constrained"
@@ -347,15 +347,25 @@ impl UpdateConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct RetireConfig {
     /// Remove a landmark after this many consecutive steps in which it was observed and
-    /// failed the gate, so that its feature is mapped again from fresh views (absent:
-    /// keep every landmark). Bearing-only landmarks triangulated from a poor pair of views
-    /// otherwise stay wrong for good. A lost robot fails every gate at once; that is the
-    /// recovery's case, and dropping there would delete the map it needs.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    /// failed the gate, so that its feature is mapped again from fresh views (`None`,
+    /// written `0` or left out: keep every landmark). Bearing-only landmarks triangulated
+    /// from a poor pair of views otherwise stay wrong for good. A lost robot fails every
+    /// gate at once; that is the recovery's case, and dropping there would delete the map
+    /// it needs.
+    #[serde(
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "zero_is_never"
+    )]
     pub drop_after_gated: Option<NonZeroU32>,
     /// An upper bound on the number of landmarks (absent: unbounded).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub map_limit: Option<MapLimit>,
+}
+
+/// `drop_after_gated` from a count: 0 is "never" (so that a file can switch off a default
+/// that is on).
+fn zero_is_never<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<NonZeroU32>, D::Error> {
+    Ok(NonZeroU32::new(u32::deserialize(d)?))
 }
 
 /// An upper bound on the number of landmarks in the state.

@@ -76,7 +76,9 @@ pub struct StepReport {
     pub expired: usize,
     /// Observations that updated a landmark: (index, landmark).
     pub matched: Vec<(usize, LandmarkId)>,
-    /// NIS of each matched observation at the prior (same order as `matched`).
+    /// NIS of each matched observation, as it was gated (same order as `matched`): at
+    /// the prior for the block update (also when it is iterated), at the estimate after
+    /// the earlier observations for the sequential one.
     pub nis: Vec<f64>,
     /// NIS of the step's stacked innovation and its degrees of freedom (for an iterated
     /// update, that of the kept iterate's linearization).

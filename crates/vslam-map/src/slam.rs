@@ -79,6 +79,7 @@ where
         start: impl Into<SVector<f64, R>>,
         start_cov: SMatrix<f64, R, R>,
     ) -> Result<Self, MapError> {
+        const { assert!(R >= 3, "a robot state starts with the pose (x, y, θ)") };
         config.validate()?;
         motion.validate()?;
         sensor.validate()?;
@@ -136,9 +137,10 @@ where
     /// ```
     ///
     /// # Errors
-    /// Only when `control` or `dt` is unusable (the pipeline is then unchanged). Problems
-    /// with single observations are reported in [`StepReport::rejected`] and leave
-    /// everything else untouched.
+    /// Only when the prediction cannot be made — `control` or `dt` unusable, the motion
+    /// model refusing to linearize, a predicted covariance that is not finite — and the
+    /// pipeline is then unchanged. Problems with single observations are reported in
+    /// [`StepReport::rejected`] and leave everything else untouched.
     pub fn step(
         &mut self,
         control: &SVector<f64, U>,

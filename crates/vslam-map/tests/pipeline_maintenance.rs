@@ -124,14 +124,21 @@ fn refused_field(config: SlamConfig) -> Option<&'static str> {
     }
 }
 
-/// Zero strikes cannot be written (it was refused by `validate`, naming
-/// `drop_after_gated`; the count is now a non-zero integer).
+/// `drop_after_gated = 0` is "never" (so that a file can switch off a default that is on,
+/// as the MRCLAM bearing-only defaults are), a negative count cannot be written, and 1 is
+/// one strike.
 #[test]
-fn drop_after_gated_of_zero_is_refused() {
-    let err = toml::from_str::<SlamConfig>("[retire]\ndrop_after_gated = 0")
+fn drop_after_gated_of_zero_is_never() {
+    let never: SlamConfig = toml::from_str("[retire]\ndrop_after_gated = 0").unwrap();
+    assert_eq!(never.retire.drop_after_gated, None);
+    assert_eq!(never, SlamConfig::default());
+    let err = toml::from_str::<SlamConfig>("[retire]\ndrop_after_gated = -1")
         .unwrap_err()
         .to_string();
-    assert!(err.contains("drop_after_gated"), "{err}");
+    assert!(
+        err.contains("drop_after_gated") || err.contains("-1"),
+        "{err}"
+    );
     let one: SlamConfig = toml::from_str("[retire]\ndrop_after_gated = 1").unwrap();
     assert_eq!(one.retire.drop_after_gated, NonZeroU32::new(1));
     assert_eq!(refused_field(one), None);

@@ -267,3 +267,71 @@ fn the_turn_rate_scale_is_learned_and_the_pose_is_better_for_it() {
         "mean RMS position error {scaled_rms:.4} m with s_ω vs {plain_rms:.4} m without"
     );
 }
+
+/// The same 4-dim robot state through every part of the pipeline that handles the robot
+/// block: observability-constrained Jacobians (the gauge's robot rows beyond the pose),
+/// delayed two-view initialization over inverse-depth landmarks from pose clones (the
+/// clone is the pose part of the robot block), replayed views, and iterated updates. Noise-free
+/// bearings from the true poses: the run must map the ring, keep no clone it does not
+/// need, and end near the truth with the scale learned.
+#[test]
+fn every_stage_handles_a_robot_state_larger_than_the_pose() {
+    use vslam_map::{Jacobians, PastPose, UpdateConfig};
+    use vslam_sensors::TwoViewInverseDepth;
+    let sensor = TwoViewInverseDepth::new(0.002);
+    let world = ring2(12, 4.0);
+    let mut config = SlamConfig {
+        jacobians: Jacobians::ObservabilityConstrained,
+        update: UpdateConfig::block(3),
+        ..SlamConfig::default()
+    };
+    config.init.past_pose = PastPose::Cloned { replay_views: 8 };
+    config.init.min_parallax_deg = 4.0;
+    let start_cov =
+        SMatrix::<f64, 4, 4>::from_diagonal(&Vector4::new(0.0, 0.0, 0.0, 0.05f64.powi(2)));
+    let mut slam: Slam<ScaledTurnRate, TwoViewInverseDepth, 4, 2, 1, 4> = Slam::new(
+        MODEL,
+        sensor,
+        config,
+        Vector4::new(0.0, 0.0, 0.0, 1.0),
+        start_cov,
+    )
+    .unwrap();
+    let mut iterations = 0;
+    for (truth, u) in drive(STEPS, 0) {
+        let obs: Vec<Measurement<(), 1>> = world
+            .iter()
+            .enumerate()
+            .filter_map(|(k, l)| {
+                let z = vslam_sensors::BearingOnly::new(0.002)
+                    .observe(&(), &truth, l)
+                    .ok()?;
+                Some(Measurement {
+                    feature: Some(vslam_map::FeatureId(k as u64)),
+                    setting: (),
+                    z,
+                })
+            })
+            .collect();
+        let r = slam.step(&u, 0.1, &obs).unwrap();
+        assert!(r.rejected.is_empty() && r.update_error.is_none(), "{r:?}");
+        iterations += r.iterations;
+        // Every clone still in the state is one a buffered view refers to.
+        let used: std::collections::BTreeSet<_> =
+            slam.buffer().iter().flat_map(|e| e.clones()).collect();
+        assert_eq!(slam.ekf().num_clones(), used.len());
+    }
+    assert_eq!(slam.num_landmarks(), world.len());
+    let truth = drive(STEPS, 0).last().unwrap().0;
+    let p = slam.pose();
+    assert!(
+        (p.x - truth.x).hypot(p.y - truth.y) < 0.05,
+        "{p:?} vs {truth:?}"
+    );
+    let s = slam.robot_state()[3];
+    assert!((s - 1.0 / GYRO_SCALE).abs() < 0.02, "s_ω = {s}");
+    assert!(
+        iterations > 0,
+        "the iterated update kept no relinearization"
+    );
+}

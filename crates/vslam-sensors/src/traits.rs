@@ -27,7 +27,10 @@ pub fn pose_of<const R: usize>(state: &SVector<f64, R>) -> Pose2 {
 /// state' = f(state, u, dt), with ∂f/∂state (R×R) and ∂f/∂u (R×U), and the covariance of
 /// the control noise (U×U). The state starts with the planar pose (x, y, θ) (see
 /// [`pose_of`]); the components after it are the model's own (odometry scale factors, a
-/// gyro bias, velocities), which no observation model sees.
+/// gyro bias, body-frame velocities), which no observation model sees. They must not
+/// change when the whole world is moved rigidly: the observability-constrained Jacobians
+/// take them as invariant under a world translation and rotation (a world-frame velocity
+/// would rotate with the world, and is not supported there).
 ///
 /// # Implementing a motion model
 ///

@@ -42,6 +42,15 @@ pub trait Sensing<const Z: usize> {
         false
     }
 
+    /// Checks the sensor's own parameters once, when the simulator is built. Default:
+    /// valid.
+    ///
+    /// # Errors
+    /// The model's error naming the parameter.
+    fn validate(&self) -> Result<(), SensorError> {
+        Ok(())
+    }
+
     /// Checks a setting given from outside (finite values).
     ///
     /// # Errors
@@ -198,6 +207,19 @@ where
 
     fn open_loop(&self, _t: f64) {}
 
+    /// The model's own parameters, and a range limit that is > 0 (possibly infinite).
+    fn validate(&self) -> Result<(), SensorError> {
+        self.model.validate()?;
+        if !(self.max_range > 0.0) {
+            return Err(SensorError::InvalidParameter {
+                name: "max_range",
+                value: self.max_range,
+                reason: "must be > 0",
+            });
+        }
+        Ok(())
+    }
+
     fn observe(
         &self,
         _: &(),
@@ -217,6 +239,8 @@ where
             else {
                 continue;
             };
+            // A noise that is not positive definite (the model's `validate` refuses
+            // it for the built-in models) leaves the measurement out.
             let Some(chol) = self.model.noise_for(&z).cholesky() else {
                 continue;
             };

@@ -183,9 +183,11 @@ impl<S: Sensing<Z>, const Z: usize> Simulator<S, Z> {
     /// world, the controller and the random streams from the seed.
     ///
     /// # Errors
-    /// The scenario's validation errors naming the key, [`SimError::InvalidWorld`].
+    /// The scenario's validation errors naming the key, [`SimError::InvalidWorld`], and
+    /// the sensor's ([`Sensing::validate`], [`SimError::Sensor`]).
     pub fn new(scenario: &Scenario, sensing: S) -> Result<Self, SimError> {
         scenario.validate()?;
+        sensing.validate()?;
         let model = Unicycle::new(scenario.odometry.to_noise())?;
         let start = scenario.start.pose();
         Ok(Self {

@@ -1,5 +1,5 @@
 //! A worked example of extending vslam with a sensor of your own, in its own crate using
-//! only the public APIs: [`RangeBearingElevation`] (in `model.rs`, about 120 lines of
+//! only the public APIs: [`RangeBearingElevation`] (in `model.rs`, 125 lines of
 //! code) measures the range, bearing and elevation of 3-D point landmarks from a sensor
 //! at a fixed height on a planar robot. Its Jacobians are proven by one line each in
 //! `tests/jacobians.rs`; [`run`] drives it through the simulator (any observation model

@@ -41,8 +41,15 @@ impl ObservationModel<3, 3> for RangeBearingElevation {
         let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
         let (q, r2) = (u * u + v * v, u * u + v * v + dz * dz);
         let (rh, r) = (q.sqrt(), r2.sqrt());
-        if !(rh > 1e-9) || !r.is_finite() {
-            return Err(SensorError::ZeroRange { range: rh });
+        match (r.is_finite(), rh > 1e-9) {
+            (false, _) => {
+                return Err(SensorError::NonFinite {
+                    what: "pose or landmark",
+                    value: r,
+                });
+            }
+            (true, false) => return Err(SensorError::ZeroRange { range: rh }),
+            _ => {}
         }
         // ∂(u, v, dz)/∂landmark and /∂pose.
         let dl = Matrix3::new(c, s, 0.0, -s, c, 0.0, 0.0, 0.0, 1.0);
@@ -107,13 +114,10 @@ impl ObservationModel<3, 3> for RangeBearingElevation {
             let what = "measurement";
             return Err(SensorError::NonFinite { what, value });
         }
-        match z[0] > 0.0 && z[2].abs() < std::f64::consts::FRAC_PI_2 {
-            true => Ok(()),
-            false => Err(bad(
-                "range",
-                z[0],
-                "range must be > 0 and |elevation| < π/2",
-            )),
+        match (z[0] > 0.0, z[2].abs() < std::f64::consts::FRAC_PI_2) {
+            (false, _) => Err(bad("range", z[0], "must be > 0")),
+            (true, false) => Err(bad("elevation", z[2], "must be in (−π/2, π/2)")),
+            _ => Ok(()),
         }
     }
 }

@@ -51,6 +51,11 @@ fn bad_parameters_and_measurements_are_named() {
         .to_string();
     assert!(e.contains("range"), "{e}");
     let e = sensor()
+        .validate_measurement(&Vector3::new(1.0, 0.0, 1.6))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("elevation") && e.contains("1.6"), "{e}");
+    let e = sensor()
         .validate_measurement(&Vector3::new(1.0, f64::INFINITY, 0.0))
         .unwrap_err()
         .to_string();

@@ -130,7 +130,13 @@ where
                         out.gated.push((m.index, m.landmark, nis));
                         continue;
                     }
-                    Err(_) => continue,
+                    Err(e) => {
+                        out.rejected.push(Rejection {
+                            index: m.index,
+                            error: e.into(),
+                        });
+                        continue;
+                    }
                 }
                 match state.ekf.update(&one) {
                     Ok(r) => {

@@ -2,182 +2,14 @@
 //! recorded and when, the baseline, the observation counters (wrong matches included),
 //! errors naming the step, feedback only on demand, and the fault outcomes.
 
-use nalgebra::{Matrix3, Vector2, Vector3};
-use vslam_eval::{EvalError, RunOptions, RunResult, StepRecord, recovery};
+mod script;
+
+use nalgebra::{Vector2, Vector3};
+use script::*;
+use vslam_eval::{EvalError, RunOptions, StepRecord, recovery};
 use vslam_geometry::Pose2;
-use vslam_map::{
-    Association, Event, FeatureId, Feedback, MapError, Measurement, RetireConfig, Slam, SlamConfig,
-    SourceStep, StepReport, StepSource, World, WorldLandmark,
-};
-use vslam_sensors::{ObservationModel, Odometry, RangeBearing, SensorError, Unicycle};
-
-type Step = SourceStep<(), 2, 2>;
-type RbSlam = Slam<Unicycle, RangeBearing, 3, 2, 2, 2>;
-
-/// What a scripted source fails with.
-#[derive(Debug, Clone, PartialEq)]
-struct ScriptError(String);
-
-impl std::fmt::Display for ScriptError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "script: {}", self.0)
-    }
-}
-
-impl std::error::Error for ScriptError {}
-
-/// A source that gives its scripted steps (or errors) in order and keeps the feedback
-/// each call of `next_step` received.
-struct Script {
-    start: Pose2,
-    world: World,
-    steps: Vec<Result<Step, ScriptError>>,
-    next: usize,
-    events: Vec<Event>,
-    wants: bool,
-    got: Vec<Option<Feedback>>,
-}
-
-impl Script {
-    fn new(start: Pose2, steps: Vec<Step>) -> Self {
-        Self {
-            start,
-            world: World::default(),
-            steps: steps.into_iter().map(Ok).collect(),
-            next: 0,
-            events: Vec::new(),
-            wants: false,
-            got: Vec::new(),
-        }
-    }
-}
-
-impl StepSource<(), 2, 2> for Script {
-    type Error = ScriptError;
-
-    fn start(&self) -> Pose2 {
-        self.start
-    }
-
-    fn world(&self) -> World {
-        self.world.clone()
-    }
-
-    fn next_step(&mut self, feedback: Option<&Feedback>) -> Result<Option<Step>, ScriptError> {
-        self.got.push(feedback.cloned());
-        let Some(step) = self.steps.get(self.next).cloned() else {
-            return Ok(None);
-        };
-        self.next += 1;
-        step.map(Some)
-    }
-
-    fn wants_feedback(&self) -> bool {
-        self.wants
-    }
-
-    fn steps_hint(&self) -> Option<u64> {
-        Some(self.steps.len() as u64)
-    }
-
-    fn events(&self) -> Vec<Event> {
-        self.events.clone()
-    }
-}
-
-fn sensor() -> RangeBearing {
-    RangeBearing::new(0.05, 0.01)
-}
-
-fn slam(config: SlamConfig, start: Pose2) -> RbSlam {
-    Slam::new(
-        Unicycle::default(),
-        sensor(),
-        config,
-        start,
-        Matrix3::zeros(),
-    )
-    .unwrap()
-}
-
-/// Time step of the scripts: a binary fraction, so sums of it are exact.
-const DT: f64 = 0.125;
-
-/// `n` steps (the first with dt = 0 and no motion) of a robot that moves exactly as its
-/// controls say from `start`, seeing `landmarks` (id, position) without noise, each
-/// measurement labelled with its landmark; truth everywhere, no baseline.
-fn drive(
-    n: usize,
-    start: Pose2,
-    control: impl Fn(usize) -> Vector2<f64>,
-    landmarks: &[(u64, Vector2<f64>)],
-) -> Vec<Step> {
-    let model = Unicycle::default();
-    let mut pose = start;
-    (0..n)
-        .map(|k| {
-            let (dt, u) = if k == 0 {
-                (0.0, Vector2::zeros())
-            } else {
-                (DT, control(k))
-            };
-            pose = model
-                .propagate_pose(&pose, &Odometry::new(u[0], u[1]), dt)
-                .unwrap();
-            let measurements = landmarks
-                .iter()
-                .map(|(id, l)| Measurement {
-                    feature: Some(FeatureId(*id)),
-                    setting: (),
-                    z: sensor().observe(&(), &pose, l).unwrap(),
-                })
-                .collect();
-            Step {
-                t: k as f64 * DT,
-                dt,
-                control: u,
-                measurements,
-                truth: Some(pose),
-                baseline: None,
-                measurement_truth: landmarks.iter().map(|(id, _)| Some(*id)).collect(),
-            }
-        })
-        .collect()
-}
-
-fn four_landmarks() -> Vec<(u64, Vector2<f64>)> {
-    vec![
-        (0, Vector2::new(3.0, 1.0)),
-        (1, Vector2::new(2.0, -2.0)),
-        (2, Vector2::new(5.0, 0.5)),
-        (3, Vector2::new(-1.0, 2.0)),
-    ]
-}
-
-fn world_of(landmarks: &[(u64, Vector2<f64>)]) -> World {
-    World {
-        landmarks: landmarks
-            .iter()
-            .map(|(id, l)| WorldLandmark {
-                id: *id,
-                position: Vector3::new(l.x, l.y, 0.0),
-            })
-            .collect(),
-        room: None,
-    }
-}
-
-fn run(slam: &mut RbSlam, source: &mut Script, options: &RunOptions) -> RunResult {
-    vslam_eval::run(slam, source, options, |_| {}).unwrap()
-}
-
-/// The same steps through an identical pipeline by hand: its reports, in order.
-fn hand_loop(slam: &mut RbSlam, steps: &[Step]) -> Vec<StepReport> {
-    steps
-        .iter()
-        .map(|s| slam.step(&s.control, s.dt, &s.measurements).unwrap())
-        .collect()
-}
+use vslam_map::{Association, Event, Feedback, MapError, RetireConfig, SlamConfig, StepReport};
+use vslam_sensors::{Odometry, SensorError, Unicycle};
 
 #[test]
 fn records_only_where_truth_exists_spaced_by_record_every_s() {
@@ -644,4 +476,76 @@ fn a_run_without_measurements_is_dead_reckoning() {
         (None, 0, 0)
     );
     assert!(r.landmarks.is_empty() && r.summary.landmark_rmse_m.is_none());
+}
+
+#[test]
+fn dead_reckoning_is_whole_where_the_baseline_is_given_on_some_steps_only() {
+    let start = Pose2::new(-1.0, 0.5, 0.2);
+    let control = |k: usize| Vector2::new(0.25, 0.3 * (0.2 * k as f64).cos());
+    let mut steps = drive(40, start, control, &four_landmarks());
+    for s in steps.iter_mut().skip(1) {
+        s.control += Vector2::new(-0.01, 0.02);
+    }
+    // The source gives its own baseline on every third step.
+    let given = |k: usize| Pose2::new(100.0 + k as f64, 0.0, 0.0);
+    for (k, s) in steps.iter_mut().enumerate() {
+        if k.is_multiple_of(3) {
+            s.baseline = Some(given(k));
+        }
+    }
+    // Elsewhere: the controls integrated from the start over every step, the steps with a
+    // baseline included (not restarted from the source's poses).
+    let model = Unicycle::default();
+    let mut pose = start;
+    let mut dead_reckoning = Vec::new();
+    for s in &steps {
+        pose = model
+            .propagate_pose(&pose, &Odometry::new(s.control[0], s.control[1]), s.dt)
+            .unwrap();
+        dead_reckoning.push(pose);
+    }
+    let mut source = Script::new(start, steps);
+    let r = run(
+        &mut slam(SlamConfig::default(), start),
+        &mut source,
+        &RunOptions::default(),
+    );
+    assert_eq!(r.records.len(), 40);
+    for rec in &r.records {
+        let k = (rec.t / DT) as usize;
+        let want = if k.is_multiple_of(3) {
+            given(k)
+        } else {
+            dead_reckoning[k]
+        };
+        assert_eq!(rec.odometry, want, "step {k}");
+    }
+}
+
+#[test]
+fn landmarks_without_truth_or_feature_id_are_counted_not_reported() {
+    // Nearest-neighbour association needs no feature ids: the measurements of the second
+    // landmark carry neither an id nor a truth label, so the landmark they create has no
+    // identity to compare with the world.
+    let landmarks = [(0, Vector2::new(3.0, 1.0)), (1, Vector2::new(1.0, -3.0))];
+    let mut steps = drive(6, Pose2::identity(), |_| Vector2::zeros(), &landmarks);
+    for s in &mut steps {
+        s.measurements[1].feature = None;
+        s.measurement_truth[1] = None;
+    }
+    let config = SlamConfig {
+        association: Association::NearestNeighbour,
+        ..SlamConfig::default()
+    };
+    let mut source = Script::new(Pose2::identity(), steps);
+    source.world = world_of(&landmarks);
+    let r = run(
+        &mut slam(config, Pose2::identity()),
+        &mut source,
+        &RunOptions::default(),
+    );
+    assert_eq!(r.summary.landmarks_mapped, 2);
+    assert_eq!(r.summary.landmarks_unidentified, 1);
+    assert_eq!(r.landmarks.len(), 1);
+    assert_eq!(r.landmarks[0].feature_id, 0);
 }
