@@ -111,13 +111,14 @@ where
     let mut counts = ObservationCounts::default();
     let mut fault_detections = Vec::new();
     let mut truth_of: HashMap<LandmarkId, u64> = HashMap::new();
+    let named_by_feature = source.feature_ids_name_landmarks();
     let mut dead_reckoning = slam.robot_state();
     let (mut steps, mut first_t) = (0u64, None);
     let (mut last_record, mut since_record, mut seconds_since) = (f64::NEG_INFINITY, 0u64, 0.0);
     let mut total_seconds = 0.0;
     loop {
         let fb = source.wants_feedback().then(|| feedback(slam));
-        let step = match source.next_step(fb.as_ref()) {
+        let mut step = match source.next_step(fb.as_ref()) {
             Ok(Some(step)) => step,
             Ok(None) => break,
             Err(e) => {
@@ -127,7 +128,17 @@ where
                 });
             }
         };
+        // A front end that searches where the map predicts is part of the step's time.
         let clock = Instant::now();
+        if source.wants_predictions() {
+            let predictor = slam.predictor(&step.control, step.dt);
+            source
+                .measure(&mut step, &predictor)
+                .map_err(|e| EvalError::Source {
+                    step: steps,
+                    source: Box::new(e),
+                })?;
+        }
         let report = slam
             .step(&step.control, step.dt, &step.measurements)
             .map_err(|source| EvalError::Step {
@@ -147,13 +158,16 @@ where
         let truth_at = |i: usize| step.measurement_truth.get(i).copied().flatten();
         counts.total += step.measurements.len();
         counts.matched += report.matched.len();
-        counts.wrong_matches += report
-            .matched
-            .iter()
-            .filter(
-                |(i, id)| matches!((truth_at(*i), truth_of.get(id)), (Some(a), Some(b)) if a != *b),
-            )
-            .count();
+        // Wrong: the measurement is of another true landmark than the one the map's
+        // landmark was made from; unverified: of a landmark with a truth, but what the
+        // measurement is of is not known.
+        for (i, id) in &report.matched {
+            match (truth_at(*i), truth_of.get(id)) {
+                (Some(a), Some(b)) if a != *b => counts.wrong_matches += 1,
+                (None, Some(_)) => counts.unverified_matches += 1,
+                _ => {}
+            }
+        }
         counts.gated_out += report.gated_out.len();
         counts.rejected += report.rejected.len();
         counts.replayed += report.replayed;
@@ -199,10 +213,11 @@ where
         .into_iter()
         .filter_map(|l| {
             let (p, j) = slam.sensor().landmark_point(&l.mean)?;
+            let by_feature = l.info.feature.filter(|_| named_by_feature);
             let Some(id) = truth_of
                 .get(&l.info.id)
                 .copied()
-                .or(l.info.feature.map(|f| f.0))
+                .or(by_feature.map(|f| f.0))
             else {
                 unidentified += 1;
                 return None;

@@ -25,6 +25,10 @@ pub struct ObservationCounts {
     /// Matches to a landmark of another true landmark (by the source's truth, where it
     /// has one).
     pub wrong_matches: usize,
+    /// Matches of a landmark with a truth by a measurement whose truth is not known (an
+    /// image corner on no landmark's mark): neither right nor wrong as far as the
+    /// evaluation can tell.
+    pub unverified_matches: usize,
     /// Observations of a mapped landmark that failed the gate.
     #[serde(rename = "observations_gated_out")]
     pub gated_out: usize,
@@ -63,6 +67,16 @@ pub struct Summary {
     /// Landmarks with a point but neither a truth nor a feature id to name them by, left
     /// out of the map file and the landmark RMSE.
     pub landmarks_unidentified: usize,
+    /// Landmarks that name the same true landmark as another one (each true landmark
+    /// mapped k times adds k − 1): one physical corner mapped more than once.
+    pub landmarks_duplicate: usize,
+    /// Landmarks within 0.1 m of the true point they name.
+    pub landmarks_within_10cm: usize,
+    /// Observations of mapped landmarks the filter used (as `observations.matched`).
+    pub matches_accepted: usize,
+    /// Of those, the ones of a different true landmark (as
+    /// `observations.wrong_matches`).
+    pub matches_wrong: usize,
     /// ATE of the baseline (dead reckoning): RMSE of its position error \[m\].
     pub ate_odometry_m: f64,
     /// ATE of the estimate \[m\].
@@ -165,6 +179,7 @@ impl Summary {
         let truth: Vec<_> = records.iter().map(|r| xy(&r.truth)).collect();
         let est: Vec<_> = records.iter().map(|r| xy(&r.estimate)).collect();
         let odo: Vec<_> = records.iter().map(|r| xy(&r.odometry)).collect();
+        let landmark_errors = landmark_errors(landmarks, world);
         Ok(Self {
             steps: totals.steps,
             evaluated_records: records.len(),
@@ -191,7 +206,14 @@ impl Summary {
                 .to_degrees(),
             final_heading_error_odometry_deg: fin.odometry_heading_error.abs().to_degrees(),
             final_heading_error_estimate_deg: fin.estimate_heading_error.abs().to_degrees(),
-            landmark_rmse_m: landmark_rmse(&landmark_errors(landmarks, world)),
+            landmark_rmse_m: landmark_rmse(&landmark_errors),
+            landmarks_duplicate: duplicates(landmarks),
+            landmarks_within_10cm: landmark_errors
+                .iter()
+                .filter(|e| e.error.is_some_and(|d| d <= 0.1))
+                .count(),
+            matches_accepted: totals.observations.matched,
+            matches_wrong: totals.observations.wrong_matches,
             mean_nees: mean(nees.iter().copied()),
             nees_steps: nees.len(),
             nees_fraction_in_95: (!nees.is_empty()).then(|| {
@@ -210,6 +232,12 @@ impl Summary {
             fault_detections_s: totals.fault_detections.to_vec(),
         })
     }
+}
+
+/// How many landmarks name a true landmark that an earlier one already names.
+fn duplicates(landmarks: &[EstimatedLandmark]) -> usize {
+    let mut seen = std::collections::HashSet::new();
+    landmarks.iter().filter(|l| !seen.insert(l.feature_id)).count()
 }
 
 #[cfg(test)]

@@ -24,6 +24,7 @@ mod config;
 mod error;
 mod gauge;
 mod linearize;
+pub mod prediction;
 mod report;
 mod slam;
 pub mod source;
@@ -37,6 +38,7 @@ pub use config::{
 };
 pub use error::MapError;
 pub use report::{FeatureId, LandmarkInfo, MappedLandmark, Measurement, Rejection, StepReport};
+pub use prediction::{PredictedObservation, Predictor, StepPredictor};
 pub use slam::Slam;
 pub use source::{Event, Feedback, SourceStep, StepSource, World, WorldLandmark};
 

@@ -12,6 +12,7 @@ use crate::report::{LandmarkInfo, MappedLandmark, Measurement, StepReport};
 use crate::stages::initialize::Initialized;
 use crate::stages::{Context, associate, initialize, predict, recover, retire, update};
 use crate::state::MapState;
+use crate::prediction::StepPredictor;
 use crate::{FeatureId, LandmarkId, MapError};
 
 /// EKF-SLAM over a robot state of dimension `R` (its first three components the planar
@@ -175,6 +176,14 @@ where
                 fault_suspected,
             },
         ))
+    }
+
+    /// What the map expects the sensor to see at the step `control` over `dt` would make,
+    /// without making it: a [`Predictor`](crate::Predictor) of each mapped landmark's
+    /// measurement and innovation covariance at the predicted robot state (for active
+    /// search in an image). Errors in `control` or `dt` come back from its `predict`.
+    pub fn predictor(&self, control: &SVector<f64, U>, dt: f64) -> StepPredictor<'_, M, O, R, U, Z, L> {
+        StepPredictor::new(self, control, dt)
     }
 
     /// The configuration.

@@ -166,6 +166,35 @@ pub trait StepSource<S, const U: usize, const Z: usize> {
         false
     }
 
+    /// Whether the source's measurements depend on what the pipeline predicts for the
+    /// step (an image front end that looks for each landmark only inside its predicted
+    /// χ² ellipse). Default: no, and [`StepSource::measure`] is not called.
+    fn wants_predictions(&self) -> bool {
+        false
+    }
+
+    /// Completes `step`, just returned by [`StepSource::next_step`], with its
+    /// measurements, given the pipeline's prediction for it (`predictor` predicts with
+    /// the step's control and time step). Called only when
+    /// [`StepSource::wants_predictions`] says so. Default: nothing to add.
+    ///
+    /// # Errors
+    /// The source's own errors (an image that cannot be read); the run stops there.
+    fn measure(
+        &mut self,
+        _step: &mut SourceStep<S, U, Z>,
+        _predictor: &dyn crate::Predictor<S, Z>,
+    ) -> Result<(), Self::Error> {
+        Ok(())
+    }
+
+    /// Whether a measurement's feature id is the id of the true landmark it is of, so
+    /// that the evaluation may name a landmark by its feature where no measurement truth
+    /// says otherwise (default: yes; an image front end's track ids are not).
+    fn feature_ids_name_landmarks(&self) -> bool {
+        true
+    }
+
     /// How many steps the source will give, if it knows (for progress bars).
     fn steps_hint(&self) -> Option<u64> {
         None

@@ -1,8 +1,8 @@
 //! Stage 1: predict the robot through the motion model, advance the clock, and let the
 //! buffered views that are now too old leave (with their pose clones).
 
-use nalgebra::SVector;
-use vslam_sensors::{MotionModel, SensorError};
+use nalgebra::{SMatrix, SVector};
+use vslam_sensors::{MotionLinearization, MotionModel, SensorError};
 
 use crate::MapError;
 use crate::buffer::FeatureBuffer;
@@ -13,10 +13,26 @@ use crate::state::MapState;
 /// model that does not check them cannot corrupt the clock; nothing changes on error.
 pub(crate) fn run<M, const R: usize, const U: usize>(
     state: &mut MapState<R>,
-    motion: &M,
+    motion_model: &M,
     control: &SVector<f64, U>,
     dt: f64,
 ) -> Result<(), MapError>
+where
+    M: MotionModel<R, U>,
+{
+    let (lin, q) = motion(motion_model, &state.robot(), control, dt)?;
+    state.predict(&lin, &q, dt)
+}
+
+/// The motion linearization at `robot` with `control` over `dt` and the process noise Q
+/// it adds, after checking the step's own inputs (a finite, non-negative `dt`, a finite
+/// control).
+pub(crate) fn motion<M, const R: usize, const U: usize>(
+    motion: &M,
+    robot: &SVector<f64, R>,
+    control: &SVector<f64, U>,
+    dt: f64,
+) -> Result<(MotionLinearization<R, U>, SMatrix<f64, R, R>), MapError>
 where
     M: MotionModel<R, U>,
 {
@@ -42,11 +58,10 @@ where
         }
         .into());
     }
-    let robot = state.robot();
-    let lin = motion.linearize(&robot, control, dt)?;
+    let lin = motion.linearize(robot, control, dt)?;
     let q = lin.d_control * motion.control_noise_for(control, dt) * lin.d_control.transpose()
-        + motion.state_noise(&robot, dt);
-    state.predict(&lin, &q, dt)
+        + motion.state_noise(robot, dt);
+    Ok((lin, q))
 }
 
 /// Drops the buffered views older than the buffer's age limit and marginalizes the pose
