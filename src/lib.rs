@@ -11,10 +11,12 @@
 //! | [`map`] | `vslam-map` | the staged `Slam` pipeline, its configuration, the source-of-steps trait |
 //! | [`sim`] | `vslam-sim` | scenarios, worlds, trajectories, noise, faults, simulated sensors |
 //! | [`eval`] | `vslam-eval` | the runner loop, metrics, summary, output files, figures, Monte Carlo |
-//! | [`datasets`] | `vslam-datasets` | MRCLAM loader and source, TUM trajectories |
+//! | [`datasets`] | `vslam-datasets` | MRCLAM, KITTI excerpt and image-folder sources, TUM trajectories |
+//! | [`vision`] | `vslam-vision` | Harris corners, patches, active search, tracking, PNG input |
 //!
 //! It also wires the two built-in runs: [`simulation`] (a scenario with its pan–tilt
-//! camera) and [`mrclam`] (a MRCLAM robot with a planar model).
+//! camera, from labelled pixels or rendered images), [`mrclam`] (a MRCLAM robot with a
+//! planar model) and [`images`] (a KITTI excerpt, a user's image folder).
 //!
 //! ```
 //! use vslam::geometry::{PanTilt, Pose2};
@@ -25,6 +27,7 @@
 //! ```
 
 mod error;
+pub mod images;
 pub mod mrclam;
 pub mod simulation;
 
@@ -36,6 +39,7 @@ pub use vslam_geometry as geometry;
 pub use vslam_map as map;
 pub use vslam_sensors as sensors;
 pub use vslam_sim as sim;
+pub use vslam_vision as vision;
 
 /// The PTZ-camera pipeline the simulation runs: a unicycle robot (x, y, θ), pixel
 /// measurements, 3-D point landmarks.

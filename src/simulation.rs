@@ -6,15 +6,53 @@ use nalgebra::Matrix3;
 use serde::Serialize;
 use vslam_eval::{MonteCarloResult, RunOptions, RunResult};
 use vslam_map::{Slam, StepSource};
-use vslam_sim::{Scenario, SimSource, Simulator};
+use vslam_sim::{FrontEndStats, ImageSource, Overlay, Scenario, SimSource, Simulator};
+use vslam_vision::FrontEndOptions;
 
 use crate::{Error, PtzSlam};
 
 /// What `summary.json` says about a simulation run besides its summary.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SimInfo {
     /// The scenario's seed.
     pub seed: u64,
+    /// What the image front end did, for a run from rendered images.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub front_end: Option<FrontEndStats>,
+}
+
+/// A run from rendered images: the run, what the front end did, and its pictures.
+#[derive(Debug, Clone)]
+pub struct ImagesRun {
+    /// The run and its evaluation.
+    pub result: RunResult,
+    /// The front end's counts.
+    pub stats: FrontEndStats,
+    /// The pictures of the front end's work (every `images.overlay_every` frames).
+    pub overlays: Vec<Overlay>,
+}
+
+/// Runs a scenario from rendered images (its `[images]` table, or the defaults), with the
+/// front end's default options; `progress(steps_done)` after every step.
+///
+/// # Errors
+/// As [`setup`], the renderer's and the front end's option errors, and the runner's.
+pub fn run_images(scenario: &Scenario, progress: impl FnMut(u64)) -> Result<ImagesRun, Error> {
+    let mut source = ImageSource::new(scenario, FrontEndOptions::default())?;
+    let sim = source.simulator();
+    let mut slam = Slam::new(
+        *sim.motion_model(),
+        *sim.camera(),
+        scenario.slam.clone(),
+        source.start(),
+        Matrix3::zeros(),
+    )?;
+    let result = vslam_eval::run(&mut slam, &mut source, &RunOptions::default(), progress)?;
+    Ok(ImagesRun {
+        result,
+        stats: source.stats(),
+        overlays: source.take_overlays(),
+    })
 }
 
 /// The pipeline and the source of a scenario: the simulator's camera and odometry model

@@ -190,14 +190,27 @@ const RULES: &[(&str, &[&str], &[&str])] = &[
         &["vslam-geometry", "vslam-sensors", "vslam-ekf", "vslam-map"],
         &[],
     ),
+    // Images to pixel measurements: no estimator, no model of ours, no linear algebra
+    // beyond nalgebra's small types.
+    ("vslam-vision", &[], &["faer"]),
     (
         "vslam-sim",
-        &["vslam-geometry", "vslam-sensors", "vslam-map"],
+        &[
+            "vslam-geometry",
+            "vslam-sensors",
+            "vslam-map",
+            "vslam-vision",
+        ],
         &[],
     ),
     (
         "vslam-datasets",
-        &["vslam-geometry", "vslam-sensors", "vslam-map"],
+        &[
+            "vslam-geometry",
+            "vslam-sensors",
+            "vslam-map",
+            "vslam-vision",
+        ],
         &[],
     ),
     // Dev-only test data: no crate of ours at all, and a dev-dependency of the others.

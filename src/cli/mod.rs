@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod images;
 mod mrclam;
 mod progress;
 mod sim;
@@ -27,6 +28,10 @@ enum Command {
         /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
+        /// Run from rendered camera images through the image front end (as the
+        /// scenario's `[images]` table does; its defaults when it has none).
+        #[arg(long)]
+        images: bool,
         /// Output directory.
         #[arg(long, default_value = "out")]
         out: PathBuf,
@@ -54,6 +59,31 @@ enum Command {
     },
     /// Run SLAM on the UTIAS MRCLAM dataset (range–bearing or bearing-only).
     Mrclam(Box<mrclam::MrclamArgs>),
+    /// Run SLAM from the images of a KITTI excerpt sequence (odometry made from its ground
+    /// truth plus seeded noise; camera fixed).
+    Kitti {
+        /// The sequence folder (calib.txt, poses.txt, image_l/).
+        dir: PathBuf,
+        /// Seed of the odometry noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output directory.
+        #[arg(long, default_value = "out/kitti")]
+        out: PathBuf,
+    },
+    /// Run SLAM from a folder of images with pan–tilt, odometry and camera files (see the
+    /// README for the layout).
+    Images {
+        /// The folder.
+        dir: PathBuf,
+        /// Skip a frame whose image is missing, truncated or of the wrong size (counted
+        /// in summary.json) instead of stopping.
+        #[arg(long)]
+        skip_bad_frames: bool,
+        /// Output directory.
+        #[arg(long, default_value = "out/images")]
+        out: PathBuf,
+    },
 }
 
 /// Sensor model for real data.
@@ -83,12 +113,13 @@ pub enum AssociationKind {
 pub fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        None => sim::run_sim(None, None, &PathBuf::from("out")),
+        None => sim::run_sim(None, None, false, &PathBuf::from("out")),
         Some(Command::Sim {
             scenario,
             seed,
+            images,
             out,
-        }) => sim::run_sim(scenario.as_deref(), seed, &out),
+        }) => sim::run_sim(scenario.as_deref(), seed, images, &out),
         Some(Command::Montecarlo {
             runs,
             first_seed,
@@ -97,5 +128,11 @@ pub fn main() -> Result<()> {
         }) => sim::run_montecarlo(scenario.as_deref(), runs, first_seed, &out),
         Some(Command::Scenario { default }) => sim::print_scenario(default),
         Some(Command::Mrclam(args)) => mrclam::run_cli(&args),
+        Some(Command::Kitti { dir, seed, out }) => images::run_kitti(&dir, seed, &out),
+        Some(Command::Images {
+            dir,
+            skip_bad_frames,
+            out,
+        }) => images::run_images(&dir, skip_bad_frames, &out),
     }
 }

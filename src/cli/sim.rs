@@ -16,17 +16,37 @@ fn load(scenario: Option<&Path>) -> Result<Scenario> {
     }
 }
 
-/// `vslam sim`: one run, every output file, a short table.
-pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, out: &Path) -> Result<()> {
+/// `vslam sim`: one run, every output file, a short table; with `images` (or the
+/// scenario's `[images]` table) from rendered images, with the front end's pictures.
+pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, images: bool, out: &Path) -> Result<()> {
     let mut s = load(scenario)?;
     if let Some(seed) = seed {
         s.seed = seed;
     }
+    if images && s.images.is_none() {
+        s.images = Some(vslam_sim::scenario::ImagesConfig::default());
+    }
     let pb = bar(s.step_count() + 1, "sim");
-    let result = vslam::simulation::run(&s, |done| pb.set_position(done))?;
+    let (result, front_end) = if s.images.is_some() {
+        let run = vslam::simulation::run_images(&s, |done| pb.set_position(done))?;
+        write_overlays(out, &run.overlays)?;
+        (run.result, Some(run.stats))
+    } else {
+        (
+            vslam::simulation::run(&s, |done| pb.set_position(done))?,
+            None,
+        )
+    };
     pb.finish_and_clear();
-    write_run_outputs(out, &result, &SimInfo { seed: s.seed })
-        .with_context(|| format!("writing the outputs to {}", out.display()))?;
+    write_run_outputs(
+        out,
+        &result,
+        &SimInfo {
+            seed: s.seed,
+            front_end,
+        },
+    )
+    .with_context(|| format!("writing the outputs to {}", out.display()))?;
     let m = &result.summary;
     let opt = |x: Option<f64>| x.map_or("-".to_owned(), |v| format!("{v:.3}"));
     let mut table = String::new();
@@ -68,7 +88,35 @@ pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, out: &Path) -> Result
                 .map_or("never".to_owned(), |s| format!("{s:.1} s after"))
         );
     }
+    if let Some(f) = &front_end {
+        table += &format!(
+            "  images: {:.1} corners and {:.1} matches per frame, {} matches accepted by the filter, {} wrong and {} unverified by geometry; {} landmarks within 10 cm, {} duplicates\n",
+            f.corners as f64 / f.frames.max(1) as f64,
+            f.matched as f64 / f.frames.max(1) as f64,
+            m.matches_accepted,
+            m.matches_wrong,
+            m.observations.unverified_matches,
+            m.landmarks_within_10cm,
+            m.landmarks_duplicate,
+        );
+    }
     print!("{table}");
+    Ok(())
+}
+
+/// Writes the front end's pictures as `frames/frame_NNNNNN.png` under `out`.
+fn write_overlays(out: &Path, overlays: &[vslam_sim::Overlay]) -> Result<()> {
+    if overlays.is_empty() {
+        return Ok(());
+    }
+    let dir = out.join("frames");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    for o in overlays {
+        let path = dir.join(format!("frame_{:06}.png", o.index));
+        o.image
+            .save(&path)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
     Ok(())
 }
 

@@ -84,4 +84,39 @@ pub enum DatasetError {
     /// The odometry could not be integrated (a value the unicycle refuses).
     #[error("odometry")]
     Odometry(#[from] vslam_sensors::SensorError),
+    /// An image's header could not be read (not a PNG, truncated).
+    #[error("cannot read the image {}: {source}", path.display())]
+    Image {
+        /// The image file.
+        path: PathBuf,
+        /// The decoder's error.
+        #[source]
+        source: image::ImageError,
+    },
+    /// An image of a sequence has another size than the sequence's first image.
+    #[error(
+        "image {} is {}×{} pixels, but the sequence's first image is {}×{}",
+        path.display(), found.0, found.1, expected.0, expected.1
+    )]
+    WrongImageSize {
+        /// The image file.
+        path: PathBuf,
+        /// The first image's (width, height).
+        expected: (u32, u32),
+        /// This image's (width, height).
+        found: (u32, u32),
+    },
+    /// The camera model refused a parameter made from the data.
+    #[error("camera model")]
+    Camera(#[source] vslam_sensors::SensorError),
+    /// The image front end refused an image or an option.
+    #[error("image front end")]
+    Vision(#[from] vslam_vision::VisionError),
+    /// The pipeline could not predict the step's measurements.
+    #[error("pipeline prediction")]
+    Prediction(#[from] vslam_map::MapError),
+    /// [`StepSource::measure`](vslam_map::StepSource::measure) was called without a frame
+    /// from the step just returned by `next_step`.
+    #[error("measure called without a frame from next_step")]
+    MeasureWithoutFrame,
 }

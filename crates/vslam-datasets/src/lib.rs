@@ -66,6 +66,9 @@
 
 mod error;
 mod groundtruth;
+mod image_folder;
+mod kitti;
+mod kitti_source;
 mod mrclam;
 mod parse;
 mod source;
@@ -74,6 +77,20 @@ mod tum;
 
 pub use error::DatasetError;
 pub use groundtruth::{Associated, GroundTruth};
+pub use image_folder::{
+    FolderCamera, FolderFrame, ImageFolder, ImageFolderSource, OdometrySample, SkippedFrame,
+};
+pub use kitti::{
+    KITTI_CAMERA_HEIGHT, KITTI_DT, KittiCalibration, KittiCameraOptions, KittiControlForm,
+    KittiOdometryNoise, KittiSequence, ROTATION_TOLERANCE, add_odometry_noise, kitti_camera,
+    parse_calibration, parse_poses, planar_pose, truth_controls, world_from_kitti,
+    world_from_kitti_rotation,
+};
+pub use kitti_source::{
+    KittiFrameRecord, KittiObservation, KittiReport, KittiSource, KittiSourceOptions,
+    MATCH_TOLERANCE_PX, MIN_BASELINE_M, TriangulationRefusal, front_end_report, reproject,
+    triangulate,
+};
 pub use mrclam::{
     BarcodeMap, Control, DropCounts, GroundTruthRow, LandmarkTruth, MeasurementRow, Mrclam,
     MrclamRobot, OdometryRow, ROBOT_SUBJECTS, RawMeasurementRow, parse_barcodes, parse_groundtruth,

@@ -41,6 +41,11 @@ impl Fields<'_> {
         )
     }
 
+    /// Column `col` (0-based) as it is written (a file name).
+    pub(crate) fn text(&self, col: usize) -> &str {
+        self.token(col).0
+    }
+
     /// Column `col` (0-based) as a finite `f64`.
     pub(crate) fn f64(&self, col: usize) -> Result<f64, DatasetError> {
         let (tok, name) = self.token(col);

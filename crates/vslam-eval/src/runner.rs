@@ -146,6 +146,10 @@ where
                 t: step.t,
                 source,
             })?;
+        let ended = source.ended_features();
+        if !ended.is_empty() {
+            slam.forget_features(&ended);
+        }
         let seconds = clock.elapsed().as_secs_f64();
         first_t.get_or_insert(step.t);
         steps += 1;

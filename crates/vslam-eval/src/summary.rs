@@ -237,7 +237,10 @@ impl Summary {
 /// How many landmarks name a true landmark that an earlier one already names.
 fn duplicates(landmarks: &[EstimatedLandmark]) -> usize {
     let mut seen = std::collections::HashSet::new();
-    landmarks.iter().filter(|l| !seen.insert(l.feature_id)).count()
+    landmarks
+        .iter()
+        .filter(|l| !seen.insert(l.feature_id))
+        .count()
 }
 
 #[cfg(test)]

@@ -29,7 +29,11 @@ impl StepSource<(), 2, 2> for Predicting {
     }
 
     fn world(&self) -> World {
-        World::from_positions(LANDMARKS.iter().map(|&(x, y)| nalgebra::Vector3::new(x, y, 0.0)))
+        World::from_positions(
+            LANDMARKS
+                .iter()
+                .map(|&(x, y)| nalgebra::Vector3::new(x, y, 0.0)),
+        )
     }
 
     fn wants_predictions(&self) -> bool {
@@ -52,7 +56,10 @@ impl StepSource<(), 2, 2> for Predicting {
                 .map(|(i, &(x, y))| Measurement {
                     feature: Some(FeatureId(i as u64)),
                     setting: (),
-                    z: self.sensor.observe(&(), &Pose2::identity(), &Vector2::new(x, y)).unwrap(),
+                    z: self
+                        .sensor
+                        .observe(&(), &Pose2::identity(), &Vector2::new(x, y))
+                        .unwrap(),
                 })
                 .collect()
         } else {
@@ -119,7 +126,10 @@ fn measure_is_asked_once_per_step_with_the_mapped_landmarks() {
     // Nothing is mapped before the first step; all three after it.
     assert_eq!(predicted, [0, 3, 3, 3, 3, 3]);
     let o = r.summary.observations;
-    assert_eq!((o.matched, o.wrong_matches, o.unverified_matches), (15, 0, 0));
+    assert_eq!(
+        (o.matched, o.wrong_matches, o.unverified_matches),
+        (15, 0, 0)
+    );
     assert_eq!(r.summary.matches_accepted, 15);
 }
 

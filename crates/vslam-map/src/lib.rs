@@ -37,8 +37,8 @@ pub use config::{
     RetireConfig, SlamConfig, UpdateConfig,
 };
 pub use error::MapError;
-pub use report::{FeatureId, LandmarkInfo, MappedLandmark, Measurement, Rejection, StepReport};
 pub use prediction::{PredictedObservation, Predictor, StepPredictor};
+pub use report::{FeatureId, LandmarkInfo, MappedLandmark, Measurement, Rejection, StepReport};
 pub use slam::Slam;
 pub use source::{Event, Feedback, SourceStep, StepSource, World, WorldLandmark};
 

@@ -68,7 +68,11 @@ where
 {
     /// The prediction of `slam` with `control` over `dt` (checked as [`Slam::step`]
     /// checks them; an error is returned by [`Predictor::predict`]).
-    pub(crate) fn new(slam: &'a Slam<M, O, R, U, Z, L>, control: &SVector<f64, U>, dt: f64) -> Self {
+    pub(crate) fn new(
+        slam: &'a Slam<M, O, R, U, Z, L>,
+        control: &SVector<f64, U>,
+        dt: f64,
+    ) -> Self {
         let robot = crate::stages::predict::motion(slam.motion(), &slam.robot_state(), control, dt)
             .map(|(lin, q)| {
                 let p = slam.robot_covariance();

@@ -8,11 +8,11 @@ use vslam_sensors::{InverseModel, MotionModel};
 
 use crate::buffer::FeatureBuffer;
 use crate::config::{Jacobians, SlamConfig};
+use crate::prediction::StepPredictor;
 use crate::report::{LandmarkInfo, MappedLandmark, Measurement, StepReport};
 use crate::stages::initialize::Initialized;
 use crate::stages::{Context, associate, initialize, predict, recover, retire, update};
 use crate::state::MapState;
-use crate::prediction::StepPredictor;
 use crate::{FeatureId, LandmarkId, MapError};
 
 /// EKF-SLAM over a robot state of dimension `R` (its first three components the planar
@@ -182,7 +182,11 @@ where
     /// without making it: a [`Predictor`](crate::Predictor) of each mapped landmark's
     /// measurement and innovation covariance at the predicted robot state (for active
     /// search in an image). Errors in `control` or `dt` come back from its `predict`.
-    pub fn predictor(&self, control: &SVector<f64, U>, dt: f64) -> StepPredictor<'_, M, O, R, U, Z, L> {
+    pub fn predictor(
+        &self,
+        control: &SVector<f64, U>,
+        dt: f64,
+    ) -> StepPredictor<'_, M, O, R, U, Z, L> {
         StepPredictor::new(self, control, dt)
     }
 
@@ -286,6 +290,18 @@ where
             .keys()
             .filter_map(|&id| self.landmark(id).ok())
             .collect()
+    }
+
+    /// Forgets the buffered views of features that will not be seen again (a tracker's
+    /// ended tracks), with the pose clones only they used; returns how many were
+    /// buffered. Features not in the buffer are ignored.
+    pub fn forget_features(&mut self, features: &[FeatureId]) -> usize {
+        let mut gone = Vec::new();
+        for &f in features {
+            gone.extend(self.buffer.take(f));
+        }
+        initialize::release_clones(&mut self.state, &self.buffer, &gone);
+        gone.len()
     }
 
     /// Removes a landmark (exact marginalization).

@@ -188,6 +188,13 @@ pub trait StepSource<S, const U: usize, const Z: usize> {
         Ok(())
     }
 
+    /// Features that will not be measured again (a tracker's tracks that ended in the
+    /// step just measured), so that the pipeline forgets their buffered views; asked after
+    /// every step. Default: none.
+    fn ended_features(&mut self) -> Vec<crate::FeatureId> {
+        Vec::new()
+    }
+
     /// Whether a measurement's feature id is the id of the true landmark it is of, so
     /// that the evaluation may name a landmark by its feature where no measurement truth
     /// says otherwise (default: yes; an image front end's track ids are not).

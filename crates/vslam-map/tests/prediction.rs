@@ -37,7 +37,8 @@ fn mapped_slam() -> (Slam<Unicycle, RangeBearing, 3, 2, 2, 2>, RangeBearing) {
             .map(|(i, l)| Measurement {
                 feature: Some(FeatureId(i as u64)),
                 setting: (),
-                z: sensor.observe(&(), &truth, l).unwrap() + Vector2::new(0.01, -0.003) * (k as f64),
+                z: sensor.observe(&(), &truth, l).unwrap()
+                    + Vector2::new(0.01, -0.003) * (k as f64),
             })
             .collect();
         slam.step(&u, if k == 0 { 0.0 } else { 0.1 }, &obs).unwrap();
@@ -64,11 +65,17 @@ fn predictions_equal_the_step_taken_without_observations() {
         let lin = sensor.linearize(&(), &pose, &l).unwrap();
         let mut j = DMatrix::zeros(2, n);
         j.view_mut((0, 0), (2, 3)).copy_from(&lin.d_robot);
-        j.view_mut((0, range.start), (2, 2)).copy_from(&lin.d_landmark);
-        let s = &j * &p * j.transpose() + DMatrix::from_column_slice(2, 2, sensor.noise_for(&lin.z).as_slice());
+        j.view_mut((0, range.start), (2, 2))
+            .copy_from(&lin.d_landmark);
+        let s = &j * &p * j.transpose()
+            + DMatrix::from_column_slice(2, 2, sensor.noise_for(&lin.z).as_slice());
         assert!((pred.z - lin.z).norm() <= 1e-12 * lin.z.norm(), "{k}: z");
         let err = (DMatrix::from_column_slice(2, 2, pred.s.as_slice()) - &s).norm();
-        assert!(err <= 1e-12 * s.norm(), "{k}: S off by {err:e} of {:e}", s.norm());
+        assert!(
+            err <= 1e-12 * s.norm(),
+            "{k}: S off by {err:e} of {:e}",
+            s.norm()
+        );
     }
 }
 
@@ -81,6 +88,10 @@ fn a_bad_control_is_an_error_from_predict_and_changes_nothing() {
         .predict(&())
         .unwrap_err();
     assert!(err.to_string().contains("control"), "{err}");
-    assert!(slam.predictor(&Vector2::zeros(), -1.0).predict(&()).is_err());
+    assert!(
+        slam.predictor(&Vector2::zeros(), -1.0)
+            .predict(&())
+            .is_err()
+    );
     assert_eq!((slam.robot_state(), slam.steps()), before);
 }

@@ -342,6 +342,54 @@ impl PtzCamera {
         }
     }
 
+    /// Where a point at infinite depth seen at `pixel` with the pan–tilt `before` is seen
+    /// after the robot turned by `turn` \[rad\] and the pan–tilt moved to `now` (the
+    /// rotation-only prediction of a feature's motion in the image, which a tracker widens
+    /// by its search radius for the parallax); `None` if it is then behind the camera.
+    ///
+    /// ```
+    /// use vslam_sensors::PtzCamera;
+    /// use vslam_geometry::PanTilt;
+    /// use nalgebra::Vector2;
+    /// let cam = PtzCamera::default();
+    /// let z = Vector2::new(100.0, 200.0);
+    /// // The robot turns left by 0.1 rad and the pan turns the camera back by as much
+    /// // (the mount's pan rotates by −pan about z): nothing moves.
+    /// let now = PanTilt { pan: 0.1, tilt: 0.0 };
+    /// let back = cam.rotated_pixel(PanTilt::default(), now, 0.1, &z).unwrap();
+    /// assert!((back - z).norm() < 1e-9);
+    /// // The turn alone moves the point to the right in the image (u grows).
+    /// let moved = cam.rotated_pixel(PanTilt::default(), PanTilt::default(), 0.1, &z).unwrap();
+    /// assert!(moved.x > z.x + 40.0);
+    /// ```
+    pub fn rotated_pixel(
+        &self,
+        before: PanTilt,
+        now: PanTilt,
+        turn: f64,
+        pixel: &Vector2<f64>,
+    ) -> Option<Vector2<f64>> {
+        let k = &self.intrinsics;
+        let d = Vector3::new(
+            (pixel.x - k.u0) / k.alpha_u,
+            (pixel.y - k.v0) / k.alpha_v,
+            1.0,
+        );
+        let w = self
+            .mount
+            .world_from_camera(&Pose2::identity(), before)
+            .rotation()
+            * d;
+        let c = self
+            .mount
+            .world_from_camera(&Pose2::new(0.0, 0.0, turn), now)
+            .rotation()
+            .transpose()
+            * w;
+        (c.z > 1e-9 && c.iter().all(|v| v.is_finite()))
+            .then(|| Vector2::new(k.alpha_u * c.x / c.z + k.u0, k.alpha_v * c.y / c.z + k.v0))
+    }
+
     /// The unit viewing ray of a pixel in the world frame.
     pub fn ray_in_world(
         &self,

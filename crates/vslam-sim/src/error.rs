@@ -67,6 +67,12 @@ pub enum SimError {
     /// A sensor model rejected its parameters or input.
     #[error(transparent)]
     Sensor(#[from] SensorError),
+    /// The pipeline could not predict what the camera should see (active search).
+    #[error("prediction for the image front end: {0}")]
+    Prediction(#[from] vslam_map::MapError),
+    /// The image front end refused an image or an option.
+    #[error("image front end: {0}")]
+    Vision(#[from] vslam_vision::VisionError),
 }
 
 fn line_suffix(line: Option<usize>) -> String {

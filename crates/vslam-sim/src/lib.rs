@@ -34,7 +34,11 @@
 //! ```
 
 mod error;
+mod images;
 mod pantilt;
+pub mod render;
+mod render_marks;
+mod render_room;
 mod rng;
 pub mod scenario;
 mod sensing;
@@ -44,7 +48,9 @@ mod trajectory;
 mod world;
 
 pub use error::SimError;
+pub use images::{FrontEndStats, ImageSource, Overlay};
 pub use pantilt::{PanTiltMode, PanTiltSchedule, aim};
+pub use render::{Frame, RenderOptions, Renderer, SurfacePoint};
 pub use scenario::Scenario;
 pub use sensing::{FixedSensing, PtzSensing, Sensing, SimObservation, euclidean};
 pub use simulator::{DeadReckoning, FaultEvent, FaultKind, SimStep, Simulator};

@@ -11,6 +11,10 @@ pub(crate) const WORLD_STREAM: u64 = 1;
 pub(crate) const ODOMETRY_STREAM: u64 = 2;
 /// Stream of the pixel noise.
 pub(crate) const PIXEL_STREAM: u64 = 3;
+/// Stream of the rendered images' noise.
+pub(crate) const IMAGE_STREAM: u64 = 4;
+/// Stream of the marks' appearance.
+pub(crate) const MARK_STREAM: u64 = 5;
 
 /// The generator of stream `id` for `seed`.
 pub(crate) fn stream(seed: u64, id: u64) -> ChaCha8Rng {

@@ -8,7 +8,7 @@ use vslam_map::{Event, FeatureId, Feedback, Measurement, SourceStep, StepSource,
 
 use crate::SimError;
 use crate::sensing::Sensing;
-use crate::simulator::{FaultKind, Simulator};
+use crate::simulator::{FaultKind, SimStep, Simulator};
 
 /// A [`Simulator`] as a source of steps for any pipeline whose sensor measures what the
 /// simulator's sensor does.
@@ -26,6 +26,19 @@ impl<S: Sensing<Z>, const Z: usize> SimSource<S, Z> {
     /// The simulator.
     pub fn simulator(&self) -> &Simulator<S, Z> {
         &self.sim
+    }
+
+    /// The simulator's next step with the setting chosen from `feedback` when the sensor
+    /// is active (what [`StepSource::next_step`] turns into a pipeline step).
+    ///
+    /// # Errors
+    /// [`SimError::Sensor`] when the chosen setting is refused.
+    pub fn next_sim_step(
+        &mut self,
+        feedback: Option<&Feedback>,
+    ) -> Result<Option<SimStep<S::Setting, Z>>, SimError> {
+        let choice = feedback.map(|f| self.sim.sensing().choose(self.sim.next_time(), f));
+        self.sim.step_with(choice)
     }
 }
 
@@ -75,8 +88,7 @@ impl<S: Sensing<Z>, const Z: usize> StepSource<S::Setting, 2, Z> for SimSource<S
         &mut self,
         feedback: Option<&Feedback>,
     ) -> Result<Option<SourceStep<S::Setting, 2, Z>>, SimError> {
-        let choice = feedback.map(|f| self.sim.sensing().choose(self.sim.next_time(), f));
-        let Some(step) = self.sim.step_with(choice)? else {
+        let Some(step) = self.next_sim_step(feedback)? else {
             return Ok(None);
         };
         let measurements = step

@@ -13,8 +13,11 @@ use vslam_sensors::{ImageSize, Intrinsics, PixelNoise, PtzCamera, UnicycleNoise}
 
 use crate::SimError;
 
+mod images;
 mod toml_error;
 mod validate;
+
+pub use images::ImagesConfig;
 
 use toml_error::convert_toml_error;
 pub(crate) use validate::{fault_window, validate_world_config};
@@ -62,6 +65,9 @@ pub struct Scenario {
     /// defaults). Validated with the scenario; errors name `slam.…` keys.
     #[serde(default)]
     pub slam: vslam_map::SlamConfig,
+    /// Run from rendered images instead of labelled pixels (absent: labelled pixels).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub images: Option<ImagesConfig>,
 }
 
 /// The start pose and the initialization phase: the robot stands still at the start for

@@ -49,6 +49,9 @@ impl Scenario {
                 format!("at most {MAX_STEPS} steps"),
             ));
         }
+        if let Some(images) = &self.images {
+            images.validate()?;
+        }
         self.validate_start()?;
         self.validate_world()?;
         self.validate_trajectory()?;

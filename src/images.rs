@@ -1,0 +1,153 @@
+//! The image runs on real data: a KITTI excerpt (odometry made from its ground truth plus
+//! seeded noise, camera fixed) and a user's own image folder, each through the image
+//! front end into the PTZ pipeline and the runner.
+
+use std::path::Path;
+
+use image::RgbImage;
+use nalgebra::Matrix3;
+use vslam_datasets::{
+    ImageFolder, ImageFolderSource, KittiReport, KittiSequence, KittiSource, KittiSourceOptions,
+    SkippedFrame,
+};
+use vslam_eval::{RunOptions, RunResult};
+use vslam_map::{Slam, SlamConfig, StepSource};
+use vslam_sensors::{Unicycle, UnicycleNoise};
+use vslam_vision::{FrontEndOptions, TrackPath};
+
+use crate::{Error, PtzSlam};
+
+/// A KITTI run: the run, the front end's report, and a picture of the tracks over the
+/// last frame.
+#[derive(Debug, Clone)]
+pub struct KittiRun {
+    /// The run and its evaluation (the baseline is the noisy odometry made from the
+    /// ground truth).
+    pub result: RunResult,
+    /// Corners, matches and tracks, and the share of matches within 2 px of the truth.
+    pub report: KittiReport,
+    /// Every feature's path over the last image.
+    pub tracks: RgbImage,
+}
+
+/// The odometry noise the filter assumes on KITTI: the noise the odometry was made with
+/// (3 % of v and 0.05 m/s; 0.01 rad/s), the turn rate's doubled and 5 % of ω added for
+/// the planar model's error on a car (the chord form's heading, the road's slope).
+pub fn kitti_filter_noise() -> UnicycleNoise {
+    UnicycleNoise {
+        sigma_v: 0.05,
+        sigma_omega: 0.02,
+        k_v: 0.03,
+        k_omega: 0.05,
+        reference_dt: None,
+    }
+}
+
+/// The front end on KITTI: the wide search for lost predictions is off (the odometry
+/// made from the ground truth has no slips or lifts, and the wide search accepts far
+/// matches there).
+pub fn kitti_front_end() -> FrontEndOptions {
+    FrontEndOptions {
+        lost: None,
+        ..FrontEndOptions::default()
+    }
+}
+
+/// Runs one KITTI excerpt sequence with odometry noise seeded by `seed`.
+///
+/// # Errors
+/// The data set's errors (a file or image that cannot be read), the pipeline's, the
+/// runner's.
+pub fn run_kitti(dir: &Path, seed: u64, progress: impl FnMut(u64)) -> Result<KittiRun, Error> {
+    let sequence = KittiSequence::load(dir)?;
+    let options = KittiSourceOptions {
+        seed,
+        ..KittiSourceOptions::default()
+    };
+    let mut source = KittiSource::new(sequence, &options, kitti_front_end())?;
+    let mut slam: PtzSlam = Slam::new(
+        Unicycle::new(kitti_filter_noise())?,
+        *source.camera(),
+        SlamConfig::default(),
+        source.start(),
+        Matrix3::zeros(),
+    )?;
+    let result = vslam_eval::run(&mut slam, &mut source, &RunOptions::default(), progress)?;
+    let report = source.front_end_report();
+    let last = source
+        .sequence()
+        .image_paths()
+        .last()
+        .cloned()
+        .unwrap_or_default();
+    let image = vslam_vision::load_gray(&last).map_err(vslam_datasets::DatasetError::from)?;
+    let mut paths: std::collections::BTreeMap<u64, TrackPath> = Default::default();
+    for o in source.observations() {
+        let p = paths.entry(o.feature).or_insert_with(|| TrackPath {
+            points: Vec::new(),
+            mapped: false,
+        });
+        p.points.push(o.z);
+        p.mapped |= o.matched;
+    }
+    let paths: Vec<TrackPath> = paths
+        .into_values()
+        .filter(|p| p.points.len() >= 2)
+        .collect();
+    Ok(KittiRun {
+        result,
+        report,
+        tracks: vslam_vision::draw_tracks(&image, &paths),
+    })
+}
+
+/// A run on a user's image folder.
+#[derive(Debug, Clone)]
+pub struct FolderRun {
+    /// The run and its evaluation against the folder's `truth.tum`.
+    pub result: RunResult,
+    /// The frames left out (only with `skip_bad_frames`).
+    pub skipped: Vec<SkippedFrame>,
+    /// Corners detected and active-search matches, summed over the frames.
+    pub corners: u64,
+    /// Active-search matches, summed over the frames.
+    pub matches: u64,
+}
+
+/// Runs a user's image folder (see [`vslam_datasets::ImageFolder`] for its layout) with
+/// the default pipeline and front end; `skip_bad_frames` turns an unreadable or
+/// wrong-sized image into a skipped frame instead of an error.
+///
+/// # Errors
+/// The folder's errors (naming the file), [`Error::InvalidOption`] for a folder without
+/// `truth.tum` (every output is an evaluation against it), the pipeline's, the runner's.
+pub fn run_folder(
+    dir: &Path,
+    skip_bad_frames: bool,
+    progress: impl FnMut(u64),
+) -> Result<FolderRun, Error> {
+    let folder = ImageFolder::load(dir)?;
+    if folder.truth.is_none() {
+        return Err(Error::InvalidOption {
+            name: "truth.tum".into(),
+            value: 0.0,
+            reason: "missing: the outputs evaluate the run against the true poses",
+        });
+    }
+    let mut source = ImageFolderSource::new(folder, FrontEndOptions::default(), skip_bad_frames)?;
+    let mut slam: PtzSlam = Slam::new(
+        Unicycle::default(),
+        *source.camera(),
+        SlamConfig::default(),
+        source.start(),
+        Matrix3::zeros(),
+    )?;
+    let result = vslam_eval::run(&mut slam, &mut source, &RunOptions::default(), progress)?;
+    let (corners, matches) = source.counts();
+    Ok(FolderRun {
+        result,
+        skipped: source.skipped().to_vec(),
+        corners,
+        matches,
+    })
+}
