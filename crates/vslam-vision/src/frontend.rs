@@ -105,10 +105,10 @@ pub struct LostSearch {
 impl Default for LostSearch {
     fn default() -> Self {
         Self {
-            min_searched: 3,
-            found_fraction: 0.5,
+            min_searched: 4,
+            found_fraction: 0.34,
             radius_px: 150.0,
-            min_score: 0.9,
+            min_score: 0.95,
         }
     }
 }
