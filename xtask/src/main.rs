@@ -3,6 +3,8 @@
 //! - `cargo xtask ci`: format check, clippy with `-D warnings`, the workspace tests
 //!   (which include the doc tests).
 //! - `cargo xtask bench-ekf`: runs the estimator benchmark and writes `target/bench/ekf.json`.
+//! - `cargo xtask bench-vision`: runs the image front end's benchmark (`benches/vision.rs`)
+//!   and writes `target/bench/vision.json`.
 
 use std::process::Command;
 
@@ -15,7 +17,8 @@ fn main() -> Result<()> {
     match args.first().map(String::as_str) {
         Some("ci") => ci(),
         Some("bench-ekf") => bench_ekf::run(&args[1..]),
-        _ => bail!("usage: cargo xtask <ci|bench-ekf>"),
+        Some("bench-vision") => cargo(&["bench", "--package", "vslam", "--bench", "vision"]),
+        _ => bail!("usage: cargo xtask <ci|bench-ekf|bench-vision>"),
     }
 }
 
