@@ -455,17 +455,7 @@ impl StepSource<PanTilt, 2, 2> for ImageFolderSource {
         else {
             return Ok(());
         };
-        let predictions: Vec<Prediction> = predictor
-            .predict(&pan_tilt)?
-            .iter()
-            .filter_map(|o| {
-                o.feature.map(|f| Prediction {
-                    id: f.0,
-                    z: o.z,
-                    s: o.s,
-                })
-            })
-            .collect();
+        let predictions = search_predictions(predictor, &pan_tilt)?;
         let before = self.previous.unwrap_or(pan_tilt);
         let camera = self.camera;
         let motion = |z: Vector2<f64>| camera.rotated_pixel(before, pan_tilt, turn, &z);
@@ -482,4 +472,23 @@ impl StepSource<PanTilt, 2, 2> for ImageFolderSource {
         }
         Ok(())
     }
+}
+
+/// The pipeline's predictions at `setting` as the front end searches for them: the mapped
+/// landmarks that have a feature id (the id the front end gave them).
+pub(crate) fn search_predictions(
+    predictor: &dyn Predictor<PanTilt, 2>,
+    setting: &PanTilt,
+) -> Result<Vec<Prediction>, DatasetError> {
+    Ok(predictor
+        .predict(setting)?
+        .iter()
+        .filter_map(|o| {
+            o.feature.map(|f| Prediction {
+                id: f.0,
+                z: o.z,
+                s: o.s,
+            })
+        })
+        .collect())
 }

@@ -17,7 +17,7 @@ use nalgebra::{DMatrix, Matrix3x4, Vector2, Vector3};
 use vslam_geometry::{PanTilt, Pose2, Transform3};
 use vslam_map::{FeatureId, Feedback, Measurement, Predictor, SourceStep, StepSource, World};
 use vslam_sensors::{Intrinsics, Odometry, PtzCamera};
-use vslam_vision::{Found, FrontEnd, FrontEndOptions, Prediction};
+use vslam_vision::{Found, FrontEnd, FrontEndOptions};
 
 use crate::{
     DatasetError, KITTI_DT, KittiCameraOptions, KittiControlForm, KittiOdometryNoise, KittiSequence,
@@ -161,25 +161,6 @@ impl KittiSource {
     }
 }
 
-/// Where a feature seen at `z` in the previous image is expected now, from the camera's
-/// rotation alone (the robot's turn `turn`, pan = tilt = 0 in both frames): the
-/// infinite-depth prediction, which the tracker's search radius widens for parallax.
-fn rotate_pixel(camera: &PtzCamera, turn: f64, z: Vector2<f64>) -> Option<Vector2<f64>> {
-    let k = &camera.intrinsics;
-    let level = PanTilt::default();
-    let d = Vector3::new((z.x - k.u0) / k.alpha_u, (z.y - k.v0) / k.alpha_v, 1.0);
-    let w = camera
-        .mount
-        .world_from_camera(&Pose2::identity(), level)
-        .transform_vector(&d);
-    let c = camera
-        .mount
-        .world_from_camera(&Pose2::new(0.0, 0.0, turn), level)
-        .inverse()
-        .transform_vector(&w);
-    (c.z > 1e-6).then(|| Vector2::new(k.alpha_u * c.x / c.z + k.u0, k.alpha_v * c.y / c.z + k.v0))
-}
-
 impl StepSource<PanTilt, 2, 2> for KittiSource {
     type Error = DatasetError;
 
@@ -262,19 +243,9 @@ impl StepSource<PanTilt, 2, 2> for KittiSource {
             return Err(DatasetError::MeasureWithoutFrame);
         };
         let setting = PanTilt::default();
-        let predictions: Vec<Prediction> = predictor
-            .predict(&setting)?
-            .iter()
-            .filter_map(|o| {
-                o.feature.map(|f| Prediction {
-                    id: f.0,
-                    z: o.z,
-                    s: o.s,
-                })
-            })
-            .collect();
+        let predictions = crate::image_folder::search_predictions(predictor, &setting)?;
         let camera = self.camera;
-        let motion = |z: Vector2<f64>| rotate_pixel(&camera, p.turn, z);
+        let motion = |z: Vector2<f64>| camera.rotated_pixel(setting, setting, p.turn, &z);
         let found = self.front.process(&p.image, &predictions, &motion)?;
         let mut record = KittiFrameRecord {
             frame: p.index,

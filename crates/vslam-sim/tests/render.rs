@@ -367,61 +367,6 @@ fn odd_views_render_without_panic() {
     assert!(seen > 20, "{seen}");
 }
 
-/// Writes the default scenario's first frame (t = 0, pan 0, tilt 15°) to
-/// /tmp/render_default.png, to look at: `cargo test --release -p vslam-sim --test render
-/// -- --ignored save_default_frame`.
-#[test]
-#[ignore = "writes /tmp/render_default.png"]
-fn save_default_frame() {
-    let (s, _) = default_world();
-    let renderer = Renderer::from_scenario(&s, RenderOptions::default()).unwrap();
-    let sim = vslam_sim::Simulator::ptz(&s).unwrap();
-    let pt = sim.schedule().open_loop(0.0);
-    let frame = renderer.render(&sim.start_pose(), pt, &mut rng(0));
-    frame.image.save("/tmp/render_default.png").unwrap();
-    let close = (Pose2::new(6.6, 2.0, 0.0), PanTilt::new(0.0, 0.35));
-    for (k, (pose, pt)) in views().into_iter().chain([close]).enumerate() {
-        let path = format!("/tmp/render_view{k}.png");
-        renderer
-            .render(&pose, pt, &mut rng(0))
-            .image
-            .save(path)
-            .unwrap();
-    }
-}
-
-/// The median time of one default 640 × 480 frame over 50 (release):
-/// `cargo test --release -p vslam-sim --test render -- --ignored --nocapture render_time`.
-#[test]
-#[ignore = "timing"]
-#[allow(clippy::print_stderr)]
-fn render_time() {
-    let (s, _) = default_world();
-    for opts in [
-        RenderOptions::default(),
-        noise_free(),
-        options(|o| o.supersample = 2),
-    ] {
-        let renderer = Renderer::from_scenario(&s, opts).unwrap();
-        let mut frame = renderer.new_frame();
-        let mut r = rng(0);
-        for (pose, pt) in [views()[0], views()[2]] {
-            let mut times: Vec<f64> = (0..50)
-                .map(|_| {
-                    let t0 = std::time::Instant::now();
-                    renderer.render_into(&mut frame, &pose, pt, &mut r);
-                    t0.elapsed().as_secs_f64() * 1e3
-                })
-                .collect();
-            times.sort_by(f64::total_cmp);
-            eprintln!(
-                "supersample {} noise {}: median {:.2} ms (min {:.2}) at {pose:?}",
-                opts.supersample, opts.noise_sigma, times[25], times[0]
-            );
-        }
-    }
-}
-
 /// Harris responses det − 0.04·tr² of the structure tensor (Sobel gradients, Gaussian
 /// window of σ 1.5 over 7 × 7) of a frame, row-major.
 fn harris(frame: &Frame) -> Vec<f64> {
