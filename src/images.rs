@@ -45,18 +45,12 @@ pub fn kitti_filter_noise() -> UnicycleNoise {
 
 /// The front end on KITTI: the wide search for lost predictions is off (the odometry
 /// made from the ground truth has no slips or lifts, and the wide search accepts far
-/// matches there), and tracks are searched for within 80 px (the car moves 1.2 m between
-/// frames: a point 10 m away at the image's edge moves about 60 px). Chosen on the
-/// excerpt's two sequences.
+/// matches there). Tracks are searched for along their epipolar segments (the car moves
+/// 1.2 m between frames) within the default radius.
 pub fn kitti_front_end() -> FrontEndOptions {
-    let d = FrontEndOptions::default();
     FrontEndOptions {
         lost: None,
-        tracking: vslam_vision::TrackerOptions {
-            search_radius_px: 80.0,
-            ..d.tracking
-        },
-        ..d
+        ..FrontEndOptions::default()
     }
 }
 

@@ -42,8 +42,8 @@ use nalgebra::Vector2;
 use serde::Deserialize;
 use vslam_geometry::{MountOffsets, PanTilt, Pose2};
 use vslam_map::{FeatureId, Feedback, Measurement, Predictor, SourceStep, StepSource, World};
-use vslam_sensors::{ImageSize, Intrinsics, PixelNoise, PtzCamera};
-use vslam_vision::{FrontEnd, FrontEndOptions, Prediction, VisionError};
+use vslam_sensors::{DepthRange, ImageSize, Intrinsics, PixelNoise, PtzCamera, ViewTrail};
+use vslam_vision::{FrontEnd, FrontEndOptions, LastSeen, Prediction, SearchSegment, VisionError};
 
 use crate::parse::{open, parse_rows};
 use crate::{DatasetError, TumPose, read_tum_file};
@@ -291,7 +291,6 @@ fn read_odometry(path: &Path) -> Result<Vec<OdometrySample>, DatasetError> {
 struct Pending {
     image: Option<GrayImage>,
     pan_tilt: PanTilt,
-    turn: f64,
 }
 
 /// An [`ImageFolder`] as a source of steps for the PTZ pipeline: the front end measures
@@ -304,7 +303,8 @@ pub struct ImageFolderSource {
     next: usize,
     skip_bad_frames: bool,
     pending: Option<Pending>,
-    previous: Option<PanTilt>,
+    /// The estimated camera poses of the last frames, to predict tracked features.
+    trail: ViewTrail,
     skipped: Vec<SkippedFrame>,
     corners: u64,
     matched: u64,
@@ -331,14 +331,15 @@ impl ImageFolderSource {
         front: FrontEndOptions,
         skip_bad_frames: bool,
     ) -> Result<Self, DatasetError> {
+        let camera = folder.camera.to_camera();
         Ok(Self {
-            camera: folder.camera.to_camera(),
+            trail: track_trail(camera, &front)?,
+            camera,
             folder,
             front: FrontEnd::new(front)?,
             next: 0,
             skip_bad_frames,
             pending: None,
-            previous: None,
             skipped: Vec::new(),
             corners: 0,
             matched: 0,
@@ -427,7 +428,6 @@ impl StepSource<PanTilt, 2, 2> for ImageFolderSource {
         self.pending = Some(Pending {
             image,
             pan_tilt: frame.pan_tilt,
-            turn: control[1] * dt,
         });
         let step = SourceStep {
             t: frame.t,
@@ -450,17 +450,16 @@ impl StepSource<PanTilt, 2, 2> for ImageFolderSource {
         let Some(Pending {
             image: Some(image),
             pan_tilt,
-            turn,
         }) = self.pending.take()
         else {
             return Ok(());
         };
         let predictions = search_predictions(predictor, &pan_tilt)?;
-        let before = self.previous.unwrap_or(pan_tilt);
-        let camera = self.camera;
-        let motion = |z: Vector2<f64>| camera.rotated_pixel(before, pan_tilt, turn, &z);
-        let found = self.front.process(&image, &predictions, &motion)?;
-        self.previous = Some(pan_tilt);
+        self.trail.push(&predictor.pose()?, pan_tilt);
+        let trail = &self.trail;
+        let found = self
+            .front
+            .process(&image, &predictions, &|s| along_trail(trail, s))?;
         self.corners += found.corners.len() as u64;
         self.matched += found.matches.len() as u64;
         for o in &found.observations {
@@ -472,6 +471,31 @@ impl StepSource<PanTilt, 2, 2> for ImageFolderSource {
         }
         Ok(())
     }
+}
+
+/// The trail of camera poses the tracker predicts features from: as many frames as a
+/// dormant track is looked for, depths from the camera's nearest to infinity.
+pub(crate) fn track_trail(
+    camera: PtzCamera,
+    front: &FrontEndOptions,
+) -> Result<ViewTrail, DatasetError> {
+    let depths = DepthRange {
+        near: camera.min_depth,
+        far: f64::INFINITY,
+    };
+    let frames = usize::try_from(front.dormant_frames).unwrap_or(usize::MAX - 2) + 2;
+    ViewTrail::new(camera, depths, frames).map_err(DatasetError::Camera)
+}
+
+/// Where the front end should look for a feature last seen as `seen`: its epipolar
+/// segment from the trail's pose then to the newest.
+pub(crate) fn along_trail(trail: &ViewTrail, seen: &LastSeen) -> Option<SearchSegment> {
+    trail
+        .segment(seen.frames_ago, &seen.pixel)
+        .map(|g| SearchSegment {
+            far: g.far,
+            near: g.near,
+        })
 }
 
 /// The pipeline's predictions at `setting` as the front end searches for them: the mapped

@@ -16,7 +16,7 @@ use image::GrayImage;
 use nalgebra::{DMatrix, Matrix3x4, Vector2, Vector3};
 use vslam_geometry::{PanTilt, Pose2, Transform3};
 use vslam_map::{FeatureId, Feedback, Measurement, Predictor, SourceStep, StepSource, World};
-use vslam_sensors::{Intrinsics, Odometry, PtzCamera};
+use vslam_sensors::{Intrinsics, Odometry, PtzCamera, ViewTrail};
 use vslam_vision::{Found, FrontEnd, FrontEndOptions};
 
 use crate::{
@@ -74,7 +74,6 @@ pub struct KittiFrameRecord {
 struct Pending {
     index: usize,
     image: GrayImage,
-    turn: f64,
 }
 
 /// A KITTI sequence as a source of steps for the PTZ camera pipeline (`U` = 2: the
@@ -86,6 +85,8 @@ pub struct KittiSource {
     options: KittiSourceOptions,
     controls: Vec<Odometry>,
     front: FrontEnd,
+    /// The estimated camera poses of the last frames, to predict tracked features.
+    trail: ViewTrail,
     next: usize,
     pending: Option<Pending>,
     observations: Vec<KittiObservation>,
@@ -106,6 +107,7 @@ impl KittiSource {
         let camera = sequence.camera(&options.camera)?;
         let controls = sequence.odometry(options.controls, &options.noise, options.seed)?;
         Ok(Self {
+            trail: crate::image_folder::track_trail(camera, &front)?,
             front: FrontEnd::new(front)?,
             sequence,
             camera,
@@ -215,11 +217,7 @@ impl StepSource<PanTilt, 2, 2> for KittiSource {
             });
         }
         let dt = if k == 0 { 0.0 } else { KITTI_DT };
-        self.pending = Some(Pending {
-            index: k,
-            image,
-            turn: control.omega * dt,
-        });
+        self.pending = Some(Pending { index: k, image });
         self.next += 1;
         Ok(Some(SourceStep {
             t: self.sequence.time(k),
@@ -244,9 +242,11 @@ impl StepSource<PanTilt, 2, 2> for KittiSource {
         };
         let setting = PanTilt::default();
         let predictions = crate::image_folder::search_predictions(predictor, &setting)?;
-        let camera = self.camera;
-        let motion = |z: Vector2<f64>| camera.rotated_pixel(setting, setting, p.turn, &z);
-        let found = self.front.process(&p.image, &predictions, &motion)?;
+        self.trail.push(&predictor.pose()?, setting);
+        let trail = &self.trail;
+        let found = self.front.process(&p.image, &predictions, &|s| {
+            crate::image_folder::along_trail(trail, s)
+        })?;
         let mut record = KittiFrameRecord {
             frame: p.index,
             corners: found.corners.len(),

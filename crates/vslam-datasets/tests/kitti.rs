@@ -165,12 +165,20 @@ impl Predictor<PanTilt, 2> for Nothing {
     fn predict(&self, _: &PanTilt) -> Result<Vec<PredictedObservation<2>>, MapError> {
         Ok(Vec::new())
     }
+
+    fn pose(&self) -> Result<Pose2, MapError> {
+        Ok(Pose2::identity())
+    }
 }
 
 /// A predictor of given pixels (id, z), with S = σ² I.
 struct Given(Vec<(u64, Vector2<f64>)>, f64);
 
 impl Predictor<PanTilt, 2> for Given {
+    fn pose(&self) -> Result<Pose2, MapError> {
+        Ok(Pose2::identity())
+    }
+
     fn predict(&self, _: &PanTilt) -> Result<Vec<PredictedObservation<2>>, MapError> {
         Ok(self
             .0

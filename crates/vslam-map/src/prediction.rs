@@ -38,6 +38,15 @@ pub trait Predictor<S, const Z: usize> {
     /// [`MapError`] when the step's control or time step cannot be predicted with, or
     /// the setting is refused.
     fn predict(&self, setting: &S) -> Result<Vec<PredictedObservation<Z>>, MapError>;
+
+    /// The predicted robot pose at the step being made (the pose part of the predicted
+    /// robot state), for example to say where the camera is when tracking features that
+    /// are not mapped yet.
+    ///
+    /// # Errors
+    /// As [`Predictor::predict`], when the step's control or time step cannot be
+    /// predicted with.
+    fn pose(&self) -> Result<vslam_geometry::Pose2, MapError>;
 }
 
 /// The predicted robot block of a step: the pipeline's [`Predictor`] for it.
@@ -92,11 +101,20 @@ where
     M: MotionModel<R, U>,
     O: InverseModel<Z, L>,
 {
+    fn pose(&self) -> Result<vslam_geometry::Pose2, MapError> {
+        let robot = self.robot.as_ref().map_err(Clone::clone)?;
+        Ok(vslam_geometry::Pose2::new(
+            robot.mean[0],
+            robot.mean[1],
+            robot.mean[2],
+        ))
+    }
+
     fn predict(&self, setting: &O::Setting) -> Result<Vec<PredictedObservation<Z>>, MapError> {
         let robot = self.robot.as_ref().map_err(Clone::clone)?;
         let sensor = self.slam.sensor();
         sensor.validate_setting(setting)?;
-        let pose = vslam_geometry::Pose2::new(robot.mean[0], robot.mean[1], robot.mean[2]);
+        let pose = self.pose()?;
         let ekf = self.slam.ekf();
         let c = ekf.covariance();
         let mut out = Vec::new();

@@ -26,6 +26,7 @@
 //! assert!((init.landmark - landmark).norm() < 1e-9);
 //! ```
 
+mod epipolar;
 mod error;
 mod inverse_depth;
 mod lsq;
@@ -35,6 +36,7 @@ pub mod testing;
 mod traits;
 mod unicycle;
 
+pub use epipolar::{DepthRange, ImageSegment, ViewTrail};
 pub use error::SensorError;
 pub use inverse_depth::{InverseDepthBearing, InverseDepthLandmark, TwoViewInverseDepth};
 pub use planar::{BearingOnly, PlanarFov, RangeBearing};

@@ -8,13 +8,13 @@
 //! corner (if any) lies under each measured pixel ([`Renderer::point_under`]).
 
 use image::RgbImage;
-use nalgebra::Vector2;
 use rand_chacha::ChaCha8Rng;
 use vslam_geometry::{PanTilt, Pose2};
 use vslam_map::{
     Event, FeatureId, Feedback, Measurement, Predictor, SourceStep, StepSource, World,
 };
-use vslam_vision::{FrontEnd, FrontEndOptions, Prediction};
+use vslam_sensors::{DepthRange, PtzCamera, ViewTrail};
+use vslam_vision::{FrontEnd, FrontEndOptions, LastSeen, Prediction, SearchSegment};
 
 use crate::render::{Frame as Rendered, RenderOptions, Renderer};
 use crate::rng::{IMAGE_STREAM, stream};
@@ -56,7 +56,6 @@ struct Pending {
     frame: Rendered,
     pose: Pose2,
     setting: PanTilt,
-    turn: f64,
 }
 
 /// A scenario's simulation with rendered images in, as a [`StepSource`] for the PTZ
@@ -68,7 +67,8 @@ pub struct ImageSource {
     front: FrontEnd,
     rng: ChaCha8Rng,
     pending: Option<Pending>,
-    previous: Option<PanTilt>,
+    /// The estimated camera poses of the last frames, to predict tracked features.
+    trail: ViewTrail,
     config: ImagesConfig,
     overlays: Vec<Overlay>,
     stats: FrontEndStats,
@@ -98,6 +98,7 @@ impl ImageSource {
             max_range: Some(sim.sensing().max_range),
             ..RenderOptions::default()
         };
+        let trail = track_trail(*sim.camera(), sim.sensing().max_range, &front)?;
         let renderer = Renderer::new(
             *sim.camera(),
             sim.world(),
@@ -111,7 +112,7 @@ impl ImageSource {
             rng: stream(scenario.seed, IMAGE_STREAM),
             inner: SimSource::new(sim),
             pending: None,
-            previous: None,
+            trail,
             config,
             overlays: Vec::new(),
             stats: FrontEndStats::default(),
@@ -205,7 +206,6 @@ impl StepSource<PanTilt, 2, 2> for ImageSource {
             frame,
             pose: step.true_pose,
             setting: step.setting,
-            turn: step.odometry.omega * step.dt,
         });
         // The labelled pixels of the simulation are dropped: the front end measures.
         Ok(Some(SourceStep {
@@ -240,11 +240,17 @@ impl StepSource<PanTilt, 2, 2> for ImageSource {
                 })
             })
             .collect();
-        let camera = *self.inner.simulator().camera();
-        let before = self.previous.unwrap_or(p.setting);
-        let motion = |z: Vector2<f64>| camera.rotated_pixel(before, p.setting, p.turn, &z);
+        self.trail.push(&predictor.pose()?, p.setting);
+        let trail = &self.trail;
+        let motion = |s: &LastSeen| {
+            trail
+                .segment(s.frames_ago, &s.pixel)
+                .map(|g| SearchSegment {
+                    far: g.far,
+                    near: g.near,
+                })
+        };
         let found = self.front.process(&p.frame.image, &predictions, &motion)?;
-        self.previous = Some(p.setting);
         self.count(&found);
         self.ended = found.ended.iter().map(|&f| FeatureId(f)).collect();
         for o in &found.observations {
@@ -268,6 +274,21 @@ impl StepSource<PanTilt, 2, 2> for ImageSource {
         }
         Ok(())
     }
+}
+
+/// The trail of camera poses the tracker predicts features from: as many frames as a
+/// dormant track is looked for, and depths from the camera's nearest to `max_range`.
+pub(crate) fn track_trail(
+    camera: PtzCamera,
+    max_range: f64,
+    front: &FrontEndOptions,
+) -> Result<ViewTrail, SimError> {
+    let depths = DepthRange {
+        near: camera.min_depth,
+        far: max_range,
+    };
+    let frames = usize::try_from(front.dormant_frames).unwrap_or(usize::MAX - 2) + 2;
+    Ok(ViewTrail::new(camera, depths, frames)?)
 }
 
 impl ImageSource {

@@ -16,7 +16,9 @@ use crate::VisionError;
 use crate::harris::{Corner, HarrisOptions, detect_corners};
 use crate::matching::{Match, MatchOptions, Prediction, match_predictions};
 use crate::patch::{Patch, describe};
-use crate::tracker::{Track, Tracker, TrackerOptions};
+use crate::tracker::{
+    SearchSegment, SegmentSearch, Track, Tracker, TrackerOptions, search_segments,
+};
 
 /// The front end's settings: one small struct per component.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -32,8 +34,11 @@ pub struct FrontEndOptions {
     /// The search when the predictions look lost (off: `None`).
     pub lost: Option<LostSearch>,
     /// How long a track that left the image is looked for again where the camera's
-    /// rotation brings it back \[frames\] (0: a track that leaves is ended).
+    /// motion brings it back \[frames\] (0: a track that leaves is ended).
     pub dormant_frames: u32,
+    /// How long a track lost inside the image (its corner not detected or not
+    /// recognized) is looked for again \[frames\] (0: a lost track is ended).
+    pub missed_frames: u32,
     /// The search radius for a returning track grows by this much per frame away \[px\],
     /// up to [`MatchOptions::max_search_px`], from the tracker's radius.
     pub dormant_growth_px: f64,
@@ -55,6 +60,7 @@ impl Default for FrontEndOptions {
             lost: Some(LostSearch::default()),
             exclusion_px: 10.0,
             dormant_frames: 60,
+            missed_frames: 3,
             dormant_growth_px: 1.0,
             refresh_templates: true,
         }
@@ -254,8 +260,19 @@ pub struct FrontEnd {
 #[derive(Debug, Clone)]
 struct Dormant {
     track: Track,
-    at: Vector2<f64>,
-    frames: u32,
+    /// Frames since it was last seen, counting the current one.
+    ago: u32,
+    /// Whether it was lost inside the image (else it left the image).
+    missed: bool,
+}
+
+/// Where a feature was seen last, for the caller to predict where it is now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LastSeen {
+    /// Its pixel then.
+    pub pixel: Vector2<f64>,
+    /// How many processed images ago (1: the previous image).
+    pub frames_ago: u32,
 }
 
 impl FrontEnd {
@@ -285,9 +302,10 @@ impl FrontEnd {
     }
 
     /// Processes one image. `predictions` are the mapped landmarks' predicted pixels and
-    /// innovation covariances (id = feature id); `track_motion` maps where a tracked
-    /// feature was in the previous image to where it is expected in this one (for
-    /// example through the camera's rotation since then), `None` to drop it.
+    /// innovation covariances (id = feature id); `track_motion` says where a tracked
+    /// feature [`LastSeen`] at a pixel some images ago is expected in this one: its
+    /// epipolar segment from the camera's motion since then, or one point (for example
+    /// the camera's rotation alone), `None` to drop it.
     ///
     /// # Errors
     /// [`VisionError`] for an image the detector cannot use (see
@@ -296,7 +314,7 @@ impl FrontEnd {
         &mut self,
         image: &GrayImage,
         predictions: &[Prediction],
-        track_motion: &dyn Fn(Vector2<f64>) -> Option<Vector2<f64>>,
+        track_motion: &dyn Fn(&LastSeen) -> Option<SearchSegment>,
     ) -> Result<Frame, VisionError> {
         let corners = detect_corners(image, &self.options.harris)?;
         let patches = describe(image, &corners, self.options.patch_radius);
@@ -391,8 +409,24 @@ impl FrontEnd {
             track_motion,
             &mut observations,
         )?;
-        let predict = |t: &Track| track_motion(t.last);
+        let predict = |t: &Track| {
+            track_motion(&LastSeen {
+                pixel: t.last,
+                frames_ago: 1,
+            })
+        };
         let tracked = self.tracker.update(&corners, &patches, &taken, &predict)?;
+        // A track not found in this image (its corner not detected, or not recognized)
+        // is looked for again in the next ones, like a track that left the image.
+        if self.options.missed_frames > 0 {
+            for track in self.tracker.take_lost() {
+                self.dormant.push(Dormant {
+                    track,
+                    ago: 1,
+                    missed: true,
+                });
+            }
+        }
         for t in &tracked {
             if t.is_new
                 && let Some(Some(p)) = patches.get(t.corner)
@@ -451,101 +485,94 @@ impl FrontEnd {
         corners: &[Corner],
         patches: &[Option<Patch>],
         taken: &mut [bool],
-        track_motion: &dyn Fn(Vector2<f64>) -> Option<Vector2<f64>>,
+        track_motion: &dyn Fn(&LastSeen) -> Option<SearchSegment>,
         observations: &mut Vec<FeatureObservation>,
     ) -> Result<Vec<u64>, VisionError> {
-        if self.options.dormant_frames == 0 {
+        if self.options.dormant_frames == 0 && self.options.missed_frames == 0 {
             return Ok(Vec::new());
         }
         let (w, h) = (f64::from(image.width()), f64::from(image.height()));
         let margin = f64::from(self.options.patch_radius) + 1.0;
-        let inside = |p: &Vector2<f64>| {
-            p.x >= margin && p.y >= margin && p.x <= w - 1.0 - margin && p.y <= h - 1.0 - margin
+        let (lo, hi) = (
+            Vector2::new(margin, margin),
+            Vector2::new(w - 1.0 - margin, h - 1.0 - margin),
+        );
+        let expect = |track: &Track, ago: u32| {
+            track_motion(&LastSeen {
+                pixel: track.last,
+                frames_ago: ago,
+            })
+            .filter(SearchSegment::is_finite)
         };
         // Tracks leaving the image now.
-        let leaving: Vec<(u64, Vector2<f64>)> = self
+        let leaving: Vec<u64> = self
             .tracker
             .tracks()
             .iter()
-            .filter_map(|t| {
-                track_motion(t.last)
-                    .filter(|p| !inside(p))
-                    .map(|p| (t.id, p))
-            })
+            .filter(|_| self.options.dormant_frames > 0)
+            .filter(|t| expect(t, 1).is_some_and(|s| !s.meets_rect(lo, hi)))
+            .map(|t| t.id)
             .collect();
-        // The dormant ones move with the camera; those it brings back are searched for.
+        // The dormant ones the camera's motion brings back are searched for.
         let mut expired = Vec::new();
         let mut back = Vec::new();
         for d in std::mem::take(&mut self.dormant) {
-            let Some(at) = track_motion(d.at) else {
-                expired.push(d.track.id);
-                continue;
-            };
-            let d = Dormant {
-                at,
-                frames: d.frames + 1,
-                ..d
-            };
-            if d.frames > self.options.dormant_frames {
-                expired.push(d.track.id);
-            } else if inside(&at) {
-                back.push(d);
+            let ago = d.ago.saturating_add(1);
+            let segment = expect(&d.track, ago);
+            let limit = if d.missed {
+                self.options.missed_frames
             } else {
-                self.dormant.push(d);
+                self.options.dormant_frames
+            };
+            match segment {
+                _ if ago > limit => expired.push(d.track.id),
+                None => expired.push(d.track.id),
+                Some(s) if s.meets_rect(lo, hi) => back.push((d.track, ago, d.missed, s)),
+                Some(_) => self.dormant.push(Dormant { ago, ..d }),
             }
         }
-        for (id, at) in leaving {
+        for id in leaving {
             if let Some(track) = self.tracker.remove(id) {
                 self.dormant.push(Dormant {
                     track,
-                    at,
-                    frames: 0,
+                    ago: 1,
+                    missed: false,
                 });
             }
         }
         if back.is_empty() {
             return Ok(expired);
         }
-        let free: Vec<usize> = (0..corners.len()).filter(|&i| !taken[i]).collect();
-        let free_corners: Vec<Corner> = free.iter().map(|&i| corners[i]).collect();
-        let free_patches: Vec<Option<Patch>> = free.iter().map(|&i| patches[i].clone()).collect();
-        let search = MatchOptions {
-            min_score: self.options.tracking.min_score,
-            ratio: self.options.tracking.ratio,
-            ..self.options.matching
-        };
-        let predictions: Vec<Prediction> = back
+        let max_r = self.options.matching.max_search_px;
+        let searches: Vec<SegmentSearch<'_>> = back
             .iter()
-            .map(|d| {
-                let r = (self.options.tracking.search_radius_px
-                    + self.options.dormant_growth_px * f64::from(d.frames))
-                .min(search.max_search_px);
-                Prediction {
-                    id: d.track.id,
-                    z: d.at,
-                    s: nalgebra::Matrix2::identity() * (r * r / search.chi2_gate),
-                }
+            .map(|(track, ago, _, segment)| SegmentSearch {
+                segment: *segment,
+                radius: (self.options.tracking.search_radius_px
+                    + self.options.dormant_growth_px * f64::from(*ago))
+                .min(max_r),
+                patch: &track.patch,
             })
             .collect();
-        let templates: Vec<&Patch> = back.iter().map(|d| &d.track.patch).collect();
-        let found = match_predictions(
-            &predictions,
-            &templates,
-            &free_corners,
-            &free_patches,
-            &search,
-        )?;
+        let found = search_segments(
+            &searches,
+            corners,
+            patches,
+            &|j| !taken[j],
+            self.options.tracking.min_score,
+            self.options.tracking.ratio,
+        );
         let mut revived = vec![None; back.len()];
         for m in &found {
-            revived[m.prediction] = Some(free[m.corner]);
+            revived[m.searcher] = Some(m.corner);
         }
-        for (d, corner) in back.into_iter().zip(revived) {
+        for ((track, ago, missed, _), corner) in back.into_iter().zip(revived) {
             match corner {
                 Some(c) => {
                     taken[c] = true;
                     let z = corner_z(&corners[c]);
-                    let feature = d.track.id;
-                    let length = self.tracker.resume(d.track, z)?;
+                    let feature = track.id;
+                    let length = self.tracker.resume(track, z)?;
                     observations.push(FeatureObservation {
                         feature,
                         z,
@@ -553,8 +580,10 @@ impl FrontEnd {
                         found: Found::Tracked { length },
                     });
                 }
+                // Lost in view: looked for again, up to its limit.
+                None if missed => self.dormant.push(Dormant { track, ago, missed }),
                 // Back in view but not found: seen no more.
-                None => expired.push(d.track.id),
+                None => expired.push(track.id),
             }
         }
         Ok(expired)

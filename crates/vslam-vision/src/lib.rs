@@ -69,10 +69,10 @@ pub mod subpixel;
 pub mod tracker;
 
 pub use error::{ImageSize, VisionError};
-pub use frontend::{FeatureObservation, Found, Frame, FrontEnd, FrontEndOptions};
+pub use frontend::{FeatureObservation, Found, Frame, FrontEnd, FrontEndOptions, LastSeen};
 pub use harris::{Corner, HarrisOptions, ResponseMap, detect_corners, harris_response};
 pub use io::{check_size, load_gray};
 pub use matching::{Match, MatchOptions, Prediction, match_predictions};
 pub use overlay::{TrackPath, draw_frame, draw_tracks};
 pub use patch::{Patch, describe, ncc};
-pub use tracker::{Track, TrackedCorner, Tracker, TrackerOptions};
+pub use tracker::{SearchSegment, Track, TrackedCorner, Tracker, TrackerOptions};

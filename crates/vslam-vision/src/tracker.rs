@@ -2,7 +2,9 @@
 //! landmarks), so that a feature seen in several frames can be initialized from them.
 //!
 //! Each frame, every track searches the free corners (not taken by the landmark matcher)
-//! within `search_radius_px` of where the caller expects it, comparing their patches by
+//! within `search_radius_px` of where the caller expects it — a [`SearchSegment`]: the
+//! feature's epipolar segment when the camera moved (its depth is unknown), one point
+//! when it only rotated — comparing their patches by
 //! NCC with the track's patch **from its first frame**. Comparing with the first
 //! appearance rather than the last one keeps the error from accumulating: a chain of
 //! frame-to-frame matches can drift, one small step at a time, onto a neighbouring
@@ -74,6 +76,128 @@ impl TrackerOptions {
     }
 }
 
+/// Where the caller expects a feature in the new image: somewhere on the segment from
+/// `far` (its image if its point were at the largest depth it may have, for example at
+/// infinity: the rotation-only prediction) to `near` (its image at the smallest depth),
+/// its epipolar segment. Both ends are equal for a single predicted point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SearchSegment {
+    /// The image of the feature's point at its largest depth.
+    pub far: Vector2<f64>,
+    /// The image of the feature's point at its smallest depth.
+    pub near: Vector2<f64>,
+}
+
+impl SearchSegment {
+    /// A single predicted point.
+    pub fn point(p: Vector2<f64>) -> Self {
+        Self { far: p, near: p }
+    }
+
+    /// The distance from `p` to the segment \[px\].
+    ///
+    /// ```
+    /// use vslam_vision::SearchSegment;
+    /// use nalgebra::Vector2;
+    /// let s = SearchSegment { far: Vector2::new(0.0, 0.0), near: Vector2::new(10.0, 0.0) };
+    /// assert_eq!(s.distance(&Vector2::new(5.0, 3.0)), 3.0);
+    /// assert_eq!(s.distance(&Vector2::new(13.0, 4.0)), 5.0);
+    /// ```
+    pub fn distance(&self, p: &Vector2<f64>) -> f64 {
+        let d = self.near - self.far;
+        let len2 = d.norm_squared();
+        let t = if len2 > 0.0 {
+            ((p - self.far).dot(&d) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (p - (self.far + d * t)).norm()
+    }
+
+    /// Whether both ends are finite.
+    pub fn is_finite(&self) -> bool {
+        self.far
+            .iter()
+            .chain(self.near.iter())
+            .all(|v| v.is_finite())
+    }
+
+    /// Whether some part of the segment lies inside the rectangle `lo ≤ (u, v) ≤ hi`
+    /// (Liang–Barsky clipping).
+    pub fn meets_rect(&self, lo: Vector2<f64>, hi: Vector2<f64>) -> bool {
+        let d = self.near - self.far;
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        for axis in 0..2 {
+            for (p, q) in [
+                (-d[axis], self.far[axis] - lo[axis]),
+                (d[axis], hi[axis] - self.far[axis]),
+            ] {
+                if p == 0.0 {
+                    if q < 0.0 {
+                        return false;
+                    }
+                } else {
+                    let r = q / p;
+                    if p < 0.0 {
+                        t0 = t0.max(r);
+                    } else {
+                        t1 = t1.min(r);
+                    }
+                }
+            }
+        }
+        t0 <= t1
+    }
+}
+
+/// One feature to look for along its segment: its patch and how far from the segment.
+pub(crate) struct SegmentSearch<'a> {
+    pub segment: SearchSegment,
+    pub radius: f64,
+    pub patch: &'a Patch,
+}
+
+/// The best free corner within each search's radius of its segment that passes the score
+/// and ratio tests, with every corner given to one search at most (the higher score).
+/// Returns the kept proposals by increasing search index.
+pub(crate) fn search_segments(
+    searches: &[SegmentSearch<'_>],
+    corners: &[Corner],
+    patches: &[Option<Patch>],
+    free: &dyn Fn(usize) -> bool,
+    min_score: f32,
+    ratio: f32,
+) -> Vec<Proposal> {
+    let index = XIndex::new(corners, patches, free);
+    let mut proposals = Vec::new();
+    for (i, s) in searches.iter().enumerate() {
+        let (seg, r) = (&s.segment, s.radius);
+        if !seg.is_finite() {
+            continue;
+        }
+        let mut ranking = Ranking::default();
+        let (x0, x1) = (seg.far.x.min(seg.near.x), seg.far.x.max(seg.near.x));
+        for j in index.in_columns(x0 - r, x1 + r) {
+            let (c, Some(patch)) = (&corners[j], &patches[j]) else {
+                continue;
+            };
+            let d = seg.distance(&Vector2::new(c.x, c.y));
+            if d <= r {
+                ranking.offer(j, ncc(s.patch, patch), d);
+            }
+        }
+        if let Some((corner, score, distance)) = ranking.accepted(min_score, ratio) {
+            proposals.push(Proposal {
+                searcher: i,
+                corner,
+                score,
+                distance,
+            });
+        }
+    }
+    crate::assign::one_to_one(proposals, corners.len())
+}
+
 /// A tracked feature.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Track {
@@ -108,6 +232,8 @@ pub struct Tracker {
     opts: TrackerOptions,
     tracks: Vec<Track>,
     next_id: Option<u64>,
+    /// The tracks the last update did not find.
+    lost: Vec<Track>,
 }
 
 impl Tracker {
@@ -128,6 +254,7 @@ impl Tracker {
             opts,
             tracks: Vec::new(),
             next_id: Some(first),
+            lost: Vec::new(),
         })
     }
 
@@ -152,6 +279,12 @@ impl Tracker {
     pub fn remove(&mut self, id: u64) -> Option<Track> {
         let at = self.tracks.binary_search_by_key(&id, |t| t.id).ok()?;
         Some(self.tracks.remove(at))
+    }
+
+    /// Takes the tracks the last [`Tracker::update`] did not find (they are no longer
+    /// tracked; a caller may look for them again and [`Tracker::resume`] them).
+    pub fn take_lost(&mut self) -> Vec<Track> {
+        std::mem::take(&mut self.lost)
     }
 
     /// Tracks again a feature that was [`Tracker::remove`]d (it left the image and came
@@ -184,7 +317,8 @@ impl Tracker {
     /// Tracks the new frame's corners (see the module documentation). `patches[j]` is
     /// corner `j`'s patch; `taken[j]` says that the corner is already matched to a
     /// landmark, so no track may use it; `predicted(track)` says where the caller
-    /// expects the track's feature in this frame (`None` drops the track). Returns the
+    /// expects the track's feature in this frame (`None`, or a segment that is not
+    /// finite, loses the track: see [`Tracker::take_lost`]). Returns the
     /// continued tracks (by id) and then the new ones.
     ///
     /// Errors: `patches` or `taken` of the wrong length, or a patch whose radius differs
@@ -194,7 +328,7 @@ impl Tracker {
         corners: &[Corner],
         patches: &[Option<Patch>],
         taken: &[bool],
-        predicted: &dyn Fn(&Track) -> Option<Vector2<f64>>,
+        predicted: &dyn Fn(&Track) -> Option<SearchSegment>,
     ) -> Result<Vec<TrackedCorner>, VisionError> {
         check_len("patches", patches.len(), corners.len(), "corner")?;
         check_len("taken", taken.len(), corners.len(), "corner")?;
@@ -206,42 +340,54 @@ impl Tracker {
         if let Some(radius) = radius {
             check_radii(patches, radius)?;
         }
-        let index = XIndex::new(corners, patches, |j| !taken[j]);
-        let r = self.opts.search_radius_px;
-        let mut proposals = Vec::new();
-        for (i, track) in self.tracks.iter().enumerate() {
-            let Some(p) = predicted(track).filter(|p| p.iter().all(|v| v.is_finite())) else {
-                continue;
-            };
-            let mut ranking = Ranking::default();
-            for j in index.in_columns(p.x - r, p.x + r) {
-                let (c, Some(patch)) = (&corners[j], &patches[j]) else {
-                    continue;
-                };
-                let d = Vector2::new(c.x, c.y) - p;
-                if d.norm() <= r {
-                    ranking.offer(j, ncc(&track.patch, patch), d.norm());
-                }
-            }
-            if let Some((corner, score, distance)) =
-                ranking.accepted(self.opts.min_score, self.opts.ratio)
-            {
-                proposals.push(Proposal {
-                    searcher: i,
-                    corner,
-                    score,
-                    distance,
-                });
-            }
+        let expected: Vec<Option<SearchSegment>> = self
+            .tracks
+            .iter()
+            .map(|t| predicted(t).filter(SearchSegment::is_finite))
+            .collect();
+        let searches: Vec<SegmentSearch<'_>> = self
+            .tracks
+            .iter()
+            .zip(&expected)
+            .filter_map(|(t, e)| {
+                e.map(|segment| SegmentSearch {
+                    segment,
+                    radius: self.opts.search_radius_px,
+                    patch: &t.patch,
+                })
+            })
+            .collect();
+        // Searches are numbered among the predicted tracks: back to track indices (an
+        // increasing map, so the proposals stay by increasing track index).
+        let searched: Vec<usize> = (0..self.tracks.len())
+            .filter(|&i| expected[i].is_some())
+            .collect();
+        let mut kept = search_segments(
+            &searches,
+            corners,
+            patches,
+            &|j| !taken[j],
+            self.opts.min_score,
+            self.opts.ratio,
+        );
+        for k in &mut kept {
+            k.searcher = searched[k.searcher];
         }
-        let kept = crate::assign::one_to_one(proposals, corners.len());
         let mut used = taken.to_vec();
         let mut out = Vec::with_capacity(kept.len());
         let mut tracks = Vec::with_capacity(self.tracks.len());
         let mut old = std::mem::take(&mut self.tracks).into_iter().enumerate();
+        let mut lost = Vec::new();
         for k in &kept {
-            // `kept` is by increasing track index: skip the lost tracks up to it.
-            let Some((_, mut track)) = old.by_ref().find(|(i, _)| *i == k.searcher) else {
+            // `kept` is by increasing track index: the tracks up to it were lost.
+            let Some(mut track) = old.by_ref().find_map(|(i, t)| {
+                if i == k.searcher {
+                    Some(t)
+                } else {
+                    lost.push(t);
+                    None
+                }
+            }) else {
                 continue;
             };
             let c = &corners[k.corner];
@@ -256,6 +402,8 @@ impl Tracker {
             });
             tracks.push(track);
         }
+        lost.extend(old.map(|(_, t)| t));
+        self.lost = lost;
         self.tracks = tracks;
         self.start_tracks(corners, patches, &used, &mut out);
         Ok(out)

@@ -8,8 +8,8 @@ use common::*;
 use image::GrayImage;
 use nalgebra::Vector2;
 use vslam_vision::{
-    Corner, HarrisOptions, Patch, TrackedCorner, Tracker, TrackerOptions, VisionError, describe,
-    detect_corners,
+    Corner, HarrisOptions, Patch, SearchSegment, TrackedCorner, Tracker, TrackerOptions,
+    VisionError, describe, detect_corners,
 };
 
 /// Frame `k` of a scene seen through a camera that moves by `shift` per frame.
@@ -30,6 +30,78 @@ fn scene() -> Vec<Rect> {
     random_tilted_rects(&mut rng, 240, 180, 45)
 }
 
+/// A feature that moved farther than the search radius is lost by a point prediction at
+/// its last position and found by a segment that contains its new one (the epipolar
+/// segment of an unknown depth), on its true position.
+#[test]
+fn a_segment_follows_a_motion_beyond_the_radius() {
+    let rects = scene();
+    let shift = (45.0, 0.0);
+    let lost_or_found = |expect: &dyn Fn(&vslam_vision::Track) -> Option<SearchSegment>| {
+        let mut tracker = Tracker::new(TrackerOptions::default()).unwrap();
+        let (c0, p0) = features(&frame(&rects, shift, 0.0));
+        tracker
+            .update(&c0, &p0, &vec![false; c0.len()], &|t| {
+                Some(SearchSegment::point(t.last))
+            })
+            .unwrap();
+        let before = tracker.tracks().to_vec();
+        let (c, p) = features(&frame(&rects, shift, 1.0));
+        let out = tracker
+            .update(&c, &p, &vec![false; c.len()], expect)
+            .unwrap();
+        let cont: Vec<&TrackedCorner> = out.iter().filter(|t| !t.is_new).collect();
+        let mut worst: f64 = 0.0;
+        for t in &cont {
+            let was = before.iter().find(|b| b.id == t.track).unwrap().last;
+            let now = Vector2::new(c[t.corner].x, c[t.corner].y);
+            worst = worst.max((now - was - Vector2::new(shift.0, shift.1)).norm());
+        }
+        (cont.len(), before.len(), worst)
+    };
+    let (at_point, n, _) = lost_or_found(&|t| Some(SearchSegment::point(t.last)));
+    assert!(
+        at_point * 10 < n,
+        "{at_point} of {n} found at the old point"
+    );
+    // The segment runs from the old position to 80 px to the right, through the new one.
+    let (on_segment, n, worst) = lost_or_found(&|t| {
+        Some(SearchSegment {
+            far: t.last,
+            near: t.last + Vector2::new(80.0, 0.0),
+        })
+    });
+    assert!(
+        on_segment * 10 >= n * 6,
+        "{on_segment} of {n} found on the segment"
+    );
+    assert!(
+        worst < 1.0,
+        "a continued track {worst} px off its true position"
+    );
+}
+
+#[test]
+fn a_segment_meets_a_rectangle_when_some_part_is_inside() {
+    let (lo, hi) = (Vector2::new(0.0, 0.0), Vector2::new(10.0, 10.0));
+    let seg = |a: (f64, f64), b: (f64, f64)| SearchSegment {
+        far: Vector2::new(a.0, a.1),
+        near: Vector2::new(b.0, b.1),
+    };
+    assert!(seg((5.0, 5.0), (5.0, 5.0)).meets_rect(lo, hi));
+    assert!(seg((-5.0, 5.0), (15.0, 5.0)).meets_rect(lo, hi), "crosses");
+    assert!(seg((-5.0, 5.0), (2.0, 5.0)).meets_rect(lo, hi), "enters");
+    assert!(
+        !seg((-5.0, -5.0), (-1.0, 20.0)).meets_rect(lo, hi),
+        "beside"
+    );
+    assert!(
+        !seg((-2.0, 9.0), (1.0, 12.0)).meets_rect(lo, hi),
+        "past the corner"
+    );
+    assert!(!seg((20.0, 20.0), (20.0, 20.0)).meets_rect(lo, hi));
+}
+
 #[test]
 fn a_shifted_image_keeps_the_track_ids() {
     let rects = scene();
@@ -37,7 +109,9 @@ fn a_shifted_image_keeps_the_track_ids() {
     let mut tracker = Tracker::new(TrackerOptions::default()).unwrap();
     let (c0, p0) = features(&frame(&rects, shift, 0.0));
     let first = tracker
-        .update(&c0, &p0, &vec![false; c0.len()], &|t| Some(t.last))
+        .update(&c0, &p0, &vec![false; c0.len()], &|t| {
+            Some(SearchSegment::point(t.last))
+        })
         .unwrap();
     let n0 = first.len() as u64;
     assert!(n0 > 40, "{n0}");
@@ -49,7 +123,11 @@ fn a_shifted_image_keeps_the_track_ids() {
         "ids start at 0 and increase"
     );
 
-    let expect = |t: &vslam_vision::Track| Some(t.last + Vector2::new(shift.0, shift.1));
+    let expect = |t: &vslam_vision::Track| {
+        Some(SearchSegment::point(
+            t.last + Vector2::new(shift.0, shift.1),
+        ))
+    };
     // The frame each track started in.
     let mut started: std::collections::HashMap<u64, u32> = ids.iter().map(|&id| (id, 0)).collect();
     let mut errors = Vec::new();
@@ -121,11 +199,15 @@ fn taken_corners_are_left_alone_and_removed_ids_are_not_reused() {
     let (c, p) = features(&frame(&rects, (0.0, 0.0), 0.0));
     let mut tracker = Tracker::with_first_id(TrackerOptions::default(), 1000).unwrap();
     let taken: Vec<bool> = (0..c.len()).map(|j| j % 3 == 0).collect();
-    let out = tracker.update(&c, &p, &taken, &|t| Some(t.last)).unwrap();
+    let out = tracker
+        .update(&c, &p, &taken, &|t| Some(SearchSegment::point(t.last)))
+        .unwrap();
     assert!(out.iter().all(|t| !taken[t.corner] && t.track >= 1000));
     assert_eq!(out[0].track, 1000);
     // The same frame again: every track continues (where it is expected, unmoved).
-    let out2 = tracker.update(&c, &p, &taken, &|t| Some(t.last)).unwrap();
+    let out2 = tracker
+        .update(&c, &p, &taken, &|t| Some(SearchSegment::point(t.last)))
+        .unwrap();
     assert_eq!(out2.len(), out.len());
     assert!(out2.iter().all(|t| !t.is_new && t.length == 2));
     // A feature that becomes a landmark is removed; its track and patch are returned.
@@ -135,7 +217,9 @@ fn taken_corners_are_left_alone_and_removed_ids_are_not_reused() {
     assert_eq!(Some(&removed.patch), p[out[0].corner].as_ref());
     assert!(tracker.remove(id).is_none());
     // Its corner, free again, starts a new track with a new id.
-    let out3 = tracker.update(&c, &p, &taken, &|t| Some(t.last)).unwrap();
+    let out3 = tracker
+        .update(&c, &p, &taken, &|t| Some(SearchSegment::point(t.last)))
+        .unwrap();
     let fresh: Vec<_> = out3.iter().filter(|t| t.is_new).collect();
     assert_eq!(fresh.len(), 1);
     assert_eq!(fresh[0].corner, out[0].corner);
@@ -148,13 +232,15 @@ fn a_track_the_caller_does_not_expect_is_dropped() {
     let (c, p) = features(&frame(&rects, (0.0, 0.0), 0.0));
     let mut tracker = Tracker::new(TrackerOptions::default()).unwrap();
     tracker
-        .update(&c, &p, &vec![false; c.len()], &|t| Some(t.last))
+        .update(&c, &p, &vec![false; c.len()], &|t| {
+            Some(SearchSegment::point(t.last))
+        })
         .unwrap();
     let n = tracker.tracks().len();
     // Even ids are expected off the image, odd ones nowhere (None), except id 1.
     let expect = |t: &vslam_vision::Track| match t.id {
-        1 => Some(t.last),
-        id if id % 2 == 0 => Some(Vector2::new(-1000.0, -1000.0)),
+        1 => Some(SearchSegment::point(t.last)),
+        id if id % 2 == 0 => Some(SearchSegment::point(Vector2::new(-1000.0, -1000.0))),
         _ => None,
     };
     let out = tracker
@@ -178,7 +264,9 @@ fn max_tracks_bounds_the_live_tracks() {
     };
     let mut tracker = Tracker::new(opts).unwrap();
     let out = tracker
-        .update(&c, &p, &vec![false; c.len()], &|t| Some(t.last))
+        .update(&c, &p, &vec![false; c.len()], &|t| {
+            Some(SearchSegment::point(t.last))
+        })
         .unwrap();
     assert_eq!(out.len(), 10);
     assert_eq!(tracker.tracks().len(), 10);
@@ -201,18 +289,22 @@ fn bad_inputs_are_refused_and_leave_the_tracker_unchanged() {
     let (c, p) = features(&frame(&rects, (0.0, 0.0), 0.0));
     let mut tracker = Tracker::new(TrackerOptions::default()).unwrap();
     tracker
-        .update(&c, &p, &vec![false; c.len()], &|t| Some(t.last))
+        .update(&c, &p, &vec![false; c.len()], &|t| {
+            Some(SearchSegment::point(t.last))
+        })
         .unwrap();
     let before = tracker.tracks().to_vec();
     let err = tracker
-        .update(&c, &p, &[false], &|t| Some(t.last))
+        .update(&c, &p, &[false], &|t| Some(SearchSegment::point(t.last)))
         .unwrap_err();
     assert!(
         matches!(err, VisionError::LengthMismatch { name: "taken", .. }),
         "{err}"
     );
     let err = tracker
-        .update(&c, &p[1..], &vec![false; c.len()], &|t| Some(t.last))
+        .update(&c, &p[1..], &vec![false; c.len()], &|t| {
+            Some(SearchSegment::point(t.last))
+        })
         .unwrap_err();
     assert!(
         matches!(
@@ -226,7 +318,9 @@ fn bad_inputs_are_refused_and_leave_the_tracker_unchanged() {
     );
     let other = describe(&frame(&rects, (0.0, 0.0), 0.0), &c, 4);
     let err = tracker
-        .update(&c, &other, &vec![false; c.len()], &|t| Some(t.last))
+        .update(&c, &other, &vec![false; c.len()], &|t| {
+            Some(SearchSegment::point(t.last))
+        })
         .unwrap_err();
     assert!(
         matches!(
