@@ -16,8 +16,7 @@ use rand::{RngExt, SeedableRng};
 use vslam::map::{Slam, StepSource};
 use vslam::sim::{ImageSource, RenderOptions, Renderer, Scenario, Simulator};
 use vslam::vision::{
-    Corner, FrontEndOptions, HarrisOptions, MatchOptions, Prediction, describe, detect_corners,
-    match_predictions,
+    Corner, HarrisOptions, MatchOptions, Prediction, describe, detect_corners, match_predictions,
 };
 
 /// Median seconds of `runs` calls of `f`.
@@ -166,7 +165,7 @@ fn main() {
     let mut scenario = s.clone();
     scenario.images = Some(Default::default());
     scenario.images.as_mut().unwrap().overlay_every = 0;
-    let mut source = ImageSource::new(&scenario, FrontEndOptions::default()).unwrap();
+    let mut source = ImageSource::new(&scenario, vslam::simulation::sim_front_end()).unwrap();
     let sim = source.simulator();
     let mut slam: vslam::PtzSlam = Slam::new(
         *sim.motion_model(),

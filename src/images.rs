@@ -46,13 +46,25 @@ pub fn kitti_filter_noise() -> UnicycleNoise {
 /// The front end on KITTI: the wide search for lost predictions is off (the odometry
 /// made from the ground truth has no slips or lifts, and the wide search accepts far
 /// matches there). Tracks are searched for along their epipolar segments (the car moves
-/// 1.2 m between frames) within the default radius.
+/// 1.2 m between frames) within 10 px of them: correctly tracked corners lie within
+/// 2.7 px (`sequence_1`) and 5.1 px (`sequence_2`) of the segment from the estimated
+/// poses for 95 % of them, and the default 25 px corridor lets wrong corners in.
 pub fn kitti_front_end() -> FrontEndOptions {
+    let defaults = FrontEndOptions::default();
     FrontEndOptions {
         lost: None,
-        ..FrontEndOptions::default()
+        tracking: vslam_vision::TrackerOptions {
+            search_radius_px: 10.0,
+            ..defaults.tracking
+        },
+        ..defaults
     }
 }
+
+/// The pixel noise σ the filter assumes on KITTI \[px\]: the planar model drops the car's
+/// pitch and roll, which change by up to 0.26° per frame and 0.78° over five frames
+/// (3 and 10 px), so 1 px makes the landmarks' ellipses too small to hold them.
+pub const KITTI_PIXEL_SIGMA: f64 = 2.0;
 
 /// Runs one KITTI excerpt sequence with odometry noise seeded by `seed`.
 ///
@@ -61,9 +73,14 @@ pub fn kitti_front_end() -> FrontEndOptions {
 /// runner's.
 pub fn run_kitti(dir: &Path, seed: u64, progress: impl FnMut(u64)) -> Result<KittiRun, Error> {
     let sequence = KittiSequence::load(dir)?;
+    let defaults = KittiSourceOptions::default();
     let options = KittiSourceOptions {
         seed,
-        ..KittiSourceOptions::default()
+        camera: vslam_datasets::KittiCameraOptions {
+            pixel_sigma: KITTI_PIXEL_SIGMA,
+            ..defaults.camera
+        },
+        ..defaults
     };
     let mut source = KittiSource::new(sequence, &options, kitti_front_end())?;
     let mut slam: PtzSlam = Slam::new(

@@ -32,13 +32,32 @@ pub struct ImagesRun {
     pub overlays: Vec<Overlay>,
 }
 
-/// Runs a scenario from rendered images (its `[images]` table, or the defaults), with the
-/// front end's default options; `progress(steps_done)` after every step.
+/// The front end on rendered images: the defaults, except that an active-search match
+/// needs an NCC of 0.6 instead of 0.8. A landmark's χ² ellipse there is a few pixels wide
+/// and holds one corner or none, so the appearance only has to rule out a different
+/// structure, while the X-junction's look changes with the angle and distance it is seen
+/// from: with 0.8, 45 % of the landmarks searched for were not found (the best candidate
+/// in the ellipse scored 0.5–0.8), with 0.6 found twice as many of those, with no wrong
+/// match by geometry. Chosen on seeds 0–4 of the default scenario (on the KITTI
+/// excerpts 0.6 lowered the share of matches within 2 px, so it is not the default).
+pub fn sim_front_end() -> FrontEndOptions {
+    let d = FrontEndOptions::default();
+    FrontEndOptions {
+        matching: vslam_vision::MatchOptions {
+            min_score: 0.6,
+            ..d.matching
+        },
+        ..d
+    }
+}
+
+/// Runs a scenario from rendered images (its `[images]` table, or the defaults), with
+/// [`sim_front_end`]'s options; `progress(steps_done)` after every step.
 ///
 /// # Errors
 /// As [`setup`], the renderer's and the front end's option errors, and the runner's.
 pub fn run_images(scenario: &Scenario, progress: impl FnMut(u64)) -> Result<ImagesRun, Error> {
-    let mut source = ImageSource::new(scenario, FrontEndOptions::default())?;
+    let mut source = ImageSource::new(scenario, sim_front_end())?;
     let sim = source.simulator();
     let mut slam = Slam::new(
         *sim.motion_model(),

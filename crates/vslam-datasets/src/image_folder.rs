@@ -308,6 +308,8 @@ pub struct ImageFolderSource {
     skipped: Vec<SkippedFrame>,
     corners: u64,
     matched: u64,
+    /// The features whose tracks ended in the last frame measured.
+    ended: Vec<FeatureId>,
 }
 
 /// A frame left out because its image could not be used.
@@ -343,6 +345,7 @@ impl ImageFolderSource {
             skipped: Vec::new(),
             corners: 0,
             matched: 0,
+            ended: Vec::new(),
         })
     }
 
@@ -442,6 +445,12 @@ impl StepSource<PanTilt, 2, 2> for ImageFolderSource {
         Ok(Some(step))
     }
 
+    /// The features whose tracks ended in the last frame (their buffered views are of no
+    /// more use: they will not be seen again).
+    fn ended_features(&mut self) -> Vec<FeatureId> {
+        std::mem::take(&mut self.ended)
+    }
+
     fn measure(
         &mut self,
         step: &mut SourceStep<PanTilt, 2, 2>,
@@ -462,6 +471,7 @@ impl StepSource<PanTilt, 2, 2> for ImageFolderSource {
             .process(&image, &predictions, &|s| along_trail(trail, s))?;
         self.corners += found.corners.len() as u64;
         self.matched += found.matches.len() as u64;
+        self.ended = found.ended.iter().map(|&f| FeatureId(f)).collect();
         for o in &found.observations {
             step.measurements.push(Measurement {
                 feature: Some(FeatureId(o.feature)),

@@ -91,6 +91,8 @@ pub struct KittiSource {
     pending: Option<Pending>,
     observations: Vec<KittiObservation>,
     frames: Vec<KittiFrameRecord>,
+    /// The features whose tracks ended in the last frame measured.
+    ended: Vec<FeatureId>,
 }
 
 impl KittiSource {
@@ -117,6 +119,7 @@ impl KittiSource {
             pending: None,
             observations: Vec::new(),
             frames: Vec::new(),
+            ended: Vec::new(),
         })
     }
 
@@ -230,6 +233,12 @@ impl StepSource<PanTilt, 2, 2> for KittiSource {
         }))
     }
 
+    /// The features whose tracks ended in the last frame (their buffered views are of no
+    /// more use: they will not be seen again).
+    fn ended_features(&mut self) -> Vec<FeatureId> {
+        std::mem::take(&mut self.ended)
+    }
+
     /// Runs the front end on the step's image with the pipeline's predictions (those with
     /// a feature id), and adds one measurement per feature it observed.
     fn measure(
@@ -247,6 +256,7 @@ impl StepSource<PanTilt, 2, 2> for KittiSource {
         let found = self.front.process(&p.image, &predictions, &|s| {
             crate::image_folder::along_trail(trail, s)
         })?;
+        self.ended = found.ended.iter().map(|&f| FeatureId(f)).collect();
         let mut record = KittiFrameRecord {
             frame: p.index,
             corners: found.corners.len(),

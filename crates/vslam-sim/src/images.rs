@@ -98,7 +98,12 @@ impl ImageSource {
             max_range: Some(sim.sensing().max_range),
             ..RenderOptions::default()
         };
-        let trail = track_trail(*sim.camera(), sim.sensing().max_range, &front)?;
+        let trail = track_trail(
+            *sim.camera(),
+            config.min_track_depth_m,
+            sim.sensing().max_range,
+            &front,
+        )?;
         let renderer = Renderer::new(
             *sim.camera(),
             sim.world(),
@@ -277,15 +282,16 @@ impl StepSource<PanTilt, 2, 2> for ImageSource {
 }
 
 /// The trail of camera poses the tracker predicts features from: as many frames as a
-/// dormant track is looked for, and depths from the camera's nearest to `max_range`.
-pub(crate) fn track_trail(
+/// dormant track is looked for, and depths from `near` to `max_range`.
+fn track_trail(
     camera: PtzCamera,
+    near: f64,
     max_range: f64,
     front: &FrontEndOptions,
 ) -> Result<ViewTrail, SimError> {
     let depths = DepthRange {
-        near: camera.min_depth,
-        far: max_range,
+        near,
+        far: max_range.max(near * 2.0),
     };
     let frames = usize::try_from(front.dormant_frames).unwrap_or(usize::MAX - 2) + 2;
     Ok(ViewTrail::new(camera, depths, frames)?)

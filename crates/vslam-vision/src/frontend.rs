@@ -400,8 +400,11 @@ impl FrontEnd {
             self.tracker.remove(p.id);
             self.mapped.insert(p.id);
         }
+        // Nor is it revived as a track: that would observe it twice in one image.
+        let mapped = &self.mapped;
+        self.dormant.retain(|d| !mapped.contains(&d.track.id));
         let before: Vec<u64> = self.tracker.tracks().iter().map(|t| t.id).collect();
-        let ended_dormant = self.revive(
+        let (ended_dormant, revived) = self.revive(
             image,
             &corners,
             &patches,
@@ -418,6 +421,9 @@ impl FrontEnd {
         let tracked = self.tracker.update(&corners, &patches, &taken, &predict)?;
         // A track not found in this image (its corner not detected, or not recognized)
         // is looked for again in the next ones, like a track that left the image.
+        for (track, z) in revived {
+            self.tracker.resume(track, z)?;
+        }
         if self.options.missed_frames > 0 {
             for track in self.tracker.take_lost() {
                 self.dormant.push(Dormant {
@@ -478,7 +484,8 @@ impl FrontEnd {
 impl FrontEnd {
     /// Moves the tracks the camera's motion takes out of the image to the dormant list,
     /// and looks for the dormant ones it brings back (marking their corners taken and
-    /// observing them); returns the dormant tracks that expired.
+    /// observing them); returns the dormant tracks that expired and the ones found again
+    /// with their pixels, for the caller to resume after this image's tracking.
     fn revive(
         &mut self,
         image: &GrayImage,
@@ -487,9 +494,9 @@ impl FrontEnd {
         taken: &mut [bool],
         track_motion: &dyn Fn(&LastSeen) -> Option<SearchSegment>,
         observations: &mut Vec<FeatureObservation>,
-    ) -> Result<Vec<u64>, VisionError> {
+    ) -> Result<(Vec<u64>, Vec<(Track, Vector2<f64>)>), VisionError> {
         if self.options.dormant_frames == 0 && self.options.missed_frames == 0 {
-            return Ok(Vec::new());
+            return Ok((Vec::new(), Vec::new()));
         }
         let (w, h) = (f64::from(image.width()), f64::from(image.height()));
         let margin = f64::from(self.options.patch_radius) + 1.0;
@@ -510,7 +517,7 @@ impl FrontEnd {
             .tracks()
             .iter()
             .filter(|_| self.options.dormant_frames > 0)
-            .filter(|t| expect(t, 1).is_some_and(|s| !s.meets_rect(lo, hi)))
+            .filter(|t| expect(t, 1).is_none_or(|s| !s.meets_rect(lo, hi)))
             .map(|t| t.id)
             .collect();
         // The dormant ones the camera's motion brings back are searched for.
@@ -526,7 +533,8 @@ impl FrontEnd {
             };
             match segment {
                 _ if ago > limit => expired.push(d.track.id),
-                None => expired.push(d.track.id),
+                // Not in view (behind the camera): waits, up to its limit.
+                None => self.dormant.push(Dormant { ago, ..d }),
                 Some(s) if s.meets_rect(lo, hi) => back.push((d.track, ago, d.missed, s)),
                 Some(_) => self.dormant.push(Dormant { ago, ..d }),
             }
@@ -541,7 +549,7 @@ impl FrontEnd {
             }
         }
         if back.is_empty() {
-            return Ok(expired);
+            return Ok((expired, Vec::new()));
         }
         let max_r = self.options.matching.max_search_px;
         let searches: Vec<SegmentSearch<'_>> = back
@@ -566,19 +574,23 @@ impl FrontEnd {
         for m in &found {
             revived[m.searcher] = Some(m.corner);
         }
+        let mut revived_tracks = Vec::new();
         for ((track, ago, missed, _), corner) in back.into_iter().zip(revived) {
             match corner {
                 Some(c) => {
                     taken[c] = true;
                     let z = corner_z(&corners[c]);
-                    let feature = track.id;
-                    let length = self.tracker.resume(track, z)?;
                     observations.push(FeatureObservation {
-                        feature,
+                        feature: track.id,
                         z,
                         corner: c,
-                        found: Found::Tracked { length },
+                        found: Found::Tracked {
+                            length: track.length.saturating_add(1),
+                        },
                     });
+                    // Resumed after this image's tracking, which predicts from the
+                    // previous image (this one is already where it is).
+                    revived_tracks.push((track, z));
                 }
                 // Lost in view: looked for again, up to its limit.
                 None if missed => self.dormant.push(Dormant { track, ago, missed }),
@@ -586,7 +598,7 @@ impl FrontEnd {
                 None => expired.push(track.id),
             }
         }
-        Ok(expired)
+        Ok((expired, revived_tracks))
     }
 }
 

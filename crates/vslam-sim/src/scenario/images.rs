@@ -22,6 +22,16 @@ pub struct ImagesConfig {
     /// Keep a picture of the front end's work every this many frames (0: none).
     #[serde(default = "default_overlay_every")]
     pub overlay_every: u64,
+    /// The nearest depth a tracked feature's point may have \[m\]: a feature not yet
+    /// mapped is searched for along its epipolar segment from this depth to the camera's
+    /// `max_range` (a nearer bound lengthens the segment and the ambiguity). 0.5 m,
+    /// chosen on seeds 0–4 of the default scenario (0.1 m mapped more duplicates).
+    #[serde(default = "default_min_track_depth_m")]
+    pub min_track_depth_m: f64,
+}
+
+fn default_min_track_depth_m() -> f64 {
+    0.5
 }
 
 fn default_mark_radius_m() -> f64 {
@@ -43,6 +53,7 @@ impl Default for ImagesConfig {
             noise_sigma: default_noise_sigma(),
             blur_px: 0.0,
             overlay_every: default_overlay_every(),
+            min_track_depth_m: default_min_track_depth_m(),
         }
     }
 }
@@ -65,6 +76,13 @@ impl ImagesConfig {
                 "images.noise_sigma",
                 self.noise_sigma,
                 "must be in [0, 255]",
+            ));
+        }
+        if !(self.min_track_depth_m > 0.0 && self.min_track_depth_m <= 100.0) {
+            return Err(SimError::out_of_range(
+                "images.min_track_depth_m",
+                self.min_track_depth_m,
+                "must be in (0, 100] m",
             ));
         }
         if !(self.blur_px >= 0.0 && self.blur_px <= 20.0) {
