@@ -266,6 +266,15 @@ struct Dormant {
     missed: bool,
 }
 
+/// What [`FrontEnd::revive`] did to the dormant tracks.
+#[derive(Debug, Default)]
+struct Revival {
+    /// The tracks that expired.
+    expired: Vec<u64>,
+    /// The tracks found again with their pixels, to resume after the image's tracking.
+    found: Vec<(Track, Vector2<f64>)>,
+}
+
 /// Where a feature was seen last, for the caller to predict where it is now.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LastSeen {
@@ -404,7 +413,10 @@ impl FrontEnd {
         let mapped = &self.mapped;
         self.dormant.retain(|d| !mapped.contains(&d.track.id));
         let before: Vec<u64> = self.tracker.tracks().iter().map(|t| t.id).collect();
-        let (ended_dormant, revived) = self.revive(
+        let Revival {
+            expired: ended_dormant,
+            found: revived,
+        } = self.revive(
             image,
             &corners,
             &patches,
@@ -494,9 +506,9 @@ impl FrontEnd {
         taken: &mut [bool],
         track_motion: &dyn Fn(&LastSeen) -> Option<SearchSegment>,
         observations: &mut Vec<FeatureObservation>,
-    ) -> Result<(Vec<u64>, Vec<(Track, Vector2<f64>)>), VisionError> {
+    ) -> Result<Revival, VisionError> {
         if self.options.dormant_frames == 0 && self.options.missed_frames == 0 {
-            return Ok((Vec::new(), Vec::new()));
+            return Ok(Revival::default());
         }
         let (w, h) = (f64::from(image.width()), f64::from(image.height()));
         let margin = f64::from(self.options.patch_radius) + 1.0;
@@ -549,7 +561,10 @@ impl FrontEnd {
             }
         }
         if back.is_empty() {
-            return Ok((expired, Vec::new()));
+            return Ok(Revival {
+                expired,
+                found: Vec::new(),
+            });
         }
         let max_r = self.options.matching.max_search_px;
         let searches: Vec<SegmentSearch<'_>> = back
@@ -598,7 +613,10 @@ impl FrontEnd {
                 None => expired.push(track.id),
             }
         }
-        Ok((expired, revived_tracks))
+        Ok(Revival {
+            expired,
+            found: revived_tracks,
+        })
     }
 }
 
