@@ -439,6 +439,7 @@ impl StepSource<PanTilt, 2, 2> for ImageFolderSource {
             measurements: Vec::new(),
             truth: self.folder.truth_at(frame.t),
             baseline: None,
+            measurement_points: Vec::new(),
             measurement_truth: Vec::new(),
         };
         self.next += 1;

@@ -229,6 +229,7 @@ impl StepSource<PanTilt, 2, 2> for KittiSource {
             measurements: Vec::new(),
             truth: Some(*truth),
             baseline: None,
+            measurement_points: Vec::new(),
             measurement_truth: Vec::new(),
         }))
     }

@@ -222,6 +222,7 @@ impl<const Z: usize> StepSource<(), 2, Z> for MrclamSource<Z> {
             measurements,
             truth: self.robot.groundtruth.interpolate(step.t),
             baseline: Some(self.raw_at(step.t)),
+            measurement_points: Vec::new(),
             measurement_truth: step
                 .measurements
                 .iter()

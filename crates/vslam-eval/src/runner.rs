@@ -111,6 +111,8 @@ where
     let mut counts = ObservationCounts::default();
     let mut fault_detections = Vec::new();
     let mut truth_of: HashMap<LandmarkId, u64> = HashMap::new();
+    // The true 3-D point under the measurement each landmark was made from.
+    let mut point_of: HashMap<LandmarkId, nalgebra::Vector3<f64>> = HashMap::new();
     let named_by_feature = source.feature_ids_name_landmarks();
     let mut dead_reckoning = slam.robot_state();
     let (mut steps, mut first_t) = (0u64, None);
@@ -169,6 +171,16 @@ where
             match (truth_at(*i), truth_of.get(id)) {
                 (Some(a), Some(b)) if a != *b => counts.wrong_matches += 1,
                 (None, Some(_)) => counts.unverified_matches += 1,
+                // A landmark of no world landmark: wrong when the point under the
+                // measurement is not the one under its first corner.
+                (_, None) => {
+                    let under = step.measurement_points.get(*i).copied().flatten();
+                    if let (Some(a), Some(b)) = (under, point_of.get(id))
+                        && (a - b).norm() > crate::summary::SAME_POINT_M
+                    {
+                        counts.wrong_matches += 1;
+                    }
+                }
                 _ => {}
             }
         }
@@ -181,6 +193,9 @@ where
         for &(i, id) in &report.initialized {
             if let Some(t) = truth_at(i) {
                 truth_of.insert(id, t);
+            }
+            if let Some(p) = step.measurement_points.get(i).copied().flatten() {
+                point_of.insert(id, p);
             }
         }
         // Dead reckoning advances on every step, so that it is whole where the source
@@ -212,6 +227,7 @@ where
         progress(steps);
     }
     let mut unidentified = 0;
+    let mut at_point = crate::summary::PointCheck::default();
     let landmarks: Vec<EstimatedLandmark> = slam
         .landmarks()
         .into_iter()
@@ -223,7 +239,11 @@ where
                 .copied()
                 .or(by_feature.map(|f| f.0))
             else {
-                unidentified += 1;
+                // Of no world landmark: judged by the point under its first corner.
+                match point_of.get(&l.info.id) {
+                    Some(truth) => at_point.add((p - truth).norm(), truth),
+                    None => unidentified += 1,
+                }
                 return None;
             };
             Some(EstimatedLandmark {
@@ -246,6 +266,7 @@ where
             seconds: total_seconds,
             landmarks_mapped: slam.num_landmarks(),
             landmarks_unidentified: unidentified,
+            landmarks_at_point: at_point,
             observations: counts,
             faults: &faults,
             fault_detections: &fault_detections,

@@ -2,6 +2,7 @@
 //! largest errors, heading), consistency (NEES, NIS), the map, what the observations did,
 //! faults and time. Written as `summary.json`.
 
+use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::EvalError;
@@ -64,13 +65,21 @@ pub struct Summary {
     /// Landmarks in the map with no Euclidean point (an inverse depth ≤ 0), left out of
     /// the map file and the landmark RMSE.
     pub landmarks_without_position: usize,
-    /// Landmarks with a point but neither a truth nor a feature id to name them by, left
-    /// out of the map file and the landmark RMSE.
+    /// Landmarks with a point but neither a truth nor a feature id to name them by, nor
+    /// a true point under the measurement they were made from: not judged.
     pub landmarks_unidentified: usize,
+    /// Landmarks made from a measurement of no world landmark (an image corner of the
+    /// scenery, not of a landmark's mark) with the true 3-D point under it known: judged
+    /// against that point (left out of the map file and the landmark RMSE, which name
+    /// world landmarks).
+    pub landmarks_at_point: usize,
     /// Landmarks that name the same true landmark as another one (each true landmark
-    /// mapped k times adds k − 1): one physical corner mapped more than once.
+    /// mapped k times adds k − 1), or, for those of [`Summary::landmarks_at_point`], that
+    /// were made from the same true point (within [`SAME_POINT_M`]): one physical corner
+    /// mapped more than once.
     pub landmarks_duplicate: usize,
-    /// Landmarks within 0.1 m of the true point they name.
+    /// Landmarks within 0.1 m of the true point they name, or, for those of
+    /// [`Summary::landmarks_at_point`], of the point under their first measurement.
     pub landmarks_within_10cm: usize,
     /// Observations of mapped landmarks the filter used (as `observations.matched`).
     pub matches_accepted: usize,
@@ -126,8 +135,45 @@ pub struct Summary {
     pub fault_detections_s: Vec<f64>,
 }
 
+/// Two true points closer than this \[m\] are one physical point: a match of a landmark
+/// of no world landmark is wrong when the point under the measurement is farther from
+/// the one under its first corner, and two such landmarks this close map one point twice.
+pub const SAME_POINT_M: f64 = 0.05;
+
+/// Landmarks judged against the true 3-D point under the measurement each was made from:
+/// how many, how many within 0.1 m of it, and how many repeat a point another one has.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PointCheck {
+    /// Landmarks judged.
+    pub landmarks: usize,
+    /// Of those, within 0.1 m of their point.
+    pub within_10cm: usize,
+    /// Of those, made from the same point as an earlier one (within [`SAME_POINT_M`]).
+    pub duplicates: usize,
+    points: Vec<Vector3<f64>>,
+}
+
+impl PointCheck {
+    /// Adds a landmark `error` metres from its true point `truth` (a non-finite error
+    /// counts as outside).
+    pub fn add(&mut self, error: f64, truth: &Vector3<f64>) {
+        self.landmarks += 1;
+        if error <= 0.1 {
+            self.within_10cm += 1;
+        }
+        if self
+            .points
+            .iter()
+            .any(|p| (p - truth).norm() <= SAME_POINT_M)
+        {
+            self.duplicates += 1;
+        }
+        self.points.push(*truth);
+    }
+}
+
 /// What [`Summary::compute`] needs besides the records.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct RunTotals<'a> {
     /// Pipeline steps run.
     pub steps: u64,
@@ -139,6 +185,9 @@ pub struct RunTotals<'a> {
     pub landmarks_mapped: usize,
     /// Landmarks with a point but no identity (see [`Summary::landmarks_unidentified`]).
     pub landmarks_unidentified: usize,
+    /// Landmarks of no world landmark judged by the true point under their first
+    /// measurement (see [`Summary::landmarks_at_point`]).
+    pub landmarks_at_point: PointCheck,
     /// What the observations did.
     pub observations: ObservationCounts,
     /// Fault recoveries.
@@ -186,10 +235,13 @@ impl Summary {
             duration_s: last.t - totals.first_t,
             landmarks_true: world.len(),
             landmarks_mapped: totals.landmarks_mapped,
-            landmarks_without_position: totals
-                .landmarks_mapped
-                .saturating_sub(landmarks.len() + totals.landmarks_unidentified),
+            landmarks_without_position: totals.landmarks_mapped.saturating_sub(
+                landmarks.len()
+                    + totals.landmarks_unidentified
+                    + totals.landmarks_at_point.landmarks,
+            ),
             landmarks_unidentified: totals.landmarks_unidentified,
+            landmarks_at_point: totals.landmarks_at_point.landmarks,
             ate_odometry_m: ate_rmse(&odo, &truth).unwrap_or(f64::NAN),
             ate_estimate_m: ate_rmse(&est, &truth).unwrap_or(f64::NAN),
             ate_aligned_odometry_m: aligned_ate_rmse(&odo, &truth),
@@ -207,11 +259,12 @@ impl Summary {
             final_heading_error_odometry_deg: fin.odometry_heading_error.abs().to_degrees(),
             final_heading_error_estimate_deg: fin.estimate_heading_error.abs().to_degrees(),
             landmark_rmse_m: landmark_rmse(&landmark_errors),
-            landmarks_duplicate: duplicates(landmarks),
+            landmarks_duplicate: duplicates(landmarks) + totals.landmarks_at_point.duplicates,
             landmarks_within_10cm: landmark_errors
                 .iter()
                 .filter(|e| e.error.is_some_and(|d| d <= 0.1))
-                .count(),
+                .count()
+                + totals.landmarks_at_point.within_10cm,
             matches_accepted: totals.observations.matched,
             matches_wrong: totals.observations.wrong_matches,
             mean_nees: mean(nees.iter().copied()),
@@ -291,6 +344,7 @@ mod tests {
             seconds: 0.006,
             landmarks_mapped: 2,
             landmarks_unidentified: 0,
+            landmarks_at_point: Default::default(),
             observations: ObservationCounts::default(),
             faults: &[],
             fault_detections: &[],
@@ -336,6 +390,52 @@ mod tests {
         }
     }
 
+    /// Landmarks of no world landmark judged by the point under their corner add to the
+    /// landmarks within 10 cm and to the mapped ones accounted for, not to the RMSE.
+    #[test]
+    fn landmarks_judged_at_their_point_count_within_10cm() {
+        let o = Pose2::identity();
+        let records = [record(0.0, o, o, o)];
+        let world = World::from_positions([Vector3::zeros()]);
+        let landmarks = [EstimatedLandmark {
+            feature_id: 0,
+            mean: Vector3::new(0.05, 0.0, 0.0),
+            cov: Matrix3::identity(),
+        }];
+        let mut at_point = PointCheck::default();
+        let far = Vector3::new(5.0, 0.0, 0.0);
+        for (e, x) in [(0.02, 1.0), (0.1, 2.0), (0.3, 2.04), (f64::NAN, 3.0)] {
+            at_point.add(e, &Vector3::new(x, 0.0, 0.0));
+        }
+        at_point.add(0.0, &far);
+        assert_eq!(
+            (
+                at_point.landmarks,
+                at_point.within_10cm,
+                at_point.duplicates
+            ),
+            (5, 3, 1),
+            "2.04 repeats 2.0"
+        );
+        let totals = RunTotals {
+            steps: 1,
+            first_t: 0.0,
+            seconds: 0.001,
+            landmarks_mapped: 7,
+            landmarks_unidentified: 1,
+            landmarks_at_point: at_point,
+            observations: ObservationCounts::default(),
+            faults: &[],
+            fault_detections: &[],
+        };
+        let s = Summary::compute(&records, &landmarks, &world, &totals).unwrap();
+        assert_eq!(s.landmarks_within_10cm, 4);
+        assert_eq!(s.landmarks_at_point, 5);
+        assert_eq!(s.landmarks_duplicate, 1);
+        assert_eq!(s.landmarks_without_position, 0);
+        assert!((s.landmark_rmse_m.unwrap() - 0.05).abs() < 1e-12);
+    }
+
     #[test]
     fn an_empty_run_is_an_error() {
         let totals = RunTotals {
@@ -344,6 +444,7 @@ mod tests {
             seconds: 0.0,
             landmarks_mapped: 0,
             landmarks_unidentified: 0,
+            landmarks_at_point: Default::default(),
             observations: ObservationCounts::default(),
             faults: &[],
             fault_detections: &[],

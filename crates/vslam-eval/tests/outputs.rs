@@ -134,6 +134,7 @@ fn stand_in_result(run: &StandIn, landmarks: Vec<EstimatedLandmark>) -> RunResul
             seconds: 0.0,
             landmarks_mapped: landmarks.len(),
             landmarks_unidentified: 0,
+            landmarks_at_point: Default::default(),
             observations: ObservationCounts {
                 total: run.observations,
                 ..ObservationCounts::default()

@@ -73,6 +73,7 @@ impl StepSource<(), 2, 2> for Predicting {
             measurements,
             truth: Some(Pose2::identity()),
             baseline: None,
+            measurement_points: Vec::new(),
             measurement_truth: truth,
         }))
     }

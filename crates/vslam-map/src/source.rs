@@ -31,6 +31,11 @@ pub struct SourceStep<S, const U: usize, const Z: usize> {
     /// For evaluation: the true landmark behind each measurement (same order), where
     /// known; empty when nothing is known.
     pub measurement_truth: Vec<Option<u64>>,
+    /// For evaluation: the true 3-D point behind each measurement (same order; for a
+    /// camera, the point of the world under the measured pixel), where known; empty when
+    /// nothing is known. It judges a landmark made from a measurement that is of no
+    /// world landmark (a corner of the scenery).
+    pub measurement_points: Vec<Option<Vector3<f64>>>,
 }
 
 /// What the pipeline estimates after a step, for a source that steers its sensor with it
@@ -132,6 +137,7 @@ pub struct Event {
 ///             t: f64::from(self.0) * 0.1, dt: 0.1, control: Vector2::zeros(),
 ///             measurements: vec![Measurement { feature: Some(FeatureId(7)), setting: (), z: Vector1::new(0.1) }],
 ///             truth: Some(Pose2::identity()), baseline: None, measurement_truth: vec![Some(7)],
+///             measurement_points: Vec::new(),
 ///         }))
 ///     }
 /// }

@@ -220,6 +220,7 @@ impl StepSource<PanTilt, 2, 2> for ImageSource {
             measurements: Vec::new(),
             truth: Some(step.true_pose),
             baseline: None,
+            measurement_points: Vec::new(),
             measurement_truth: Vec::new(),
         }))
     }
@@ -264,11 +265,9 @@ impl StepSource<PanTilt, 2, 2> for ImageSource {
                 setting: p.setting,
                 z: o.z,
             });
-            let under = self
-                .renderer
-                .point_under(&p.frame, &p.pose, p.setting, o.z)
-                .and_then(|s| s.landmark);
-            step.measurement_truth.push(under);
+            let under = self.renderer.point_under(&p.frame, &p.pose, p.setting, o.z);
+            step.measurement_truth.push(under.and_then(|s| s.landmark));
+            step.measurement_points.push(under.map(|s| s.point));
         }
         if self.config.overlay_every > 0 && p.index.is_multiple_of(self.config.overlay_every) {
             let gate = self.front.options().matching.chi2_gate;

@@ -107,6 +107,7 @@ impl<S: Sensing<Z>, const Z: usize> StepSource<S::Setting, 2, Z> for SimSource<S
             measurements,
             truth: Some(step.true_pose),
             baseline: None,
+            measurement_points: Vec::new(),
             measurement_truth: step
                 .observations
                 .iter()

@@ -138,6 +138,7 @@ pub(crate) fn drive(
                 measurements,
                 truth: Some(pose),
                 baseline: None,
+                measurement_points: Vec::new(),
                 measurement_truth: landmarks.iter().map(|(id, _)| Some(*id)).collect(),
             }
         })
