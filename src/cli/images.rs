@@ -45,9 +45,7 @@ pub fn run_kitti(dir: &Path, seed: u64, out: &Path) -> Result<()> {
         .with_context(|| format!("writing {}", tracks.display()))?;
     let r = &run.report;
     let m = &run.result.summary;
-    let opt = |x: Option<f64>, scale: f64| {
-        x.map_or("undefined".to_owned(), |v| format!("{:.1}", v * scale))
-    };
+    let opt = |x: Option<f64>, none: &str| x.map_or(none.to_owned(), |v| format!("{v:.1}"));
     let mut table = format!(
         "vslam kitti: {} (seed {seed}), outputs in {}\n  odometry: {odometry}\n",
         dir.display(),
@@ -56,19 +54,25 @@ pub fn run_kitti(dir: &Path, seed: u64, out: &Path) -> Result<()> {
     table += &table_rows(m);
     table += &format!(
         "  corners per frame {} (min {}, max {}); matches per frame {}; track length mean {} max {} frames\n",
-        opt(r.corners_mean, 1.0),
+        opt(r.corners_mean, "none (no frame)"),
         r.corners_min.map_or("-".into(), |v| v.to_string()),
         r.corners_max.map_or("-".into(), |v| v.to_string()),
-        opt(r.matches_mean, 1.0),
-        opt(r.track_length_mean, 1.0),
+        opt(r.matches_mean, "none (no frame)"),
+        opt(r.track_length_mean, "none (no track)"),
         r.track_length_max.map_or("-".into(), |v| v.to_string()),
     );
-    table += &format!(
-        "  matches within 2 px of the truth's re-projection: {} % of {} evaluated ({} not triangulable)\n",
-        opt(r.matches_within_2px_fraction, 100.0),
-        r.matches_evaluated,
-        r.matches_not_triangulated
-    );
+    table += &match r.matches_within_2px_fraction {
+        Some(f) => format!(
+            "  matches within 2 px of the truth's re-projection: {:.1} % of {} evaluated ({} not triangulable)\n",
+            100.0 * f,
+            r.matches_evaluated,
+            r.matches_not_triangulated
+        ),
+        None => format!(
+            "  matches within 2 px of the truth's re-projection: no match to evaluate ({} not triangulable)\n",
+            r.matches_not_triangulated
+        ),
+    };
     print!("{table}");
     Ok(())
 }
