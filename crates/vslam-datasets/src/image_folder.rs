@@ -66,7 +66,8 @@ pub struct FolderCamera {
     pub height: u32,
     /// Corner measurement noise \[px\].
     pub sigma_px: f64,
-    /// Points nearer than this depth are behind the camera \[m\].
+    /// Points nearer than this depth are behind the camera \[m\]; it is also the
+    /// nearest depth a tracked feature is searched for at (along its epipolar segment).
     #[serde(default = "default_min_depth")]
     pub min_depth: f64,
     /// The pan–tilt mount.
@@ -485,7 +486,7 @@ impl StepSource<PanTilt, 2, 2> for ImageFolderSource {
 }
 
 /// The trail of camera poses the tracker predicts features from: as many frames as a
-/// dormant track is looked for, depths from the camera's nearest to infinity.
+/// dormant or missed track is looked for, depths from the camera's nearest to infinity.
 pub(crate) fn track_trail(
     camera: PtzCamera,
     front: &FrontEndOptions,
@@ -494,7 +495,9 @@ pub(crate) fn track_trail(
         near: camera.min_depth,
         far: f64::INFINITY,
     };
-    let frames = usize::try_from(front.dormant_frames).unwrap_or(usize::MAX - 2) + 2;
+    // A dormant or missed track is predicted from the pose it was last seen at.
+    let longest = front.dormant_frames.max(front.missed_frames);
+    let frames = usize::try_from(longest).unwrap_or(usize::MAX - 2) + 2;
     ViewTrail::new(camera, depths, frames).map_err(DatasetError::Camera)
 }
 

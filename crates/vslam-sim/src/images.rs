@@ -281,7 +281,7 @@ impl StepSource<PanTilt, 2, 2> for ImageSource {
 }
 
 /// The trail of camera poses the tracker predicts features from: as many frames as a
-/// dormant track is looked for, and depths from `near` to `max_range`.
+/// dormant or missed track is looked for, and depths from `near` to `max_range`.
 fn track_trail(
     camera: PtzCamera,
     near: f64,
@@ -292,7 +292,9 @@ fn track_trail(
         near,
         far: max_range.max(near * 2.0),
     };
-    let frames = usize::try_from(front.dormant_frames).unwrap_or(usize::MAX - 2) + 2;
+    // A dormant or missed track is predicted from the pose it was last seen at.
+    let longest = front.dormant_frames.max(front.missed_frames);
+    let frames = usize::try_from(longest).unwrap_or(usize::MAX - 2) + 2;
     Ok(ViewTrail::new(camera, depths, frames)?)
 }
 

@@ -431,11 +431,13 @@ impl FrontEnd {
             })
         };
         let tracked = self.tracker.update(&corners, &patches, &taken, &predict)?;
-        // A track not found in this image (its corner not detected, or not recognized)
-        // is looked for again in the next ones, like a track that left the image.
+        // The tracks found again join the tracker after its update, which predicts from
+        // the previous image.
         for (track, z) in revived {
             self.tracker.resume(track, z)?;
         }
+        // A track not found in this image (its corner not detected, or not recognized)
+        // is looked for again in the next ones, like a track that left the image.
         if self.options.missed_frames > 0 {
             for track in self.tracker.take_lost() {
                 self.dormant.push(Dormant {

@@ -4,8 +4,8 @@
 //! Each frame, every track searches the free corners (not taken by the landmark matcher)
 //! within `search_radius_px` of where the caller expects it — a [`SearchSegment`]: the
 //! feature's epipolar segment when the camera moved (its depth is unknown), one point
-//! when it only rotated — comparing their patches by
-//! NCC with the track's patch **from its first frame**. Comparing with the first
+//! when it only rotated — comparing their patches by NCC with the track's patch **from
+//! its first frame**. Comparing with the first
 //! appearance rather than the last one keeps the error from accumulating: a chain of
 //! frame-to-frame matches can drift, one small step at a time, onto a neighbouring
 //! structure, whereas every match to the first patch is judged on its own. (The price is
@@ -14,10 +14,12 @@
 //!
 //! The best candidate must score at least `min_score` and pass the ratio test (as in
 //! [`crate::MatchOptions::ratio`]); a corner wanted by two tracks goes to the higher
-//! score and the other track is lost. Tracks not found are dropped. Then every remaining
-//! free corner with a patch starts a new track (strongest first, up to `max_tracks` in
-//! all), with a fresh id: ids increase by one from the first id (0, or the one given to
-//! [`Tracker::with_first_id`]) and are never reused in the tracker's lifetime.
+//! score and the other track is lost. Tracks not found leave the tracker (the caller may
+//! take them, [`Tracker::take_lost`], look for them again and resume them). Then every
+//! remaining free corner with a patch starts a new track (strongest first, up to
+//! `max_tracks` in all), with a fresh id: ids increase by one from the first id (0, or
+//! the one given to [`Tracker::with_first_id`]) and are never reused in the tracker's
+//! lifetime.
 
 use crate::assign::{Proposal, Ranking, XIndex, check_len, check_radii, check_score_ratio};
 use crate::error::VisionError;

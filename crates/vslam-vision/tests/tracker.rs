@@ -252,6 +252,14 @@ fn a_track_the_caller_does_not_expect_is_dropped() {
     // The dropped tracks' corners start new tracks, ids after the first frame's.
     assert_eq!(out.len(), n);
     assert!(out.iter().filter(|t| t.is_new).all(|t| t.track >= n as u64));
+    // The dropped ones are handed over once, every one but id 1, for the caller to look
+    // for again.
+    let lost: Vec<u64> = tracker.take_lost().iter().map(|t| t.id).collect();
+    assert_eq!(
+        lost,
+        (0..n as u64).filter(|&id| id != 1).collect::<Vec<_>>()
+    );
+    assert!(tracker.take_lost().is_empty());
 }
 
 #[test]
