@@ -65,20 +65,6 @@ pub struct ImageSegment {
     pub near: Vector2<f64>,
 }
 
-impl ImageSegment {
-    /// The distance from `p` to the segment \[px\].
-    pub fn distance(&self, p: &Vector2<f64>) -> f64 {
-        let d = self.near - self.far;
-        let len2 = d.norm_squared();
-        let t = if len2 > 0.0 {
-            ((p - self.far).dot(&d) / len2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        (p - (self.far + d * t)).norm()
-    }
-}
-
 impl PtzCamera {
     /// The epipolar segment, in the view of the camera `world_from_now`, of the pixel
     /// seen by the camera `world_from_then`: the images of the points of its viewing ray
@@ -109,11 +95,7 @@ impl PtzCamera {
         depths: &DepthRange,
     ) -> Option<ImageSegment> {
         let k = &self.intrinsics;
-        let ray = Vector3::new(
-            (pixel.x - k.u0) / k.alpha_u,
-            (pixel.y - k.v0) / k.alpha_v,
-            1.0,
-        );
+        let ray = self.pixel_ray(pixel);
         // The ray's points in the camera now: a + ρ b for depths ρ.
         let now_from_then = world_from_now.inverse() * *world_from_then;
         let a = now_from_then.translation();
@@ -233,7 +215,18 @@ mod tests {
                     k.alpha_u * in_now.x / in_now.z + k.u0,
                     k.alpha_v * in_now.y / in_now.z + k.v0,
                 );
-                prop_assert!(seg.distance(&pixel) < 1e-6 * (1.0 + pixel.norm()));
+                // On the segment: between its ends and on its line.
+                let d = seg.near - seg.far;
+                let tol = 1e-6 * (1.0 + pixel.norm());
+                if d.norm() < tol {
+                    prop_assert!((pixel - seg.far).norm() < tol);
+                } else {
+                    let e = pixel - seg.far;
+                    let along = e.dot(&d) / d.norm_squared();
+                    let across = (e.x * d.y - e.y * d.x).abs() / d.norm();
+                    prop_assert!((-1e-9..=1.0 + 1e-9).contains(&along), "{along}");
+                    prop_assert!(across < tol, "{across} px off the line");
+                }
             }
         }
 
@@ -281,22 +274,6 @@ mod tests {
         };
         let z = Vector2::new(320.0, 240.0);
         assert!(cam.epipolar_segment(&then, &now, &z, &depths).is_none());
-    }
-
-    #[test]
-    fn segment_distance() {
-        let s = ImageSegment {
-            far: Vector2::new(0.0, 0.0),
-            near: Vector2::new(10.0, 0.0),
-        };
-        assert!((s.distance(&Vector2::new(5.0, 3.0)) - 3.0).abs() < 1e-12);
-        assert!((s.distance(&Vector2::new(-4.0, 3.0)) - 5.0).abs() < 1e-12);
-        assert!((s.distance(&Vector2::new(13.0, 4.0)) - 5.0).abs() < 1e-12);
-        let p = ImageSegment {
-            far: Vector2::new(1.0, 1.0),
-            near: Vector2::new(1.0, 1.0),
-        };
-        assert!((p.distance(&Vector2::new(4.0, 5.0)) - 5.0).abs() < 1e-12);
     }
 
     #[test]

@@ -370,11 +370,7 @@ impl PtzCamera {
         pixel: &Vector2<f64>,
     ) -> Option<Vector2<f64>> {
         let k = &self.intrinsics;
-        let d = Vector3::new(
-            (pixel.x - k.u0) / k.alpha_u,
-            (pixel.y - k.v0) / k.alpha_v,
-            1.0,
-        );
+        let d = self.pixel_ray(pixel);
         let w = self
             .mount
             .world_from_camera(&Pose2::identity(), before)
@@ -390,6 +386,17 @@ impl PtzCamera {
             .then(|| Vector2::new(k.alpha_u * c.x / c.z + k.u0, k.alpha_v * c.y / c.z + k.v0))
     }
 
+    /// The viewing ray of a pixel in the camera frame, scaled to unit depth:
+    /// ((u − u0)/α_u, (v − v0)/α_v, 1).
+    pub(crate) fn pixel_ray(&self, pixel: &Vector2<f64>) -> Vector3<f64> {
+        let k = &self.intrinsics;
+        Vector3::new(
+            (pixel.x - k.u0) / k.alpha_u,
+            (pixel.y - k.v0) / k.alpha_v,
+            1.0,
+        )
+    }
+
     /// The unit viewing ray of a pixel in the world frame.
     pub fn ray_in_world(
         &self,
@@ -397,12 +404,7 @@ impl PtzCamera {
         robot: &Pose2,
         pixel: &Vector2<f64>,
     ) -> Vector3<f64> {
-        let k = &self.intrinsics;
-        let d = Vector3::new(
-            (pixel.x - k.u0) / k.alpha_u,
-            (pixel.y - k.v0) / k.alpha_v,
-            1.0,
-        );
+        let d = self.pixel_ray(pixel);
         self.mount
             .world_from_camera(robot, pan_tilt)
             .transform_vector(&d)
