@@ -37,7 +37,8 @@ pub struct FrontEndOptions {
     /// motion brings it back \[frames\] (0: a track that leaves is ended).
     pub dormant_frames: u32,
     /// How long a track lost inside the image (its corner not detected or not
-    /// recognized) is looked for again \[frames\] (0: a lost track is ended).
+    /// recognized) is looked for again \[frames\] (0: a lost track is ended); once the
+    /// camera's motion takes it out of view, it waits as one that left the image.
     pub missed_frames: u32,
     /// The search radius for a returning track grows by this much per frame away \[px\],
     /// up to [`MatchOptions::max_search_px`], from the tracker's radius.
@@ -547,10 +548,14 @@ impl FrontEnd {
             };
             match segment {
                 _ if ago > limit => expired.push(d.track.id),
-                // Not in view (behind the camera): waits, up to its limit.
-                None => self.dormant.push(Dormant { ago, ..d }),
                 Some(s) if s.meets_rect(lo, hi) => back.push((d.track, ago, d.missed, s)),
-                Some(_) => self.dormant.push(Dormant { ago, ..d }),
+                // Out of view (outside the image, or behind the camera): waits, as a
+                // track that left the image, up to that limit.
+                _ => self.dormant.push(Dormant {
+                    ago,
+                    missed: false,
+                    ..d
+                }),
             }
         }
         for id in leaving {
