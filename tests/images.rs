@@ -71,6 +71,40 @@ fn the_rendered_default_scenario_runs_from_images_and_beats_its_odometry() {
     assert_eq!(frames, (0..=12).map(|k| 100 * k).collect::<Vec<u64>>());
 }
 
+/// Seed 2 of the rendered default scenario meets the landmark target (≥ 90 % within
+/// 0.1 m of the true point under their corner; seeds 1–4 do, seed 0 does not: README), and
+/// every mapped landmark is accounted for: judged as a world landmark, judged at the point
+/// under its corner (a corner of the scenery), or said to be neither.
+#[test]
+fn seed_2_maps_its_landmarks_within_10_cm() {
+    let mut s = Scenario::default_scenario();
+    s.seed = 2;
+    s.images = Some(vslam::sim::scenario::ImagesConfig {
+        overlay_every: 0,
+        ..Default::default()
+    });
+    let run = vslam::simulation::run_images(&s, |_| {}).unwrap();
+    let m = &run.result.summary;
+    let mapped = m.landmarks_mapped;
+    assert_eq!(
+        run.result.landmarks.len()
+            + m.landmarks_at_point
+            + m.landmarks_unidentified
+            + m.landmarks_without_position,
+        mapped
+    );
+    assert!(
+        m.landmarks_at_point > 0,
+        "no corner of the scenery was mapped"
+    );
+    assert!(
+        m.landmarks_within_10cm as f64 >= 0.9 * mapped as f64,
+        "{} of {mapped} within 0.1 m",
+        m.landmarks_within_10cm
+    );
+    assert_eq!(m.matches_wrong, 0);
+}
+
 #[test]
 fn sim_images_writes_every_output_and_the_pictures() {
     let dir = temp_dir("sim");
