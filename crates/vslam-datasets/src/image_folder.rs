@@ -495,9 +495,8 @@ pub(crate) fn track_trail(
         near: camera.min_depth,
         far: f64::INFINITY,
     };
-    // A dormant or missed track is predicted from the pose it was last seen at.
-    let longest = front.dormant_frames.max(front.missed_frames);
-    let frames = usize::try_from(longest).unwrap_or(usize::MAX - 2) + 2;
+    // The newest pose and those of the images a feature may have been last seen in.
+    let frames = usize::try_from(front.frames_back()).map_or(usize::MAX, |n| n.saturating_add(1));
     ViewTrail::new(camera, depths, frames).map_err(DatasetError::Camera)
 }
 

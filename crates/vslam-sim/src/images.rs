@@ -288,13 +288,19 @@ fn track_trail(
     max_range: f64,
     front: &FrontEndOptions,
 ) -> Result<ViewTrail, SimError> {
+    if !(near < max_range) {
+        return Err(SimError::out_of_range(
+            "images.min_track_depth_m",
+            near,
+            "must be below the camera's max_range",
+        ));
+    }
     let depths = DepthRange {
         near,
-        far: max_range.max(near * 2.0),
+        far: max_range,
     };
-    // A dormant or missed track is predicted from the pose it was last seen at.
-    let longest = front.dormant_frames.max(front.missed_frames);
-    let frames = usize::try_from(longest).unwrap_or(usize::MAX - 2) + 2;
+    // The newest pose and those of the images a feature may have been last seen in.
+    let frames = usize::try_from(front.frames_back()).map_or(usize::MAX, |n| n.saturating_add(1));
     Ok(ViewTrail::new(camera, depths, frames)?)
 }
 

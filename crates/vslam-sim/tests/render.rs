@@ -634,3 +634,20 @@ fn patches_of_neighbouring_marks_differ() {
     let pb = patch(&renderer.render(&pose_b, pt, &mut rng(0)), zb);
     assert!(ncc(&pa, &pb) > 0.95, "{}", ncc(&pa, &pb));
 }
+
+/// The images' tracking depths are refused, naming the key, when the nearest one is not
+/// below the camera's range (no depth would be left to search).
+#[test]
+fn a_track_depth_beyond_the_range_is_refused_naming_the_key() {
+    let mut s = vslam_sim::Scenario::default_scenario();
+    s.images = Some(vslam_sim::scenario::ImagesConfig {
+        min_track_depth_m: s.camera.max_range + 1.0,
+        ..Default::default()
+    });
+    let err = vslam_sim::ImageSource::new(&s, vslam_vision::FrontEndOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("images.min_track_depth_m"), "{err}");
+    s.images = Some(vslam_sim::scenario::ImagesConfig::default());
+    assert!(vslam_sim::ImageSource::new(&s, vslam_vision::FrontEndOptions::default()).is_ok());
+}

@@ -69,6 +69,13 @@ impl Default for FrontEndOptions {
 }
 
 impl FrontEndOptions {
+    /// How many images back a feature the front end still looks for may have been last
+    /// seen ([`LastSeen::frames_ago`] is at most this): a caller that predicts from past
+    /// camera poses keeps that many besides the newest.
+    pub fn frames_back(&self) -> u32 {
+        self.dormant_frames.max(self.missed_frames).max(1)
+    }
+
     /// Checks every component's options; errors name the field.
     ///
     /// # Errors
@@ -461,28 +468,18 @@ impl FrontEnd {
                 found: Found::Tracked { length: t.length },
             });
         }
-        let alive: HashSet<u64> = self
+        let mut keep: HashSet<u64> = self
             .tracker
             .tracks()
             .iter()
             .map(|t| t.id)
             .chain(self.dormant.iter().map(|d| d.track.id))
             .collect();
-        let mut ended: Vec<u64> = before
-            .into_iter()
-            .filter(|id| !alive.contains(id))
-            .collect();
+        let mut ended: Vec<u64> = before.into_iter().filter(|id| !keep.contains(id)).collect();
         ended.extend(ended_dormant);
-        // Keep the templates of features that are tracked, mapped, or seen now (a feature
-        // seen now may become a landmark in this step).
-        let keep: HashSet<u64> = self
-            .tracker
-            .tracks()
-            .iter()
-            .map(|t| t.id)
-            .chain(self.dormant.iter().map(|d| d.track.id))
-            .chain(observations.iter().map(|o| o.feature))
-            .collect();
+        // Keep the templates of features that are tracked (live or dormant), mapped, or
+        // seen now (a feature seen now may become a landmark in this step).
+        keep.extend(observations.iter().map(|o| o.feature));
         let mapped = &self.mapped;
         self.templates
             .retain(|id, _| keep.contains(id) || mapped.contains(id));
@@ -540,14 +537,16 @@ impl FrontEnd {
         let mut back = Vec::new();
         for d in std::mem::take(&mut self.dormant) {
             let ago = d.ago.saturating_add(1);
-            let segment = expect(&d.track, ago);
             let limit = if d.missed {
                 self.options.missed_frames
             } else {
                 self.options.dormant_frames
             };
-            match segment {
-                _ if ago > limit => expired.push(d.track.id),
+            if ago > limit {
+                expired.push(d.track.id);
+                continue;
+            }
+            match expect(&d.track, ago) {
                 Some(s) if s.meets_rect(lo, hi) => back.push((d.track, ago, d.missed, s)),
                 // Out of view (outside the image, or behind the camera): waits, as a
                 // track that left the image, up to that limit.

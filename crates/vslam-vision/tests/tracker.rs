@@ -25,6 +25,11 @@ fn features(img: &GrayImage) -> (Vec<Corner>, Vec<Option<Patch>>) {
     (corners, patches)
 }
 
+/// A prediction that the feature stays where it was.
+fn in_place(t: &vslam_vision::Track) -> Option<SearchSegment> {
+    Some(SearchSegment::point(t.last))
+}
+
 fn scene() -> Vec<Rect> {
     let mut rng = Rng(77);
     random_tilted_rects(&mut rng, 240, 180, 45)
@@ -41,9 +46,7 @@ fn a_segment_follows_a_motion_beyond_the_radius() {
         let mut tracker = Tracker::new(TrackerOptions::default()).unwrap();
         let (c0, p0) = features(&frame(&rects, shift, 0.0));
         tracker
-            .update(&c0, &p0, &vec![false; c0.len()], &|t| {
-                Some(SearchSegment::point(t.last))
-            })
+            .update(&c0, &p0, &vec![false; c0.len()], &in_place)
             .unwrap();
         let before = tracker.tracks().to_vec();
         let (c, p) = features(&frame(&rects, shift, 1.0));
@@ -59,7 +62,7 @@ fn a_segment_follows_a_motion_beyond_the_radius() {
         }
         (cont.len(), before.len(), worst)
     };
-    let (at_point, n, _) = lost_or_found(&|t| Some(SearchSegment::point(t.last)));
+    let (at_point, n, _) = lost_or_found(&in_place);
     assert!(
         at_point * 10 < n,
         "{at_point} of {n} found at the old point"
@@ -109,9 +112,7 @@ fn a_shifted_image_keeps_the_track_ids() {
     let mut tracker = Tracker::new(TrackerOptions::default()).unwrap();
     let (c0, p0) = features(&frame(&rects, shift, 0.0));
     let first = tracker
-        .update(&c0, &p0, &vec![false; c0.len()], &|t| {
-            Some(SearchSegment::point(t.last))
-        })
+        .update(&c0, &p0, &vec![false; c0.len()], &in_place)
         .unwrap();
     let n0 = first.len() as u64;
     assert!(n0 > 40, "{n0}");
@@ -199,15 +200,11 @@ fn taken_corners_are_left_alone_and_removed_ids_are_not_reused() {
     let (c, p) = features(&frame(&rects, (0.0, 0.0), 0.0));
     let mut tracker = Tracker::with_first_id(TrackerOptions::default(), 1000).unwrap();
     let taken: Vec<bool> = (0..c.len()).map(|j| j % 3 == 0).collect();
-    let out = tracker
-        .update(&c, &p, &taken, &|t| Some(SearchSegment::point(t.last)))
-        .unwrap();
+    let out = tracker.update(&c, &p, &taken, &in_place).unwrap();
     assert!(out.iter().all(|t| !taken[t.corner] && t.track >= 1000));
     assert_eq!(out[0].track, 1000);
     // The same frame again: every track continues (where it is expected, unmoved).
-    let out2 = tracker
-        .update(&c, &p, &taken, &|t| Some(SearchSegment::point(t.last)))
-        .unwrap();
+    let out2 = tracker.update(&c, &p, &taken, &in_place).unwrap();
     assert_eq!(out2.len(), out.len());
     assert!(out2.iter().all(|t| !t.is_new && t.length == 2));
     // A feature that becomes a landmark is removed; its track and patch are returned.
@@ -217,9 +214,7 @@ fn taken_corners_are_left_alone_and_removed_ids_are_not_reused() {
     assert_eq!(Some(&removed.patch), p[out[0].corner].as_ref());
     assert!(tracker.remove(id).is_none());
     // Its corner, free again, starts a new track with a new id.
-    let out3 = tracker
-        .update(&c, &p, &taken, &|t| Some(SearchSegment::point(t.last)))
-        .unwrap();
+    let out3 = tracker.update(&c, &p, &taken, &in_place).unwrap();
     let fresh: Vec<_> = out3.iter().filter(|t| t.is_new).collect();
     assert_eq!(fresh.len(), 1);
     assert_eq!(fresh[0].corner, out[0].corner);
@@ -232,9 +227,7 @@ fn a_track_the_caller_does_not_expect_is_dropped() {
     let (c, p) = features(&frame(&rects, (0.0, 0.0), 0.0));
     let mut tracker = Tracker::new(TrackerOptions::default()).unwrap();
     tracker
-        .update(&c, &p, &vec![false; c.len()], &|t| {
-            Some(SearchSegment::point(t.last))
-        })
+        .update(&c, &p, &vec![false; c.len()], &in_place)
         .unwrap();
     let n = tracker.tracks().len();
     // Even ids are expected off the image, odd ones nowhere (None), except id 1.
@@ -272,9 +265,7 @@ fn max_tracks_bounds_the_live_tracks() {
     };
     let mut tracker = Tracker::new(opts).unwrap();
     let out = tracker
-        .update(&c, &p, &vec![false; c.len()], &|t| {
-            Some(SearchSegment::point(t.last))
-        })
+        .update(&c, &p, &vec![false; c.len()], &in_place)
         .unwrap();
     assert_eq!(out.len(), 10);
     assert_eq!(tracker.tracks().len(), 10);
@@ -297,22 +288,16 @@ fn bad_inputs_are_refused_and_leave_the_tracker_unchanged() {
     let (c, p) = features(&frame(&rects, (0.0, 0.0), 0.0));
     let mut tracker = Tracker::new(TrackerOptions::default()).unwrap();
     tracker
-        .update(&c, &p, &vec![false; c.len()], &|t| {
-            Some(SearchSegment::point(t.last))
-        })
+        .update(&c, &p, &vec![false; c.len()], &in_place)
         .unwrap();
     let before = tracker.tracks().to_vec();
-    let err = tracker
-        .update(&c, &p, &[false], &|t| Some(SearchSegment::point(t.last)))
-        .unwrap_err();
+    let err = tracker.update(&c, &p, &[false], &in_place).unwrap_err();
     assert!(
         matches!(err, VisionError::LengthMismatch { name: "taken", .. }),
         "{err}"
     );
     let err = tracker
-        .update(&c, &p[1..], &vec![false; c.len()], &|t| {
-            Some(SearchSegment::point(t.last))
-        })
+        .update(&c, &p[1..], &vec![false; c.len()], &in_place)
         .unwrap_err();
     assert!(
         matches!(
@@ -326,9 +311,7 @@ fn bad_inputs_are_refused_and_leave_the_tracker_unchanged() {
     );
     let other = describe(&frame(&rects, (0.0, 0.0), 0.0), &c, 4);
     let err = tracker
-        .update(&c, &other, &vec![false; c.len()], &|t| {
-            Some(SearchSegment::point(t.last))
-        })
+        .update(&c, &other, &vec![false; c.len()], &in_place)
         .unwrap_err();
     assert!(
         matches!(
