@@ -189,8 +189,7 @@ fn fixed_sensing_sees_within_its_range_and_field_of_view_in_world_order() {
 #[test]
 fn a_simulated_range_bearing_run_through_the_runner() {
     // The default room with its landmarks at z = 0, where a planar sensor's map lives.
-    let mut s = Scenario::default_scenario();
-    s.duration = Some(40.0);
+    let mut s = Scenario::default_scenario().cut_to(40.0);
     s.faults.clear();
     let vslam_sim::scenario::WorldConfig::Room(room) = &mut s.world else {
         panic!("the default world is a room")

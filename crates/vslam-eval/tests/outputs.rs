@@ -28,9 +28,8 @@ fn temp_dir(name: &str) -> PathBuf {
 }
 
 fn short_scenario(seed: u64) -> Scenario {
-    let mut s = Scenario::default_scenario();
+    let mut s = Scenario::default_scenario().cut_to(40.0);
     s.seed = seed;
-    s.duration = Some(40.0);
     s
 }
 
@@ -435,8 +434,7 @@ fn monte_carlo_nees_figure() {
 
 #[test]
 fn write_errors_name_the_path() {
-    let mut s = short_scenario(0);
-    s.duration = Some(5.0);
+    let s = short_scenario(0).cut_to(5.0);
     let run = pipeline_run(&s);
     // A directory path that is a file.
     let file = temp_dir("blocker");
@@ -453,8 +451,7 @@ fn round(v: f64) -> f64 {
 
 #[test]
 fn seeded_short_run_snapshot() {
-    let mut s = short_scenario(7);
-    s.duration = Some(12.0);
+    let s = short_scenario(7).cut_to(12.0);
     let hand = stand_in(&s);
     let run = stand_in_result(&hand, Vec::new());
     let mut value = serde_json::to_value(&run.summary).unwrap();

@@ -38,9 +38,16 @@ pub enum SimError {
         /// What the valid range is, e.g. `must be > 0`.
         reason: String,
     },
-    /// The scenario is not valid TOML or has a value of the wrong type.
-    #[error("scenario: {0}")]
-    Toml(#[from] toml::de::Error),
+    /// The scenario is not valid TOML, or a value has the wrong type or length.
+    #[error("{}{}: {message}", key.as_ref().map(|k| format!("`{k}`")).unwrap_or_else(|| "syntax".into()), line_suffix(*.line))]
+    Syntax {
+        /// Dotted path of the key whose value is wrong, when the error is about one.
+        key: Option<String>,
+        /// 1-based line, when known.
+        line: Option<usize>,
+        /// The parser's message.
+        message: String,
+    },
     /// The scenario could not be written back as TOML.
     #[error("scenario: {0}")]
     TomlWrite(#[from] toml::ser::Error),
@@ -57,6 +64,14 @@ pub enum SimError {
         path: PathBuf,
         /// The underlying error.
         source: std::io::Error,
+    },
+    /// A file is larger than the reader accepts.
+    #[error("{}: larger than the limit of {limit} bytes", path.display())]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// The limit \[bytes\].
+        limit: u64,
     },
     /// An input the simulation cannot use (the reason says which).
     #[error("invalid input: {reason}")]
@@ -103,6 +118,7 @@ impl SimError {
             Self::UnknownKey { key, .. }
             | Self::MissingKey { key, .. }
             | Self::OutOfRange { key, .. } => Some(key),
+            Self::Syntax { key, .. } => key.as_deref(),
             _ => None,
         }
     }

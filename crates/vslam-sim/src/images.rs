@@ -203,9 +203,14 @@ impl StepSource<PanTilt, 2, 2> for ImageSource {
         let Some(step) = self.inner.next_sim_step(feedback)? else {
             return Ok(None);
         };
-        let frame = self
+        let mut frame = self
             .renderer
             .render(&step.true_pose, step.setting, &mut self.rng);
+        if step.fault == Some(crate::FaultKind::Outage) {
+            // The camera sees nothing: a black frame with no mark under any pixel.
+            frame.image.fill(0);
+            frame.marks.fill(u32::MAX);
+        }
         self.pending = Some(Pending {
             index,
             frame,

@@ -12,8 +12,7 @@
 //! ```
 //! use vslam_sim::{DeadReckoning, Scenario, Simulator};
 //!
-//! let mut scenario = Scenario::default_scenario();
-//! scenario.duration = Some(20.0); // a short run
+//! let scenario = Scenario::default_scenario().cut_to(20.0); // a short run
 //! let mut sim = Simulator::ptz(&scenario).unwrap();
 //! let mut dead_reckoning = DeadReckoning::new(sim.start_pose());
 //! let mut steps = 0;

@@ -37,14 +37,17 @@ pub enum FaultKind {
     Slip,
     /// Lift: the truth is displaced while the wheels report nothing.
     Lift,
+    /// Outage: the camera sees nothing; motion and odometry are as usual.
+    Outage,
 }
 
 impl FaultKind {
-    /// `"slip"` or `"lift"`.
+    /// `"slip"`, `"lift"` or `"outage"`.
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Slip => "slip",
             Self::Lift => "lift",
+            Self::Outage => "outage",
         }
     }
 }
@@ -61,9 +64,9 @@ pub struct FaultEvent {
     pub first_step: u64,
     /// One past the last motion step affected.
     pub end_step: u64,
-    /// Slip: (v_factor, omega_factor); lift: unused (1, 1).
+    /// Slip: (v_factor, omega_factor); lift and outage: unused (1, 1).
     pub factors: (f64, f64),
-    /// Lift: (dx, dy, dθ) of the whole event \[m, m, rad\]; slip: zero.
+    /// Lift: (dx, dy, dθ) of the whole event \[m, m, rad\]; slip and outage: zero.
     pub displacement: Vector3<f64>,
 }
 
@@ -92,6 +95,14 @@ impl FaultEvent {
                 end_step,
                 factors: (1.0, 1.0),
                 displacement: Vector3::new(l.dx, l.dy, l.dtheta_deg.to_radians()),
+            },
+            FaultConfig::Outage(_) => Self {
+                index,
+                kind: FaultKind::Outage,
+                first_step,
+                end_step,
+                factors: (1.0, 1.0),
+                displacement: Vector3::zeros(),
             },
         })
     }
@@ -149,13 +160,96 @@ pub struct Simulator<S, const Z: usize> {
     world: World,
     sensing: S,
     model: Unicycle,
-    controller: WaypointController,
-    faults: Vec<FaultEvent>,
+    motion: TrueMotion,
     odometry_rng: ChaCha8Rng,
     sensor_rng: ChaCha8Rng,
     total_steps: u64,
     index: u64,
-    pose: Pose2,
+}
+
+/// The true motion of a scenario: the waypoint controller acting on the true pose, and
+/// the faults. It draws no noise, so the true path does not depend on the seed (the
+/// scenario reader walks it to check that the robot stays in its world).
+#[derive(Debug, Clone)]
+pub(crate) struct TrueMotion {
+    controller: WaypointController,
+    faults: Vec<FaultEvent>,
+    model: Unicycle,
+    still_seconds: f64,
+    /// The true pose.
+    pub(crate) pose: Pose2,
+}
+
+/// One motion step of the truth.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct TrueStep {
+    /// What the wheels turned (before the odometry's noise).
+    pub(crate) wheels: Odometry,
+    /// The true velocities (zero in a lift).
+    pub(crate) velocity: Odometry,
+    /// The fault active over the step, if any.
+    pub(crate) fault: Option<FaultEvent>,
+}
+
+impl TrueMotion {
+    /// The motion of a scenario whose values are in range (not re-checked here).
+    pub(crate) fn new(scenario: &Scenario) -> Result<Self, SimError> {
+        let start = scenario.start.pose();
+        Ok(Self {
+            controller: WaypointController::from_config(&scenario.trajectory, &start)?,
+            faults: scenario
+                .faults
+                .iter()
+                .enumerate()
+                .map(|(i, f)| FaultEvent::from_config(i, f, scenario.dt))
+                .collect::<Result<_, _>>()?,
+            model: Unicycle::default(),
+            still_seconds: scenario.start.still_seconds,
+            pose: start,
+        })
+    }
+
+    /// Motion step m: from t = m·dt to (m+1)·dt; moves the true pose.
+    pub(crate) fn advance(&mut self, m: u64, dt: f64) -> TrueStep {
+        let t0 = m as f64 * dt;
+        let fault = self.faults.iter().find(|f| f.covers(m)).copied();
+        if let Some(f) = fault.filter(|f| f.kind == FaultKind::Lift) {
+            self.controller.hold();
+            let d = f.displacement / f.steps() as f64;
+            self.pose = Pose2::new(
+                self.pose.x + d.x,
+                self.pose.y + d.y,
+                wrap_angle(self.pose.theta + d.z),
+            );
+            return TrueStep {
+                wheels: Odometry::default(),
+                velocity: Odometry::default(),
+                fault,
+            };
+        }
+        // The robot stands still during the start's still phase. The controller only
+        // refuses a non-finite pose (dt is validated), which a validated scenario cannot
+        // produce (bounded speeds, steps and lifts); should it happen, the wheels stay
+        // still rather than the run panicking.
+        let wheels = if t0 < self.still_seconds {
+            Odometry::default()
+        } else {
+            self.controller.command(&self.pose, dt).unwrap_or_default()
+        };
+        let velocity = match fault {
+            Some(f) => Odometry::new(f.factors.0 * wheels.v, f.factors.1 * wheels.omega),
+            None => wheels,
+        };
+        // Fails only for a non-finite pose (unreachable, see above), which then stays.
+        if let Ok(pose) = self.model.propagate_pose(&self.pose, &velocity, dt) {
+            self.pose = pose;
+        }
+        TrueStep {
+            wheels,
+            velocity,
+            fault,
+        }
+    }
 }
 
 impl Simulator<PtzSensing, 2> {
@@ -189,23 +283,15 @@ impl<S: Sensing<Z>, const Z: usize> Simulator<S, Z> {
         scenario.validate()?;
         sensing.validate()?;
         let model = Unicycle::new(scenario.odometry.to_noise())?;
-        let start = scenario.start.pose();
         Ok(Self {
             world: crate::world::from_config(&scenario.world, scenario.seed)?,
             sensing,
             model,
-            controller: WaypointController::from_config(&scenario.trajectory, &start)?,
-            faults: scenario
-                .faults
-                .iter()
-                .enumerate()
-                .map(|(i, f)| FaultEvent::from_config(i, f, scenario.dt))
-                .collect::<Result<_, _>>()?,
+            motion: TrueMotion::new(scenario)?,
             odometry_rng: stream(scenario.seed, ODOMETRY_STREAM),
             sensor_rng: stream(scenario.seed, PIXEL_STREAM),
             total_steps: scenario.step_count(),
             index: 0,
-            pose: start,
             scenario: scenario.clone(),
         })
     }
@@ -232,7 +318,7 @@ impl<S: Sensing<Z>, const Z: usize> Simulator<S, Z> {
 
     /// The fault events as applied, in scenario order.
     pub fn faults(&self) -> &[FaultEvent] {
-        &self.faults
+        &self.motion.faults
     }
 
     /// The start pose (the pose of step 0).
@@ -299,15 +385,24 @@ impl<S: Sensing<Z>, const Z: usize> Simulator<S, Z> {
             (dt, tv, odo, fault)
         };
         let setting = setting.unwrap_or_else(|| self.sensing.open_loop(t));
-        let observations =
-            self.sensing
-                .observe(&setting, &self.pose, &self.world, &mut self.sensor_rng);
+        // An outage blanks the frames that end its motion steps (no pixel noise is drawn
+        // for a blank frame).
+        let observations = if fault == Some(FaultKind::Outage) {
+            Vec::new()
+        } else {
+            self.sensing.observe(
+                &setting,
+                &self.motion.pose,
+                &self.world,
+                &mut self.sensor_rng,
+            )
+        };
         self.index += 1;
         Some(SimStep {
             index: k,
             t,
             dt: step_dt,
-            true_pose: self.pose,
+            true_pose: self.motion.pose,
             true_velocity,
             odometry,
             setting,
@@ -319,37 +414,9 @@ impl<S: Sensing<Z>, const Z: usize> Simulator<S, Z> {
     /// Motion step m: from t = m·dt to (m+1)·dt. Returns (true velocity, reported
     /// odometry, active fault) and moves the true pose.
     fn advance(&mut self, m: u64, dt: f64) -> (Odometry, Odometry, Option<FaultKind>) {
-        let t0 = m as f64 * dt;
-        let fault = self.faults.iter().find(|f| f.covers(m)).copied();
-        if let Some(f) = fault.filter(|f| f.kind == FaultKind::Lift) {
-            self.controller.hold();
-            let d = f.displacement / f.steps() as f64;
-            self.pose = Pose2::new(
-                self.pose.x + d.x,
-                self.pose.y + d.y,
-                wrap_angle(self.pose.theta + d.z),
-            );
-            let odometry = self.noisy(Odometry::default(), dt);
-            return (Odometry::default(), odometry, Some(FaultKind::Lift));
-        }
-        // The robot stands still during the start's still phase. The controller only refuses a non-finite pose (dt is validated), which a validated
-        // scenario cannot produce (bounded speeds, steps and lifts); should it happen, the
-        // wheels stay still rather than the run panicking.
-        let wheels = if t0 < self.scenario.start.still_seconds {
-            Odometry::default()
-        } else {
-            self.controller.command(&self.pose, dt).unwrap_or_default()
-        };
-        let odometry = self.noisy(wheels, dt);
-        let true_velocity = match fault {
-            Some(f) => Odometry::new(f.factors.0 * wheels.v, f.factors.1 * wheels.omega),
-            None => wheels,
-        };
-        // Fails only for a non-finite pose (unreachable, see above), which then stays.
-        if let Ok(pose) = self.model.propagate_pose(&self.pose, &true_velocity, dt) {
-            self.pose = pose;
-        }
-        (true_velocity, odometry, fault.map(|f| f.kind))
+        let step = self.motion.advance(m, dt);
+        let odometry = self.noisy(step.wheels, dt);
+        (step.velocity, odometry, step.fault.map(|f| f.kind))
     }
 
     /// Wheel velocities plus the eq. 5 noise (as the model gives it for a step of `dt`).

@@ -8,7 +8,7 @@ use vslam_map::{Event, FeatureId, Feedback, Measurement, SourceStep, StepSource,
 
 use crate::SimError;
 use crate::sensing::Sensing;
-use crate::simulator::{FaultKind, SimStep, Simulator};
+use crate::simulator::{SimStep, Simulator};
 
 /// A [`Simulator`] as a source of steps for any pipeline whose sensor measures what the
 /// simulator's sensor does.
@@ -76,10 +76,7 @@ impl<S: Sensing<Z>, const Z: usize> StepSource<S::Setting, 2, Z> for SimSource<S
                 // end·dt.
                 start: f.first_step as f64 * dt,
                 end: f.end_step.min(last) as f64 * dt,
-                label: match f.kind {
-                    FaultKind::Slip => "slip".into(),
-                    FaultKind::Lift => "lift".into(),
-                },
+                label: f.kind.as_str().into(),
             })
             .collect()
     }

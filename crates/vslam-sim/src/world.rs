@@ -186,10 +186,14 @@ mod tests {
         r.height = f64::NAN;
         let err = from_config(&WorldConfig::Room(r), 7).unwrap_err();
         assert_eq!(err.key(), Some("world.height"), "{err}");
-        // The largest room allowed builds, with its per-wall cap.
-        let mut r = room(10.0);
-        r.width = 1e6;
-        let w = from_config(&WorldConfig::Room(r), 7).unwrap();
-        assert_eq!(w.len(), 2 * 100_000 + 2);
+        // The largest room allowed builds, within the world's landmark limit, and one
+        // landmark more is refused.
+        let mut r = room(20.0);
+        r.width = 999_980.0;
+        let w = from_config(&WorldConfig::Room(r.clone()), 7).unwrap();
+        assert_eq!(w.len(), 2 * 49_999 + 2);
+        r.width += 20.0;
+        let err = from_config(&WorldConfig::Room(r), 7).unwrap_err();
+        assert_eq!(err.key(), Some("world.spacing"), "{err}");
     }
 }

@@ -287,8 +287,7 @@ fn still_phase_sweeps_the_pan_both_ways() {
 
 #[test]
 fn given_pan_tilt_is_used_and_other_worlds_run() {
-    let mut s = Scenario::default_scenario();
-    s.duration = Some(3.0);
+    let mut s = Scenario::default_scenario().cut_to(3.0);
     s.world = WorldConfig::Random(RandomFieldConfig {
         count: 300,
         x: [-5.0, 10.0],

@@ -10,9 +10,7 @@ use vslam_sim::scenario::{ActiveConfig, PanTiltConfig};
 use vslam_sim::{Scenario, Sensing, SimSource, Simulator};
 
 fn short(duration: f64) -> Scenario {
-    let mut s = Scenario::default_scenario();
-    s.duration = Some(duration);
-    s
+    Scenario::default_scenario().cut_to(duration)
 }
 
 #[test]

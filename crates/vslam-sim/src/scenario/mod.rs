@@ -14,6 +14,7 @@ use vslam_sensors::{ImageSize, Intrinsics, PixelNoise, PtzCamera, UnicycleNoise}
 use crate::SimError;
 
 mod images;
+mod strict;
 mod toml_error;
 mod validate;
 
@@ -24,9 +25,25 @@ pub(crate) use validate::{fault_window, validate_world_config};
 
 const DEFAULT_TOML: &str = include_str!("../../scenarios/default.toml");
 
-/// The most motion steps a run may have; also the latest step a fault may start at and the
-/// most steps it may last (a fault beyond the longest run can never happen).
-pub(crate) const MAX_STEPS: u64 = 100_000_000;
+/// The most motion steps a run may have (at the default `dt` of 0.1 s, almost 28 hours
+/// of robot time; the default scenario has 1 200). A run of this length takes minutes
+/// from labelled pixels and hours from images: the bound exists so that a typo
+/// (`duration = 1e7`) is an error, not a run that never ends.
+pub const MAX_STEPS: u64 = 1_000_000;
+
+/// The most landmarks a world may have (a room's walls together, or a random field's
+/// `count`): generating and checking the visibility of more each step is a run that never
+/// ends. The densest world the project measures has 10 000.
+pub const MAX_WORLD_LANDMARKS: u64 = 100_000;
+
+/// The most landmarks an unbounded map may come to hold (the world's landmarks when
+/// `slam.retire.map_limit` is absent or larger): 10 000 point landmarks are a 30 003-wide
+/// state whose covariance takes 7.2 GB; more would exhaust the memory of most machines
+/// part-way through a run.
+pub const MAX_MAPPED_LANDMARKS: u64 = 10_000;
+
+/// The largest scenario file read \[bytes\]: the default scenario is 7 kB.
+pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
 
 /// A whole simulation scenario, as read from TOML.
 ///
@@ -141,7 +158,7 @@ pub struct RoomConfig {
     /// Ceiling height \[m\].
     pub height: f64,
     /// Centre (x, y) \[m\].
-    #[serde(default)]
+    #[serde(default, deserialize_with = "strict::pair")]
     pub center: [f64; 2],
     /// Spacing of the landmarks along each wall \[m\].
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -165,10 +182,13 @@ pub struct RandomFieldConfig {
     /// Number of landmarks.
     pub count: u32,
     /// Range of x \[m\].
+    #[serde(deserialize_with = "strict::pair")]
     pub x: [f64; 2],
     /// Range of y \[m\].
+    #[serde(deserialize_with = "strict::pair")]
     pub y: [f64; 2],
     /// Range of z \[m\].
+    #[serde(deserialize_with = "strict::pair")]
     pub z: [f64; 2],
 }
 
@@ -177,6 +197,7 @@ pub struct RandomFieldConfig {
 #[serde(deny_unknown_fields)]
 pub struct TrajectoryConfig {
     /// Waypoints (x, y) \[m\], visited in order and looped.
+    #[serde(deserialize_with = "strict::pairs")]
     pub waypoints: Vec<[f64; 2]>,
     /// Number of laps; the robot stops after the last one.
     pub laps: u32,
@@ -238,7 +259,7 @@ impl OdometryNoiseConfig {
     }
 }
 
-/// A fault event: `kind = "slip"` or `kind = "lift"`.
+/// A fault event: `kind = "slip"`, `kind = "lift"` or `kind = "outage"`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum FaultConfig {
@@ -246,6 +267,8 @@ pub enum FaultConfig {
     Slip(SlipConfig),
     /// The robot is lifted and displaced.
     Lift(LiftConfig),
+    /// The camera sees nothing.
+    Outage(OutageConfig),
 }
 
 impl FaultConfig {
@@ -254,6 +277,7 @@ impl FaultConfig {
         match self {
             Self::Slip(s) => s.at,
             Self::Lift(l) => l.at,
+            Self::Outage(o) => o.at,
         }
     }
 
@@ -262,6 +286,7 @@ impl FaultConfig {
         match self {
             Self::Slip(s) => s.duration,
             Self::Lift(l) => l.duration,
+            Self::Outage(o) => o.duration,
         }
     }
 }
@@ -308,6 +333,18 @@ pub struct LiftConfig {
     /// Rotation \[deg\].
     #[serde(default)]
     pub dtheta_deg: f64,
+}
+
+/// Camera outage: for `duration` seconds from `at` the camera sees nothing (no
+/// measurement; from images, a blank frame) while the robot moves on and the odometry
+/// reports as usual, so the estimate dead-reckons through it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutageConfig {
+    /// Start time \[s\].
+    pub at: f64,
+    /// Length \[s\] (> 0).
+    pub duration: f64,
 }
 
 /// The camera: intrinsics, image, pixel noise, visibility limits, mount.
@@ -438,15 +475,58 @@ impl Scenario {
     }
 
     /// Reads, parses and validates a scenario file.
+    ///
+    /// # Errors
+    /// [`SimError::Io`] when the file cannot be read (or is a directory),
+    /// [`SimError::TooLarge`] beyond [`MAX_SCENARIO_BYTES`] (an endless file such as
+    /// `/dev/zero` included: no more than the limit is read), else as
+    /// [`Scenario::from_toml_str`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self, SimError> {
+        use std::io::Read;
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| SimError::io(path, e))?;
+        let file = std::fs::File::open(path).map_err(|e| SimError::io(path, e))?;
+        let mut bytes = Vec::new();
+        file.take(MAX_SCENARIO_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(|e| SimError::io(path, e))?;
+        if bytes.len() as u64 > MAX_SCENARIO_BYTES {
+            return Err(SimError::TooLarge {
+                path: path.to_path_buf(),
+                limit: MAX_SCENARIO_BYTES,
+            });
+        }
+        let text = String::from_utf8(bytes).map_err(|e| {
+            SimError::io(
+                path,
+                std::io::Error::new(std::io::ErrorKind::InvalidData, e.utf8_error()),
+            )
+        })?;
         Self::from_toml_str(&text)
     }
 
     /// The scenario as TOML (e.g. to record the effective scenario of a run).
     pub fn to_toml_string(&self) -> Result<String, SimError> {
         Ok(toml::to_string_pretty(self)?)
+    }
+
+    /// The scenario cut to `seconds` (its `duration`; `steps` cleared), keeping only the
+    /// faults that end within the shorter run: [`Scenario::validate`] refuses a fault
+    /// outside the run, which could never happen.
+    ///
+    /// ```
+    /// use vslam_sim::Scenario;
+    /// let s = Scenario::default_scenario().cut_to(40.0);
+    /// assert_eq!(s.faults.len(), 1); // the slip at 30 s; the lift at 75 s is dropped
+    /// s.validate().unwrap();
+    /// ```
+    pub fn cut_to(mut self, seconds: f64) -> Self {
+        self.duration = Some(seconds);
+        self.steps = None;
+        let (steps, dt) = (self.step_count(), self.dt);
+        self.faults.retain(|f| {
+            fault_window(f.at(), f.duration(), dt).is_some_and(|(_, end)| end <= steps)
+        });
+        self
     }
 
     /// The number of motion steps: `steps`, or `round(duration / dt)`.

@@ -4,7 +4,8 @@
 use crate::SimError;
 
 /// Turns a TOML/serde error into [`SimError::UnknownKey`] or [`SimError::MissingKey`]
-/// with the dotted key path when it is one, else [`SimError::Toml`].
+/// with the dotted key path when it is one, else [`SimError::Syntax`] (one line, naming
+/// the key when the error is about a value).
 pub(super) fn convert_toml_error(err: toml::de::Error, text: &str) -> SimError {
     let message = err.message().to_string();
     let quoted = |prefix: &str| -> Option<String> {
@@ -45,7 +46,34 @@ pub(super) fn convert_toml_error(err: toml::de::Error, text: &str) -> SimError {
             line: offset.map(|o| line_of(text, o)),
         };
     }
-    SimError::Toml(err)
+    // Any other error (bad syntax, a wrong type or length): one line, with the key whose
+    // value it is about (the name before `=` on the error's line) and the line.
+    let offset = err.span().map(|s| s.start.min(text.len()));
+    let key = offset.and_then(|o| {
+        let line_start = text[..o].rfind('\n').map_or(0, |i| i + 1);
+        let line = &text[line_start..];
+        // A table read as a whole (the tagged `world` and `faults` tables) is named by its
+        // header.
+        let first = line.lines().next().unwrap_or_default().trim();
+        if first.starts_with('[') {
+            return Some(table_at(text, o, false));
+        }
+        let (name, _) = line.split_once('=')?;
+        let name = name.trim();
+        let plain = !name.is_empty()
+            && name
+                .chars()
+                .all(|c| c.is_alphanumeric() || c == '_' || c == '-' || c == '.');
+        plain.then(|| {
+            let table = dotted(&table_at(text, o, false), &inline_tables(text, o));
+            dotted(table.trim_end_matches('.'), name)
+        })
+    });
+    SimError::Syntax {
+        key,
+        line: offset.map(|o| line_of(text, o)),
+        message: message.trim().replace('\n', " "),
+    }
 }
 
 /// The byte offset of `key = …` starting within `text[start..end]` (a key, not the end of

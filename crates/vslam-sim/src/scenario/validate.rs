@@ -3,7 +3,10 @@
 
 use crate::SimError;
 
-use super::{FaultConfig, MAX_STEPS, PanTiltConfig, Scenario, WorldConfig};
+use super::{
+    FaultConfig, MAX_MAPPED_LANDMARKS, MAX_STEPS, MAX_WORLD_LANDMARKS, PanTiltConfig, Scenario,
+    WorldConfig,
+};
 
 impl Scenario {
     /// Checks every value is in range; the error names the first offending key.
@@ -66,6 +69,7 @@ impl Scenario {
         self.validate_faults()?;
         self.validate_camera()?;
         self.validate_pan_tilt()?;
+        self.validate_map_size()?;
         self.slam.validate().map_err(|e| match e {
             vslam_map::MapError::InvalidConfig {
                 name,
@@ -76,6 +80,79 @@ impl Scenario {
                 reason: format!("slam: {other}"),
             },
         })?;
+        self.validate_path()
+    }
+
+    /// The map cannot come to hold more than [`MAX_MAPPED_LANDMARKS`].
+    fn validate_map_size(&self) -> Result<(), SimError> {
+        let world = world_landmarks(&self.world);
+        let limit = self.slam.retire.map_limit.map(|l| l.max_landmarks.get());
+        let mapped = limit.map_or(world, |l| world.min(l as f64));
+        if mapped > MAX_MAPPED_LANDMARKS as f64 {
+            return Err(match limit {
+                Some(l) => SimError::out_of_range(
+                    "slam.retire.map_limit.max_landmarks",
+                    l as f64,
+                    format!(
+                        "the world has {world:.0} landmarks and at most {MAX_MAPPED_LANDMARKS} may be mapped (7.2 GB of covariance)"
+                    ),
+                ),
+                None => SimError::out_of_range(
+                    "slam.retire.map_limit",
+                    world,
+                    format!(
+                        "the world has {world:.0} landmarks and the map is unbounded: at most {MAX_MAPPED_LANDMARKS} may be mapped (7.2 GB of covariance); set slam.retire.map_limit = {{ max_landmarks = N }} with N ≤ {MAX_MAPPED_LANDMARKS}"
+                    ),
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// The robot's true path (seed-independent: the controller acts on the truth) stays in
+    /// the world at every step: inside a room's walls, or within the camera's range of a
+    /// random field's box. A lift that carries it through a wall is refused here.
+    fn validate_path(&self) -> Result<(), SimError> {
+        let (x_range, y_range, what) = match &self.world {
+            WorldConfig::Room(r) => (
+                [r.center[0] - r.width / 2.0, r.center[0] + r.width / 2.0],
+                [r.center[1] - r.depth / 2.0, r.center[1] + r.depth / 2.0],
+                "inside the room",
+            ),
+            WorldConfig::Random(f) => {
+                let m = self.camera.max_range;
+                (
+                    [f.x[0] - m, f.x[1] + m],
+                    [f.y[0] - m, f.y[1] + m],
+                    "within camera.max_range of the landmarks' box",
+                )
+            }
+        };
+        let inside =
+            |x: f64, y: f64| x > x_range[0] && x < x_range[1] && y > y_range[0] && y < y_range[1];
+        let mut motion = crate::simulator::TrueMotion::new(self)?;
+        for m in 0..self.step_count() {
+            let step = motion.advance(m, self.dt);
+            let p = motion.pose;
+            if !inside(p.x, p.y) {
+                let during = step
+                    .fault
+                    .map(|f| format!(" during faults[{}] ({})", f.index, f.kind.as_str()))
+                    .unwrap_or_default();
+                return Err(SimError::InvalidWorld {
+                    reason: format!(
+                        "at t = {:.1} s{during} the robot's true position ({:.2}, {:.2}) leaves the world: it must stay {what}, x in ({}, {}), y in ({}, {})",
+                        (m + 1) as f64 * self.dt,
+                        p.x,
+                        p.y,
+                        x_range[0],
+                        x_range[1],
+                        y_range[0],
+                        y_range[1]
+                    ),
+                });
+            }
+        }
         Ok(())
     }
 
@@ -204,6 +281,15 @@ impl Scenario {
                     }
                     finite(&key("dtheta_deg"), l.dtheta_deg)?;
                 }
+                FaultConfig::Outage(o) => {
+                    if !(o.duration > 0.0) {
+                        return Err(SimError::out_of_range(
+                            key("duration"),
+                            o.duration,
+                            "an outage must last > 0 s",
+                        ));
+                    }
+                }
             }
         }
         // No two events may overlap (in steps, as the simulator applies them).
@@ -221,6 +307,31 @@ impl Scenario {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
+        // Every event happens within the run: one that starts or ends after its last
+        // motion step could never be recovered from (and was reported as never recovered).
+        let steps = self.step_count();
+        let end_s = steps as f64 * self.dt;
+        for (i, (first, end)) in windows.iter().enumerate() {
+            let f = &self.faults[i];
+            if *first >= steps {
+                return Err(SimError::out_of_range(
+                    format!("faults[{i}].at"),
+                    f.at(),
+                    format!("starts after the run's end at {end_s} s"),
+                ));
+            }
+            if *end > steps {
+                return Err(SimError::out_of_range(
+                    format!("faults[{i}].duration"),
+                    f.duration(),
+                    format!(
+                        "the event from {} s ends at {} s, after the run's end at {end_s} s",
+                        f.at(),
+                        *end as f64 * self.dt
+                    ),
+                ));
+            }
+        }
         for i in 0..windows.len() {
             for j in 0..i {
                 let (a, b) = (windows[i], windows[j]);
@@ -348,21 +459,26 @@ pub(crate) fn validate_world_config(world: &WorldConfig) -> Result<(), SimError>
                 }
                 (Some(s), None) => {
                     positive("world.spacing", s)?;
-                    let longest = r.width.max(r.depth);
-                    if longest / s > 100_000.0 {
+                    if !(room_landmarks(r) <= MAX_WORLD_LANDMARKS as f64) {
                         return Err(SimError::out_of_range(
                             "world.spacing",
                             s,
-                            "gives more than 100000 landmarks per wall",
+                            format!(
+                                "gives {:.0} landmarks on the walls, more than the limit of {MAX_WORLD_LANDMARKS}",
+                                room_landmarks(r)
+                            ),
                         ));
                     }
                 }
                 (None, Some(n)) => {
-                    if !(1..=100_000).contains(&n) {
+                    let most = MAX_WORLD_LANDMARKS / 4;
+                    if !(1..=most).contains(&u64::from(n)) {
                         return Err(SimError::out_of_range(
                             "world.per_wall",
                             f64::from(n),
-                            "must be in [1, 100000]",
+                            format!(
+                                "must be in [1, {most}] (four walls: at most {MAX_WORLD_LANDMARKS} landmarks)"
+                            ),
                         ));
                     }
                 }
@@ -391,11 +507,11 @@ pub(crate) fn validate_world_config(world: &WorldConfig) -> Result<(), SimError>
             }
         }
         WorldConfig::Random(f) => {
-            if !(1..=10_000_000).contains(&f.count) {
+            if !(1..=MAX_WORLD_LANDMARKS).contains(&u64::from(f.count)) {
                 return Err(SimError::out_of_range(
                     "world.count",
                     f64::from(f.count),
-                    "must be in [1, 10000000]",
+                    format!("must be in [1, {MAX_WORLD_LANDMARKS}]"),
                 ));
             }
             for (key, r) in [("world.x", f.x), ("world.y", f.y), ("world.z", f.z)] {
@@ -420,6 +536,25 @@ pub(crate) fn validate_world_config(world: &WorldConfig) -> Result<(), SimError>
         }
     }
     Ok(())
+}
+
+/// The number of landmarks a room's walls carry (as [`crate::world_from_config`] places
+/// them: `per_wall` on each wall, or ⌊length / spacing⌋ and at least one), as a float so
+/// that a tiny spacing cannot overflow.
+fn room_landmarks(r: &super::RoomConfig) -> f64 {
+    match (r.per_wall, r.spacing) {
+        (Some(n), _) => 4.0 * f64::from(n),
+        (None, Some(s)) => 2.0 * ((r.width / s).floor().max(1.0) + (r.depth / s).floor().max(1.0)),
+        (None, None) => 4.0,
+    }
+}
+
+/// The number of landmarks of a (valid) world table.
+pub(crate) fn world_landmarks(world: &WorldConfig) -> f64 {
+    match world {
+        WorldConfig::Room(r) => room_landmarks(r),
+        WorldConfig::Random(f) => f64::from(f.count),
+    }
 }
 
 /// The motion steps `[first, end)` a fault covers: motion step m spans
