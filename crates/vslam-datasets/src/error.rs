@@ -24,6 +24,61 @@ pub enum DatasetError {
         /// The path that was looked for.
         path: PathBuf,
     },
+    /// A path where a file is expected is a directory.
+    #[error("{} is a directory, not a file", path.display())]
+    IsADirectory {
+        /// The path.
+        path: PathBuf,
+    },
+    /// A path where a dataset directory is expected is not a directory (a file).
+    #[error("{} is not a directory", path.display())]
+    NotADirectory {
+        /// The path.
+        path: PathBuf,
+    },
+    /// A line longer than the limit ([`MAX_LINE_BYTES`](crate::MAX_LINE_BYTES)); the
+    /// reader stopped after reading at most the limit of it.
+    #[error(
+        "{}:{line}: the line is longer than the limit of {limit} bytes (MAX_LINE_BYTES)",
+        file.display()
+    )]
+    LineTooLong {
+        /// The file (or stream name) the line is in.
+        file: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// The limit \[bytes\], the line ending excluded.
+        limit: usize,
+    },
+    /// A text file larger than the limit
+    /// ([`MAX_TEXT_FILE_BYTES`](crate::MAX_TEXT_FILE_BYTES)): a regular file refused
+    /// from its size, a stream once more than the limit was read from it.
+    #[error(
+        "{} is larger than the limit of {limit} bytes for a text file (MAX_TEXT_FILE_BYTES)",
+        path.display()
+    )]
+    FileTooLarge {
+        /// The file (or stream name).
+        path: PathBuf,
+        /// The limit \[bytes\].
+        limit: u64,
+    },
+    /// An image whose header claims more pixels than the limit
+    /// ([`MAX_IMAGE_PIXELS`](crate::MAX_IMAGE_PIXELS)); nothing of it was decoded.
+    #[error(
+        "image {} is {width}×{height} pixels, more than the limit of {limit} pixels (MAX_IMAGE_PIXELS)",
+        path.display()
+    )]
+    ImageTooLarge {
+        /// The image file.
+        path: PathBuf,
+        /// Its width \[px\], from the header.
+        width: u32,
+        /// Its height \[px\], from the header.
+        height: u32,
+        /// The limit \[pixels\].
+        limit: u64,
+    },
     /// A robot number outside the dataset's robots (MRCLAM has robots 1–5).
     #[error("unknown robot {0}: MRCLAM has robots 1 to 5")]
     UnknownRobot(u8),

@@ -46,7 +46,7 @@ use vslam_sensors::{DepthRange, ImageSize, Intrinsics, PixelNoise, PtzCamera, Vi
 use vslam_vision::{FrontEnd, FrontEndOptions, LastSeen, Prediction, SearchSegment, VisionError};
 
 use crate::parse::{open, parse_rows};
-use crate::{DatasetError, TumPose, read_tum_file};
+use crate::{DatasetError, MAX_IMAGE_PIXELS, TumPose, read_tum_file};
 
 /// `camera.toml` of an image folder.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -148,9 +148,16 @@ impl ImageFolder {
     ///
     /// # Errors
     /// [`DatasetError::MissingFile`] naming a missing file or image,
-    /// [`DatasetError::Malformed`] naming the file and line of a bad value,
+    /// [`DatasetError::IsADirectory`] for a directory where a file or image is expected,
+    /// [`DatasetError::NotADirectory`] when `dir` is a file,
+    /// [`DatasetError::Malformed`] naming the file and line of a bad value (and a
+    /// `camera.toml` whose width × height is over [`MAX_IMAGE_PIXELS`]),
+    /// [`DatasetError::LineTooLong`] / [`DatasetError::FileTooLarge`] for a file over the
+    /// limits ([`MAX_LINE_BYTES`](crate::MAX_LINE_BYTES),
+    /// [`MAX_TEXT_FILE_BYTES`](crate::MAX_TEXT_FILE_BYTES)),
     /// [`DatasetError::NonMonotonicTime`] for a frame time that does not increase.
     pub fn load(dir: &Path) -> Result<Self, DatasetError> {
+        crate::limits::check_dir(dir)?;
         let camera = read_camera(&dir.join("camera.toml"))?;
         let frames = read_frames(dir, &dir.join("frames.txt"))?;
         let odometry = read_odometry(&dir.join("odometry.txt"))?;
@@ -160,6 +167,11 @@ impl ImageFolder {
             .then(|| read_tum_file(&truth_path))
             .transpose()?;
         for f in &frames {
+            if f.image.is_dir() {
+                return Err(DatasetError::IsADirectory {
+                    path: f.image.clone(),
+                });
+            }
             if !f.image.is_file() {
                 return Err(DatasetError::MissingFile {
                     path: f.image.clone(),
@@ -219,15 +231,7 @@ impl ImageFolder {
 }
 
 fn read_camera(path: &Path) -> Result<FolderCamera, DatasetError> {
-    let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
-        std::io::ErrorKind::NotFound => DatasetError::MissingFile {
-            path: path.to_path_buf(),
-        },
-        _ => DatasetError::Io {
-            path: path.to_path_buf(),
-            source: e,
-        },
-    })?;
+    let text = crate::limits::read_text(path)?;
     let camera: FolderCamera = toml::from_str(&text).map_err(|e| DatasetError::Malformed {
         file: path.to_path_buf(),
         line: e.span().map_or(0, |s| {
@@ -235,6 +239,18 @@ fn read_camera(path: &Path) -> Result<FolderCamera, DatasetError> {
         }),
         reason: e.message().to_owned(),
     })?;
+    let pixels = u64::from(camera.width) * u64::from(camera.height);
+    if pixels > MAX_IMAGE_PIXELS {
+        return Err(DatasetError::Malformed {
+            file: path.to_path_buf(),
+            line: 0,
+            reason: format!(
+                "width × height = {}×{} = {pixels} pixels, more than the limit of \
+                 {MAX_IMAGE_PIXELS} pixels (MAX_IMAGE_PIXELS)",
+                camera.width, camera.height
+            ),
+        });
+    }
     camera
         .to_camera()
         .validate()
@@ -366,6 +382,22 @@ impl ImageFolderSource {
     }
 
     fn read_image(&self, path: &Path) -> Result<GrayImage, VisionError> {
+        let expected = vslam_vision::ImageSize {
+            width: self.camera.image.width,
+            height: self.camera.image.height,
+        };
+        // An image of another size is refused from its header, before it is decoded
+        // (the camera's size is within MAX_IMAGE_PIXELS); an unreadable header is left
+        // to the decoder to explain.
+        if let Some((width, height)) = crate::limits::header_size(path)
+            && (width, height) != (expected.width, expected.height)
+        {
+            return Err(VisionError::WrongSize {
+                path: path.to_path_buf(),
+                expected,
+                found: vslam_vision::ImageSize { width, height },
+            });
+        }
         let image = vslam_vision::load_gray(path)?;
         vslam_vision::check_size(
             &image,

@@ -461,10 +461,16 @@ impl KittiSequence {
     /// is read, for the image size).
     ///
     /// # Errors
-    /// [`DatasetError::MissingFile`] naming a missing file, the parsers' errors,
-    /// [`DatasetError::Image`] when the first image's size cannot be read.
+    /// [`DatasetError::MissingFile`] naming a missing file, [`DatasetError::IsADirectory`]
+    /// for a directory where a file is expected, [`DatasetError::NotADirectory`] when
+    /// `dir` is a file, the parsers' errors (the limits' included:
+    /// [`DatasetError::LineTooLong`], [`DatasetError::FileTooLarge`]),
+    /// [`DatasetError::Image`] when the first image's size cannot be read and
+    /// [`DatasetError::ImageTooLarge`] when it is over
+    /// [`MAX_IMAGE_PIXELS`](crate::MAX_IMAGE_PIXELS).
     pub fn load(dir: impl AsRef<Path>) -> Result<Self, DatasetError> {
         let dir = dir.as_ref();
+        crate::limits::check_dir(dir)?;
         let calib_path = dir.join("calib.txt");
         let calibration = parse_calibration(open(&calib_path)?, &calib_path)?;
         let poses_path = dir.join("poses.txt");
@@ -472,6 +478,9 @@ impl KittiSequence {
         let images: Vec<PathBuf> = (0..kitti_poses.len())
             .map(|k| dir.join("image_l").join(format!("{k:06}.png")))
             .collect();
+        if let Some(dir) = images.iter().find(|p| p.is_dir()) {
+            return Err(DatasetError::IsADirectory { path: dir.clone() });
+        }
         if let Some(missing) = images.iter().find(|p| !p.is_file()) {
             return Err(DatasetError::MissingFile {
                 path: missing.clone(),
@@ -480,11 +489,7 @@ impl KittiSequence {
         let Some(first) = images.first() else {
             return Err(DatasetError::Empty { file: poses_path });
         };
-        let (width, height) =
-            image::image_dimensions(first).map_err(|source| DatasetError::Image {
-                path: first.clone(),
-                source,
-            })?;
+        let (width, height) = crate::limits::image_size(first)?;
         let world_poses: Vec<Transform3> = kitti_poses.iter().map(world_from_kitti).collect();
         Ok(Self {
             dir: dir.to_path_buf(),

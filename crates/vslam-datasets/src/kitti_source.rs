@@ -210,14 +210,22 @@ impl StepSource<PanTilt, 2, 2> for KittiSource {
         ) else {
             return Ok(None);
         };
-        let image = vslam_vision::load_gray(path)?;
         let size = self.sequence.image_size();
+        let wrong_size = |found| DatasetError::WrongImageSize {
+            path: path.clone(),
+            expected: (size.width, size.height),
+            found,
+        };
+        // Another size is refused from the header, before decoding (the first image's
+        // size is within MAX_IMAGE_PIXELS); an unreadable header is left to the decoder.
+        if let Some(found) = crate::limits::header_size(path)
+            && found != (size.width, size.height)
+        {
+            return Err(wrong_size(found));
+        }
+        let image = vslam_vision::load_gray(path)?;
         if (image.width(), image.height()) != (size.width, size.height) {
-            return Err(DatasetError::WrongImageSize {
-                path: path.clone(),
-                expected: (size.width, size.height),
-                found: (image.width(), image.height()),
-            });
+            return Err(wrong_size((image.width(), image.height())));
         }
         let dt = if k == 0 { 0.0 } else { KITTI_DT };
         self.pending = Some(Pending { index: k, image });

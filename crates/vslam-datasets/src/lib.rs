@@ -10,6 +10,23 @@
 //! steps in time order, and its [`GroundTruth`] interpolates the true pose to any time
 //! where the truth exists.
 //!
+//! # Limits
+//! Every reader enforces three limits where its input enters, each far above what a real
+//! data set meets, so that a wrong or hostile file (one endless line such as `/dev/zero`,
+//! a huge file, an image header claiming gigapixels) is refused with an error naming the
+//! file (and line) and the limit, before the reader allocates for it:
+//! - [`MAX_LINE_BYTES`] = 64 KiB per line (a data line here is under 200 bytes):
+//!   [`DatasetError::LineTooLong`], raised after at most that much of the line is read;
+//! - [`MAX_TEXT_FILE_BYTES`] = 1 GiB per text file (MRCLAM's largest is tens of MB):
+//!   [`DatasetError::FileTooLarge`], from a regular file's size before reading it, or
+//!   once that much has been read from a stream or device;
+//! - [`MAX_IMAGE_PIXELS`] = 2²⁸ pixels (16384 × 16384; a KITTI image is 1241 × 376):
+//!   [`DatasetError::ImageTooLarge`] or a refused `camera.toml`, from the header; every
+//!   later image must have the sequence's size, checked from its header before decoding.
+//!
+//! A directory where a file is expected is [`DatasetError::IsADirectory`], a file where
+//! a dataset directory is expected [`DatasetError::NotADirectory`].
+//!
 //! Dataset reference (cite it wherever results on it are shown): K. Y. K. Leung,
 //! Y. Halpern, T. D. Barfoot, H. H. T. Liu, "The UTIAS Multi-Robot Cooperative
 //! Localization and Mapping Dataset", IJRR 30(8):969–974, 2011.
@@ -69,6 +86,7 @@ mod groundtruth;
 mod image_folder;
 mod kitti;
 mod kitti_source;
+mod limits;
 mod mrclam;
 mod parse;
 mod source;
@@ -91,6 +109,7 @@ pub use kitti_source::{
     MATCH_TOLERANCE_PX, MIN_BASELINE_M, TriangulationRefusal, front_end_report, reproject,
     triangulate,
 };
+pub use limits::{MAX_IMAGE_PIXELS, MAX_LINE_BYTES, MAX_TEXT_FILE_BYTES};
 pub use mrclam::{
     BarcodeMap, Control, DropCounts, GroundTruthRow, LandmarkTruth, MeasurementRow, Mrclam,
     MrclamRobot, OdometryRow, ROBOT_SUBJECTS, RawMeasurementRow, parse_barcodes, parse_groundtruth,

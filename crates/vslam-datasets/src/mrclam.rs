@@ -188,14 +188,19 @@ impl Mrclam {
     /// landmark subjects.
     ///
     /// Errors: [`DatasetError::UnknownRobot`] for a robot outside 1–5,
-    /// [`DatasetError::MissingFile`], [`DatasetError::Malformed`] /
-    /// [`DatasetError::NonMonotonicTime`] naming file and line, and
+    /// [`DatasetError::MissingFile`], [`DatasetError::IsADirectory`] (a directory where a
+    /// file is expected), [`DatasetError::NotADirectory`] (`dir` is a file),
+    /// [`DatasetError::Malformed`] / [`DatasetError::NonMonotonicTime`] naming file and
+    /// line, [`DatasetError::LineTooLong`] / [`DatasetError::FileTooLarge`] for a file
+    /// over the limits ([`MAX_LINE_BYTES`](crate::MAX_LINE_BYTES),
+    /// [`MAX_TEXT_FILE_BYTES`](crate::MAX_TEXT_FILE_BYTES)), and
     /// [`DatasetError::Empty`] when the odometry, ground truth, landmark or barcode file
     /// has no data rows (a measurement file with none is valid).
     pub fn load(dir: &Path, robot: u8) -> Result<MrclamRobot, DatasetError> {
         if !Self::ROBOTS.contains(&robot) {
             return Err(DatasetError::UnknownRobot(robot));
         }
+        crate::limits::check_dir(dir)?;
         let path = |name: String| dir.join(name);
         let barcodes_path = path("Barcodes.dat".into());
         let landmarks_path = path("Landmark_Groundtruth.dat".into());

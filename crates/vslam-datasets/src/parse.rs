@@ -5,6 +5,7 @@ use std::io::BufRead;
 use std::path::{Path, PathBuf};
 
 use crate::DatasetError;
+use crate::limits::{Limits, LineReader};
 
 /// The name used in errors for a reader or writer that has no file name.
 pub(crate) const STREAM_NAME: &str = "<stream>";
@@ -92,7 +93,7 @@ impl Fields<'_> {
 /// Comment lines (first non-blank character `#`) and blank lines are skipped; line
 /// numbers count them.
 pub(crate) fn parse_rows<R: BufRead, T>(
-    mut reader: R,
+    reader: R,
     file: &Path,
     columns: &[&str],
     timed: bool,
@@ -100,20 +101,9 @@ pub(crate) fn parse_rows<R: BufRead, T>(
 ) -> Result<Vec<T>, DatasetError> {
     let mut out = Vec::new();
     let mut bytes = Vec::new();
-    let mut line = 0usize;
+    let mut lines = LineReader::new(reader, file, Limits::default());
     let mut previous: Option<f64> = None;
-    loop {
-        bytes.clear();
-        let n = reader
-            .read_until(b'\n', &mut bytes)
-            .map_err(|source| DatasetError::Io {
-                path: file.to_path_buf(),
-                source,
-            })?;
-        if n == 0 {
-            break;
-        }
-        line += 1;
+    while let Some(line) = lines.next_line(&mut bytes)? {
         let text = std::str::from_utf8(&bytes).map_err(|e| DatasetError::Malformed {
             file: file.to_path_buf(),
             line,
@@ -157,18 +147,11 @@ pub(crate) fn parse_rows<R: BufRead, T>(
     Ok(out)
 }
 
-/// Opens `path` for buffered reading, telling a missing file from other I/O errors.
+/// Opens `path` for buffered reading as a text file within the limits
+/// ([`open_text`](crate::limits::open_text)): a missing file, a directory and a file over
+/// [`MAX_TEXT_FILE_BYTES`](crate::MAX_TEXT_FILE_BYTES) are errors naming it.
 pub(crate) fn open(path: &Path) -> Result<std::io::BufReader<std::fs::File>, DatasetError> {
-    match std::fs::File::open(path) {
-        Ok(f) => Ok(std::io::BufReader::new(f)),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Err(DatasetError::MissingFile {
-            path: path.to_path_buf(),
-        }),
-        Err(source) => Err(DatasetError::Io {
-            path: path.to_path_buf(),
-            source,
-        }),
-    }
+    crate::limits::open_text(path)
 }
 
 /// The path used in errors about a nameless stream.
