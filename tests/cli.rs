@@ -195,6 +195,26 @@ fn bad_input_fails_with_one_line_naming_the_problem() {
         .output()
         .unwrap();
     assert!(!o.status.success());
+    // Each cause once (it used to read `…: No such file or directory (os error 2): No
+    // such file or directory (os error 2)`), on one line, naming the file.
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert_eq!(err.matches("os error 2").count(), 1, "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("/nonexistent/x.toml"), "{err}");
+    // A value of the wrong length, a fault after the run's end, a lift through a wall,
+    // a run that would never end: one line each, naming the key.
+    for (from, to, key) in [
+        ("center = [3.0, 2.0]", "center = [3.0, 2.0, 1.0]", "`world`"),
+        ("at = 75.0", "at = 130.0", "faults[1].at"),
+        ("dx = 0.3", "dx = 3.0", "faults[1] (lift)"),
+        ("duration = 120.0", "duration = 1e7", "duration"),
+    ] {
+        let o = run_edited(from, to);
+        assert!(!o.status.success(), "{to}");
+        let err = String::from_utf8(o.stderr).unwrap();
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(err.contains(key), "{to}: {err}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

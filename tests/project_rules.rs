@@ -284,3 +284,37 @@ fn the_manifest_parser_reads_every_dependency_form() {
         ]
     );
 }
+
+/// An error's Display never repeats its cause: the binary prints the chain (`{e:#}`), so a
+/// `#[from]`/`#[source]` (or `source` field) whose text is also in the variant's message
+/// printed it twice (`No such file or directory (os error 2): No such file or directory
+/// (os error 2)`). `#[error(transparent)]` forwards both, which is fine.
+#[test]
+fn error_messages_print_each_cause_once() {
+    let mut offending = Vec::new();
+    for file in repository_rust_files() {
+        let text = std::fs::read_to_string(&file).unwrap();
+        if !text.contains("thiserror::Error") {
+            continue;
+        }
+        // Each variant: its `#[error(…)]` attribute and the lines up to the next one.
+        let chunks: Vec<&str> = text.split("#[error(").skip(1).collect();
+        for chunk in chunks {
+            let (format, rest) = chunk.split_once(")]").unwrap_or((chunk, ""));
+            let body = rest.split("#[error(").next().unwrap_or_default();
+            let variant = body.split("\n    /// ").next().unwrap_or(body);
+            let has_source = variant.contains("#[from]")
+                || variant.contains("#[source]")
+                || variant.contains("source:");
+            let repeats = format.contains("{source}") || format.contains("{0}");
+            if has_source && repeats && !format.starts_with("transparent") {
+                offending.push(format!("{}: #[error({format})]", relative(&file)));
+            }
+        }
+    }
+    assert!(
+        offending.is_empty(),
+        "causes printed twice:\n{}",
+        offending.join("\n")
+    );
+}

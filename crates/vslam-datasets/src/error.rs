@@ -9,7 +9,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
     /// Reading or writing failed in the operating system.
-    #[error("I/O error on {}: {source}", path.display())]
+    #[error("I/O error on {}", path.display())]
     Io {
         /// The file being read or written (`<stream>` for a reader or writer without a
         /// name, as given to [`read_tum`](crate::read_tum) or [`write_tum`](crate::write_tum)).
@@ -140,7 +140,7 @@ pub enum DatasetError {
     #[error("odometry")]
     Odometry(#[from] vslam_sensors::SensorError),
     /// An image's header could not be read (not a PNG, truncated).
-    #[error("cannot read the image {}: {source}", path.display())]
+    #[error("cannot read the image {}", path.display())]
     Image {
         /// The image file.
         path: PathBuf,

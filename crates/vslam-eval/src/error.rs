@@ -9,7 +9,7 @@ use vslam_sensors::SensorError;
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
     /// Reading or writing a file failed.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
@@ -25,7 +25,7 @@ pub enum EvalError {
         message: String,
     },
     /// Serializing to JSON failed.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Json {
         /// The file.
         path: PathBuf,

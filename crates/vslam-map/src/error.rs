@@ -9,10 +9,10 @@ use vslam_sensors::SensorError;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MapError {
     /// The estimator refused an operation (it is unchanged).
-    #[error("estimator: {0}")]
+    #[error("estimator")]
     Ekf(#[from] EkfError),
     /// A sensor or motion model refused its input.
-    #[error("model: {0}")]
+    #[error("model")]
     Sensor(#[from] SensorError),
     /// A configuration value is out of range.
     #[error("invalid configuration {name} = {value}: {reason}")]

@@ -49,7 +49,7 @@ pub enum SimError {
         message: String,
     },
     /// The scenario could not be written back as TOML.
-    #[error("scenario: {0}")]
+    #[error("scenario cannot be written as TOML")]
     TomlWrite(#[from] toml::ser::Error),
     /// The world the scenario describes cannot be built (e.g. the start outside the room).
     #[error("invalid world: {reason}")]
@@ -58,7 +58,7 @@ pub enum SimError {
         reason: String,
     },
     /// Reading or writing a file failed.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
@@ -83,10 +83,10 @@ pub enum SimError {
     #[error(transparent)]
     Sensor(#[from] SensorError),
     /// The pipeline could not predict what the camera should see (active search).
-    #[error("prediction for the image front end: {0}")]
+    #[error("prediction for the image front end")]
     Prediction(#[from] vslam_map::MapError),
     /// The image front end refused an image or an option.
-    #[error("image front end: {0}")]
+    #[error("image front end")]
     Vision(#[from] vslam_vision::VisionError),
 }
 

@@ -60,7 +60,7 @@ pub enum VisionError {
         path: PathBuf,
     },
     /// The image file exists but could not be read.
-    #[error("cannot read image file {}: {source}", path.display())]
+    #[error("cannot read image file {}", path.display())]
     Read {
         /// The file.
         path: PathBuf,
