@@ -195,7 +195,8 @@ impl LegendGrid {
         (Self::new(entries, max_width).size().1 + 2 * LEGEND_GAP).unsigned_abs()
     }
 
-    /// The frame centred on `center_x` (kept inside `0..=width`), its top at `top`.
+    /// The frame centred on `center_x` (moved inside `0..=width` if it fits), its top
+    /// at `top`.
     fn frame(&self, center_x: i32, top: i32, width: i32) -> PixelRect {
         let (w, h) = self.size();
         let x0 = (center_x - w / 2).min(width - w).max(0);
@@ -218,18 +219,21 @@ impl LegendGrid {
 }
 
 /// Draws the legend in the strip below `plot`: a frame centred under the plot area, its
-/// top `LEGEND_GAP` below `strip_top`. Returns the frame (`None` without entries).
+/// top `LEGEND_GAP` below `strip_top`, laid out in `max_width` pixels as the strip's
+/// height was ([`LegendGrid::strip_height`]). Returns the frame (`None` without
+/// entries).
 fn draw_legend(
     root: &DrawingArea<SVGBackend<'_>, Shift>,
     entries: &[LegendEntry],
     plot: &PixelRect,
     strip_top: i32,
+    max_width: i32,
 ) -> Result<Option<PixelRect>, Box<dyn std::error::Error>> {
     if entries.is_empty() {
         return Ok(None);
     }
     let width = root.dim_in_pixel().0 as i32;
-    let grid = LegendGrid::new(entries, plot.x1 - plot.x0);
+    let grid = LegendGrid::new(entries, max_width);
     let frame = grid.frame((plot.x0 + plot.x1) / 2, strip_top + LEGEND_GAP, width);
     root.draw(&Rectangle::new(
         [(frame.x0, frame.y0), (frame.x1, frame.y1)],
@@ -463,7 +467,7 @@ fn map_chart(
                 .map(|l| Circle::new((l.mean.x, l.mean.y), 3, LANDMARK_EST.filled())),
         )?;
         let plot = PixelRect::of_ranges(chart.plotting_area().get_pixel_range());
-        let legend = draw_legend(root, &legend, &plot, strip_top)?;
+        let legend = draw_legend(root, &legend, &plot, strip_top, plot_w)?;
         Ok(Layout { plot, legend })
     })
 }
@@ -520,7 +524,7 @@ impl YAxis {
     /// for two (the squared error and the predicted variance) logarithmic, from half the
     /// lowest of the curves' 5th percentiles (of their positive values) to 1.5 times the
     /// highest value, over at least two decades. Then each curve sits above the bottom
-    /// at 95 % of its steps at least and reaches up to its own maximum, however many
+    /// at 95 % of its positive values at least and reaches up to its own maximum, however many
     /// orders of magnitude apart the curves are, or however much taller one's spikes
     /// are: on a linear axis the variance was squashed onto the t axis by an error
     /// spike 10–30 times its size (MRCLAM robots 2–4). Linear as well when a curve has
@@ -762,7 +766,7 @@ fn error_chart(
                 draw_time_curves(&mut chart, &time, events, axis, &curves)?
             }
         };
-        let legend = draw_legend(root, &legend, &plot, strip_top)?;
+        let legend = draw_legend(root, &legend, &plot, strip_top, plot_w)?;
         Ok(Layout { plot, legend })
     })?;
     Ok((layout, axis))
@@ -887,7 +891,13 @@ pub fn nees_svg(
             TRUTH.stroke_width(1),
         ))?;
         let plot = PixelRect::of_ranges(chart.plotting_area().get_pixel_range());
-        draw_legend(root, &legend, &plot, strip.get_pixel_range().1.start)?;
+        draw_legend(
+            root,
+            &legend,
+            &plot,
+            strip.get_pixel_range().1.start,
+            plot_w,
+        )?;
         Ok(())
     })
 }
@@ -1429,5 +1439,33 @@ mod tests {
         assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
         std::fs::remove_file(&a).unwrap();
         std::fs::remove_file(&b).unwrap();
+    }
+
+    #[test]
+    fn legend_grid_wraps_and_stays_in_the_figure() {
+        let line = Glyph::Line(TRUTH, 1);
+        let short: Vec<LegendEntry> = (0..7).map(|i| entry(format!("entry {i}"), line)).collect();
+        let grid = LegendGrid::new(&short, 400);
+        assert!(grid.cols >= 2 && grid.cols * grid.rows >= 7 && grid.cols * (grid.rows - 1) < 7);
+        let (w, h) = grid.size();
+        assert!(w <= 400, "{w}");
+        assert_eq!(
+            LegendGrid::strip_height(&short, 400),
+            (h + 2 * LEGEND_GAP) as u32
+        );
+        // Every cell inside the frame, no two alike.
+        let frame = grid.frame(200, 10, 900);
+        let cells: Vec<(i32, i32)> = (0..7).map(|i| grid.cell(&frame, i)).collect();
+        for (i, c) in cells.iter().enumerate() {
+            assert!(frame.contains((f64::from(c.0), f64::from(c.1))));
+            assert!(!cells[..i].contains(c));
+        }
+        // A label wider than the room: one column, the frame kept inside the figure.
+        let long = [entry("x".repeat(60), line)];
+        let grid = LegendGrid::new(&long, 400);
+        assert_eq!((grid.cols, grid.rows), (1, 1));
+        let frame = grid.frame(200, 10, 1000);
+        assert!(frame.x0 >= 0 && frame.x1 <= 1000, "{frame:?}");
+        assert_eq!(LegendGrid::strip_height(&[], 400), 0);
     }
 }
