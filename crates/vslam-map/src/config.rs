@@ -194,6 +194,12 @@ enum RawRecovery {
         sigma_xy: f64,
         #[serde(default = "default_sigma_theta")]
         sigma_theta: f64,
+        #[serde(default = "default_relocalize")]
+        relocalize: bool,
+        #[serde(default = "default_min_inlier_fraction")]
+        min_inlier_fraction: f64,
+        #[serde(default = "default_linearize_beyond")]
+        linearize_beyond: f64,
     },
 }
 
@@ -212,6 +218,15 @@ fn default_sigma_xy() -> f64 {
 fn default_sigma_theta() -> f64 {
     FaultRecovery::default().sigma_theta
 }
+fn default_relocalize() -> bool {
+    FaultRecovery::default().relocalize
+}
+fn default_min_inlier_fraction() -> f64 {
+    FaultRecovery::default().min_inlier_fraction
+}
+fn default_linearize_beyond() -> f64 {
+    FaultRecovery::default().linearize_beyond
+}
 
 impl From<RawRecovery> for Recovery {
     fn from(raw: RawRecovery) -> Self {
@@ -223,12 +238,18 @@ impl From<RawRecovery> for Recovery {
                 gated_fraction,
                 sigma_xy,
                 sigma_theta,
+                relocalize,
+                min_inlier_fraction,
+                linearize_beyond,
             } => Recovery::InflatePose(FaultRecovery {
                 min_observations,
                 min_times_seen,
                 gated_fraction,
                 sigma_xy,
                 sigma_theta,
+                relocalize,
+                min_inlier_fraction,
+                linearize_beyond,
             }),
         }
     }
@@ -246,9 +267,32 @@ impl Recovery {
 
 /// Recovery from odometry failures: when most observations of mapped landmarks in a step
 /// fail the gate, the odometry (not the map) is the likely culprit — the wheels slipped or
-/// the robot was lifted. The robot pose's covariance is then inflated by
-/// diag(σ_xy², σ_xy², σ_θ²), which lets the sensor pull the pose back, and the step's
-/// association is redone.
+/// the robot was lifted. The robot pose's covariance is then inflated, which lets the
+/// sensor pull the pose back, and the step's association is redone.
+///
+/// With `relocalize`, the pose alone is first fitted to the step's observations of
+/// established landmarks (their means held fixed, each residual weighted by its noise plus
+/// its landmark's covariance; Levenberg–Marquardt from the predicted pose, then the
+/// observations outside the gate at the fit are dropped and the fit redone). If the fit
+/// explains at least `min_inlier_fraction` of them (and at least `min_observations`), let
+/// δ be the fitted pose minus the predicted one:
+/// - if δ is within `linearize_beyond` σ of the fixed inflation
+///   (δᵀ(P_pose + diag(σ_xy², σ_xy², σ_θ²))⁻¹δ ≤ `linearize_beyond`²), the fixed
+///   inflation is used and the filter linearizes at its prediction as usual — a slip's
+///   few centimetres; moving the linearization point there (or iterating the update)
+///   made the default scenario's slip recover in up to 25 s instead of ≤ 0.3 s over
+///   seeds 0–9;
+/// - otherwise the fault is sized from the data: the inflation is
+///   diag(σ_xy², σ_xy², σ_θ²) + δδᵀ (the displacement a one-σ event of the fault noise),
+///   and the step's observations are associated and applied linearized at the fitted
+///   pose (the iterated EKF's innovations about the prior), not metres away at the
+///   prediction. Over seeds 0–9 of the default scenario with a 3 m instantaneous lift
+///   this recovered within 0.6 s with the error ≤ 1.4 × 2σ per axis throughout; the fixed
+///   inflation alone took up to 33 s with errors up to 29 × 2σ, and δδᵀ without moving
+///   the linearization point recovered within 3.3 s but with errors up to 29 × 2σ.
+///
+/// Otherwise (no fit, or `relocalize` off) the inflation is the fixed
+/// diag(σ_xy², σ_xy², σ_θ²), and a later step that still fails the gate inflates again.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FaultRecovery {
@@ -264,6 +308,19 @@ pub struct FaultRecovery {
     pub sigma_xy: f64,
     /// Heading inflation σ \[rad\].
     pub sigma_theta: f64,
+    /// Relocalize the pose on the step's observations and size the inflation from the
+    /// implied displacement (see above); `false` inflates by the fixed σ's only.
+    pub relocalize: bool,
+    /// Fraction of the step's observations of established landmarks that the relocalized
+    /// pose must explain (NIS within the gate, landmark covariance included), in (0, 1].
+    /// The default 0.5 mirrors `gated_fraction`'s "at least half"; it was not tuned.
+    pub min_inlier_fraction: f64,
+    /// The Mahalanobis distance of the relocalized displacement under the fixed inflation
+    /// beyond which the inflation is sized from it and the observations are linearized at
+    /// the fitted pose (≥ 0; see above). The default 1 (δ outside the fixed inflation's
+    /// one-σ ellipsoid) was chosen on the default scenario, between its slip's
+    /// displacements (≤ 0.25) and a 2 m lift's (≈ 4); values in between were not tried.
+    pub linearize_beyond: f64,
 }
 
 impl Default for FaultRecovery {
@@ -274,6 +331,9 @@ impl Default for FaultRecovery {
             gated_fraction: 0.5,
             sigma_xy: 0.5,
             sigma_theta: 0.3,
+            relocalize: true,
+            min_inlier_fraction: 0.5,
+            linearize_beyond: 1.0,
         }
     }
 }
@@ -510,9 +570,17 @@ impl SlamConfig {
                     "must be in (0, 1]",
                 );
             }
+            if !(f.min_inlier_fraction > 0.0 && f.min_inlier_fraction <= 1.0) {
+                return invalid(
+                    "recovery.min_inlier_fraction",
+                    f.min_inlier_fraction,
+                    "must be in (0, 1]",
+                );
+            }
             for (name, v) in [
                 ("recovery.sigma_xy", f.sigma_xy),
                 ("recovery.sigma_theta", f.sigma_theta),
+                ("recovery.linearize_beyond", f.linearize_beyond),
             ] {
                 if !(v.is_finite() && v >= 0.0) {
                     return invalid(name, v, "must be finite and ≥ 0");

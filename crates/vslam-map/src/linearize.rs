@@ -81,3 +81,53 @@ where
     }
     Ok(())
 }
+
+/// Pushes onto `out` the observation `z` of `landmark` taken from the robot, linearized at
+/// the robot state `robot_at` (landmarks at `prior`'s means) but expressed about `prior`:
+/// its innovation is z ⊖ h(robot_at) − H_r (x_prior − robot_at), the iterated EKF's, so
+/// that an update of `prior` with it is one Gauss–Newton step on the step's MAP cost from
+/// `robot_at` (the recovery's relocalized pose, when the prior is metres off).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn push_observation_about<O, const R: usize, const Z: usize, const L: usize>(
+    sensor: &O,
+    gauge: Option<&Gauge<R>>,
+    prior: &Ekf,
+    robot_at: &SVector<f64, R>,
+    setting: &O::Setting,
+    z: &SVector<f64, Z>,
+    landmark: LandmarkId,
+    out: &mut Observations,
+) -> Result<(), MapError>
+where
+    O: ObservationModel<Z, L>,
+{
+    let l = SVector::<f64, L>::from_column_slice(prior.block_mean(landmark)?);
+    let noise = sensor.noise_for(z);
+    let pose = vslam_geometry::Pose2::new(robot_at[0], robot_at[1], robot_at[2]);
+    let lin = sensor.linearize(setting, &pose, &l)?;
+    let mut h_r = SMatrix::<f64, Z, R>::zeros();
+    h_r.fixed_view_mut::<Z, 3>(0, 0).copy_from(&lin.d_robot);
+    let mut h_l = lin.d_landmark;
+    if let Some(g) = gauge {
+        (h_r, h_l) = g.constrain(Block::Robot, landmark, &h_r, &h_l);
+    }
+    let r = prior.robot_mean();
+    let d = SVector::<f64, R>::from_fn(|i, _| {
+        let diff = r[i] - robot_at[i];
+        if prior.is_angle(i) {
+            vslam_geometry::wrap_angle(diff)
+        } else {
+            diff
+        }
+    });
+    let y = sensor.residual(z, &lin.z) - h_r * d;
+    out.push(
+        y.as_slice(),
+        &[
+            (Block::Robot, view(&h_r)),
+            (Block::Id(landmark), view(&h_l)),
+        ],
+        view(&noise),
+    )?;
+    Ok(())
+}

@@ -153,11 +153,12 @@ where
         predict::run(state, &self.motion, control, dt)?;
         let expired = predict::expire(state, buffer);
         let (usable, invalid) = associate::validate(ctx.sensor, observations);
-        let mut matches = associate::run(ctx, state, observations, &usable, lin);
-        let fault_suspected = recover::run(state, &ctx.config.recovery, &matches);
-        if fault_suspected {
-            matches = associate::run(ctx, state, observations, &usable, lin);
+        let mut matches = associate::run(ctx, state, observations, &usable, lin, None);
+        let recovered = recover::run(ctx, state, observations, &matches);
+        if let Some(r) = &recovered {
+            matches = associate::run(ctx, state, observations, &usable, lin, r.at.as_ref());
         }
+        let fault_suspected = recovered.is_some();
         let updated = update::run(ctx, state, observations, &matches.matched, lin);
         let gated = [matches.gated.as_slice(), &updated.gated].concat();
         let retired = retire::run(state, &ctx.config.retire, &updated.applied, &gated);

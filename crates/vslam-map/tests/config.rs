@@ -26,6 +26,9 @@ fn everything_changed() -> SlamConfig {
             gated_fraction: 0.75,
             sigma_xy: 0.25,
             sigma_theta: 0.125,
+            relocalize: false,
+            min_inlier_fraction: 0.75,
+            linearize_beyond: 2.0,
         }),
         update: UpdateConfig::Block {
             iterations: NonZeroUsize::new(5).unwrap(),
@@ -283,6 +286,8 @@ fn bad_values() -> Vec<Bad> {
     let fraction = |c: &mut SlamConfig, v| recovery_mut(c).gated_fraction = v;
     let sigma_xy = |c: &mut SlamConfig, v| recovery_mut(c).sigma_xy = v;
     let sigma_theta = |c: &mut SlamConfig, v| recovery_mut(c).sigma_theta = v;
+    let inliers = |c: &mut SlamConfig, v| recovery_mut(c).min_inlier_fraction = v;
+    let beyond = |c: &mut SlamConfig, v| recovery_mut(c).linearize_beyond = v;
     let max_age = |c: &mut SlamConfig, v| c.init.buffer.max_age_s = v;
     let max_entries = |c: &mut SlamConfig, v: f64| c.init.buffer.max_entries = v as usize;
     let bad = |key, value, toml_value, set| Bad {
@@ -303,6 +308,9 @@ fn bad_values() -> Vec<Bad> {
         bad("recovery.sigma_xy", f64::NAN, "nan", sigma_xy),
         bad("recovery.sigma_xy", -1.0, "-1.0", sigma_xy),
         bad("recovery.sigma_theta", f64::INFINITY, "inf", sigma_theta),
+        bad("recovery.min_inlier_fraction", 0.0, "0.0", inliers),
+        bad("recovery.min_inlier_fraction", f64::NAN, "nan", inliers),
+        bad("recovery.linearize_beyond", -1.0, "-1.0", beyond),
         bad("init.buffer.max_age_s", 0.0, "0.0", max_age),
         bad("init.buffer.max_age_s", f64::NAN, "nan", max_age),
         bad("init.buffer.max_entries", 0.0, "0", max_entries),

@@ -5,12 +5,13 @@
 
 use std::collections::HashMap;
 
+use nalgebra::SVector;
 use vslam_ekf::Observations;
 use vslam_sensors::InverseModel;
 
 use crate::association::{Candidate, jcbb, nearest_neighbour};
 use crate::config::Association;
-use crate::linearize::{Viewpoint, push_observation};
+use crate::linearize::{Viewpoint, push_observation, push_observation_about};
 use crate::report::{Measurement, Rejection};
 use crate::stages::Context;
 use crate::state::MapState;
@@ -82,13 +83,18 @@ where
 
 /// Matches the usable observations (`usable`, indices into `observations`) to the map,
 /// gating each at `gate` (the χ² threshold for Z degrees of freedom). `lin` is cleared
-/// and receives the matched observations' linearizations.
+/// and receives the matched observations' linearizations: at the state's estimate, or —
+/// after a recovery that relocalized the robot — at the robot state `at`, with the
+/// iterated EKF's innovations about the estimate (see
+/// [`push_observation_about`]), so that the gate and the update see the observations
+/// through a linearization near the robot rather than metres away.
 pub(crate) fn run<O, const R: usize, const Z: usize, const L: usize>(
     ctx: Context<'_, O>,
     state: &MapState<R>,
     observations: &[Measurement<O::Setting, Z>],
     usable: &[usize],
     lin: &mut Observations,
+    at: Option<&SVector<f64, R>>,
 ) -> Matches
 where
     O: InverseModel<Z, L>,
@@ -101,8 +107,8 @@ where
     lin.clear();
     let mut out = Matches::default();
     let gauge = state.gauge.as_ref();
-    let linearize = |m: &Measurement<O::Setting, Z>, id, batch: &mut Observations| {
-        push_observation::<O, R, Z, L>(
+    let linearize = |m: &Measurement<O::Setting, Z>, id, batch: &mut Observations| match at {
+        None => push_observation::<O, R, Z, L>(
             sensor,
             gauge,
             &state.ekf,
@@ -111,7 +117,10 @@ where
             id,
             Viewpoint::Robot,
             batch,
-        )
+        ),
+        Some(at) => push_observation_about::<O, R, Z, L>(
+            sensor, gauge, &state.ekf, at, &m.setting, &m.z, id, batch,
+        ),
     };
     if config.association == Association::Known {
         for &i in usable {

@@ -1,43 +1,365 @@
 //! Stage 3: recovery from odometry failures. When at least a fraction of the observations
 //! of established landmarks in a step fail the gate, the odometry is the suspect (slip,
 //! lift), not the map: the pose covariance is inflated, and the caller associates again.
+//!
+//! How much to inflate is read from the data when it can be: the pose alone is fitted to
+//! the step's observations of established landmarks (their means fixed), and the
+//! displacement δ from the predicted pose to the fitted one sizes the inflation
+//! (diag(σ_xy², σ_xy², σ_θ²) + δδᵀ). The fitted pose is also where the caller linearizes
+//! the step's observations: linearized at a prediction metres away, a single update pulls
+//! the pose only part of the way, with a covariance computed for the wrong place.
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use vslam_geometry::{Pose2, wrap_angle};
+use vslam_sensors::ObservationModel;
 
-use crate::config::Recovery;
+use crate::LandmarkId;
+use crate::report::Measurement;
+use crate::stages::Context;
 use crate::stages::associate::Matches;
 use crate::state::MapState;
 
+/// What the recovery did in a step that looked like an odometry failure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Recovered<const R: usize> {
+    /// The robot state with the relocalized pose, at which the step's observations are to
+    /// be linearized; `None` when the fixed inflation was used.
+    pub(crate) at: Option<SVector<f64, R>>,
+}
+
 /// Whether the step looks like an odometry failure; if so the pose covariance has been
-/// inflated (`true`) and the association must be redone.
-pub(crate) fn run<const R: usize>(
+/// inflated (`Some`) and the association must be redone (at the returned robot state, if
+/// any).
+pub(crate) fn run<O, const R: usize, const Z: usize, const L: usize>(
+    ctx: Context<'_, O>,
     state: &mut MapState<R>,
-    recovery: &Recovery,
+    observations: &[Measurement<O::Setting, Z>],
     matches: &Matches,
-) -> bool {
-    let Some(f) = recovery.settings() else {
-        return false;
-    };
-    let established = |id| {
+) -> Option<Recovered<R>>
+where
+    O: ObservationModel<Z, L>,
+{
+    let f = ctx.config.recovery.settings()?;
+    let established = |id: &LandmarkId| {
         state
             .landmarks
             .get(id)
             .is_some_and(|l| l.times_seen >= f.min_times_seen)
     };
-    let gated = matches.gated.iter().filter(|g| established(&g.1)).count();
-    let seen = gated
-        + matches
-            .matched
-            .iter()
-            .filter(|m| established(&m.landmark))
-            .count();
-    if !(seen >= f.min_observations.max(1) && gated as f64 >= f.gated_fraction * seen as f64) {
-        return false;
+    let gated: Vec<(usize, LandmarkId)> = matches
+        .gated
+        .iter()
+        .filter(|g| established(&g.1))
+        .map(|g| (g.0, g.1))
+        .collect();
+    let matched = matches
+        .matched
+        .iter()
+        .filter(|m| established(&m.landmark))
+        .map(|m| (m.index, m.landmark));
+    let seen = gated.len() + matched.clone().count();
+    if !(seen >= f.min_observations.max(1) && gated.len() as f64 >= f.gated_fraction * seen as f64)
+    {
+        return None;
     }
-    let inflate = Matrix3::from_diagonal(&Vector3::new(
+    let base = Vector3::new(
         f.sigma_xy.powi(2),
         f.sigma_xy.powi(2),
         f.sigma_theta.powi(2),
-    ));
-    state.inflate_pose(&inflate).is_ok()
+    );
+    // The displacements within `linearize_beyond` σ of the fixed inflation (a Mahalanobis
+    // distance): there the prediction is near enough for the filter's own linearization.
+    let covered_nis = f.linearize_beyond.powi(2);
+    if f.relocalize {
+        let used: Vec<(usize, LandmarkId)> = matched.chain(gated.iter().copied()).collect();
+        let fixes = fixed_landmarks::<_, R, Z, L>(state, observations, &used);
+        let start = state.pose();
+        if let Some(fit) = relocalize(ctx.sensor, &fixes, &start, ctx.gate)
+            && fit.inliers >= f.min_observations.max(1)
+            && fit.inliers as f64 >= f.min_inlier_fraction * seen as f64
+        {
+            let delta = Vector3::new(
+                fit.pose.x - start.x,
+                fit.pose.y - start.y,
+                wrap_angle(fit.pose.theta - start.theta),
+            );
+            let fixed = state.pose_covariance() + Matrix3::from_diagonal(&base);
+            let covered = fixed
+                .cholesky()
+                .is_some_and(|c| delta.dot(&c.solve(&delta)) <= covered_nis);
+            let inflate = Matrix3::from_diagonal(&base) + delta * delta.transpose();
+            if !covered && state.inflate_pose(&inflate).is_ok() {
+                let mut at = state.robot();
+                at[0] = fit.pose.x;
+                at[1] = fit.pose.y;
+                at[2] = fit.pose.theta;
+                return Some(Recovered { at: Some(at) });
+            }
+        }
+    }
+    state
+        .inflate_pose(&Matrix3::from_diagonal(&base))
+        .is_ok()
+        .then_some(Recovered { at: None })
+}
+
+/// One observation of a landmark whose estimate is held fixed in the relocalization.
+#[derive(Debug, Clone)]
+pub(crate) struct Fixed<'a, S, const Z: usize, const L: usize> {
+    pub(crate) setting: &'a S,
+    pub(crate) z: SVector<f64, Z>,
+    /// The landmark's mean and covariance.
+    pub(crate) landmark: SVector<f64, L>,
+    pub(crate) landmark_cov: SMatrix<f64, L, L>,
+}
+
+/// The observations `used` (index into `observations`, landmark) with their landmarks'
+/// estimates; those whose landmark is not in the filter are left out.
+fn fixed_landmarks<'a, S, const R: usize, const Z: usize, const L: usize>(
+    state: &MapState<R>,
+    observations: &'a [Measurement<S, Z>],
+    used: &[(usize, LandmarkId)],
+) -> Vec<Fixed<'a, S, Z, L>> {
+    let cov = state.ekf.covariance();
+    used.iter()
+        .filter_map(|&(i, id)| {
+            let m = observations.get(i)?;
+            let mean = state.ekf.block_mean(id).ok()?;
+            let range = state.ekf.block_range(id).ok()?;
+            (mean.len() == L).then(|| Fixed {
+                setting: &m.setting,
+                z: m.z,
+                landmark: SVector::from_column_slice(mean),
+                landmark_cov: SMatrix::from_fn(|a, b| cov[(range.start + a, range.start + b)]),
+            })
+        })
+        .collect()
+}
+
+/// A pose fitted to observations of fixed landmarks.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Relocalization {
+    pub(crate) pose: Pose2,
+    /// Observations within the gate at the pose.
+    pub(crate) inliers: usize,
+}
+
+/// Levenberg–Marquardt steps per fit, fits per relocalization (each drops the
+/// observations outside the gate at the previous fit): numerical limits, not tuning.
+const MAX_STEPS: usize = 100;
+const MAX_FITS: usize = 4;
+
+/// Fits the pose alone to `obs` (landmarks fixed), starting at `start`: least squares on
+/// the residuals weighted by S⁻¹ = (R + H_l P_l H_lᵀ)⁻¹, by Levenberg–Marquardt; then the
+/// observations outside `gate` at the fit are dropped and the fit redone (at most
+/// [`MAX_FITS`] times). `None` if too few observations constrain the pose (fewer than
+/// two, or a singular fit).
+pub(crate) fn relocalize<O, const Z: usize, const L: usize>(
+    sensor: &O,
+    obs: &[Fixed<'_, O::Setting, Z, L>],
+    start: &Pose2,
+    gate: f64,
+) -> Option<Relocalization>
+where
+    O: ObservationModel<Z, L>,
+{
+    // The observations the model can predict from the start.
+    let mut active: Vec<usize> = (0..obs.len())
+        .filter(|&i| weighted(sensor, &obs[i], start).is_some())
+        .collect();
+    let mut pose = *start;
+    let mut inliers = Vec::new();
+    for _ in 0..MAX_FITS {
+        if active.len() < 2 {
+            return None;
+        }
+        pose = fit(sensor, obs, &active, &pose)?;
+        inliers = (0..obs.len())
+            .filter(|&i| weighted(sensor, &obs[i], &pose).is_some_and(|w| w.nis <= gate))
+            .collect();
+        if inliers == active {
+            break;
+        }
+        active.clone_from(&inliers);
+    }
+    Some(Relocalization {
+        pose,
+        inliers: inliers.len(),
+    })
+}
+
+/// One observation's residual, pose Jacobian and weight at a pose.
+struct Weighted<const Z: usize> {
+    r: SVector<f64, Z>,
+    j: SMatrix<f64, Z, 3>,
+    w: SMatrix<f64, Z, Z>,
+    nis: f64,
+}
+
+fn weighted<O, const Z: usize, const L: usize>(
+    sensor: &O,
+    o: &Fixed<'_, O::Setting, Z, L>,
+    pose: &Pose2,
+) -> Option<Weighted<Z>>
+where
+    O: ObservationModel<Z, L>,
+{
+    let lin = sensor.linearize(o.setting, pose, &o.landmark).ok()?;
+    let r = sensor.residual(&o.z, &lin.z);
+    let s = sensor.noise_for(&o.z) + lin.d_landmark * o.landmark_cov * lin.d_landmark.transpose();
+    let w = s.cholesky()?.inverse();
+    let nis = (r.transpose() * w * r)[(0, 0)];
+    nis.is_finite().then_some(Weighted {
+        r,
+        j: lin.d_robot,
+        w,
+        nis,
+    })
+}
+
+/// The weighted squared residuals of `active` at `pose`; `None` if one cannot be
+/// predicted there.
+fn cost<O, const Z: usize, const L: usize>(
+    sensor: &O,
+    obs: &[Fixed<'_, O::Setting, Z, L>],
+    active: &[usize],
+    pose: &Pose2,
+) -> Option<f64>
+where
+    O: ObservationModel<Z, L>,
+{
+    active
+        .iter()
+        .map(|&i| weighted(sensor, &obs[i], pose).map(|w| w.nis))
+        .sum()
+}
+
+/// Levenberg–Marquardt on the pose from `start` over the observations `active`.
+fn fit<O, const Z: usize, const L: usize>(
+    sensor: &O,
+    obs: &[Fixed<'_, O::Setting, Z, L>],
+    active: &[usize],
+    start: &Pose2,
+) -> Option<Pose2>
+where
+    O: ObservationModel<Z, L>,
+{
+    let mut pose = *start;
+    let mut current = cost(sensor, obs, active, &pose)?;
+    let mut lambda = 1e-3;
+    for _ in 0..MAX_STEPS {
+        let (mut a, mut b) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
+        for &i in active {
+            let w = weighted(sensor, &obs[i], &pose)?;
+            let jtw = w.j.transpose() * w.w;
+            a += jtw * w.j;
+            b += jtw * w.r;
+        }
+        if !(a[(0, 0)] > 0.0 && a[(1, 1)] > 0.0 && a[(2, 2)] > 0.0) {
+            return None;
+        }
+        let mut improved = false;
+        while lambda < 1e12 {
+            let mut damped = a;
+            for k in 0..3 {
+                damped[(k, k)] *= 1.0 + lambda;
+            }
+            let Some(step) = damped.cholesky().map(|c| c.solve(&b)) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let candidate = Pose2::new(
+                pose.x + step[0],
+                pose.y + step[1],
+                wrap_angle(pose.theta + step[2]),
+            );
+            match cost(sensor, obs, active, &candidate) {
+                Some(c) if c < current => {
+                    let small = step.norm() < 1e-10 || current - c < 1e-12 * current.max(1.0);
+                    pose = candidate;
+                    current = c;
+                    lambda = (lambda / 10.0).max(1e-12);
+                    improved = !small;
+                    break;
+                }
+                _ => lambda *= 10.0,
+            }
+        }
+        if !improved {
+            break;
+        }
+    }
+    // A pose the observations do not pin down is no fix.
+    let mut a = Matrix3::<f64>::zeros();
+    for &i in active {
+        let w = weighted(sensor, &obs[i], &pose)?;
+        a += w.j.transpose() * w.w * w.j;
+    }
+    a.cholesky().map(|_| pose)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+    use vslam_sensors::RangeBearing;
+
+    fn observations(
+        sensor: &RangeBearing,
+        truth: &Pose2,
+        world: &[Vector2<f64>],
+    ) -> Vec<SVector<f64, 2>> {
+        world
+            .iter()
+            .map(|l| sensor.observe(&(), truth, l).unwrap())
+            .collect()
+    }
+
+    /// A 3 m, 20° displacement is recovered from noise-free range–bearing observations of
+    /// fixed landmarks, and a wrong one among them is left out.
+    #[test]
+    fn relocalization_recovers_a_known_displacement() {
+        let sensor = RangeBearing::new(0.05, 0.01);
+        let world: Vec<Vector2<f64>> = (0..12)
+            .map(|k| {
+                let a = k as f64 * 0.5;
+                Vector2::new(4.0 * a.cos(), 3.0 * a.sin())
+            })
+            .collect();
+        let truth = Pose2::new(-1.5, 0.5, 0.3);
+        let zs = observations(&sensor, &truth, &world);
+        let mut fixes: Vec<Fixed<'_, (), 2, 2>> = world
+            .iter()
+            .zip(&zs)
+            .map(|(l, z)| Fixed {
+                setting: &(),
+                z: *z,
+                landmark: *l,
+                landmark_cov: SMatrix::identity() * 1e-6,
+            })
+            .collect();
+        // One landmark's estimate is 2 m off.
+        fixes[3].landmark += Vector2::new(2.0, 0.0);
+        let start = Pose2::new(1.5, 0.5, 0.3 - 20f64.to_radians());
+        let fit = relocalize(&sensor, &fixes, &start, 13.8).unwrap();
+        assert!((fit.pose.x - truth.x).abs() < 1e-6, "{fit:?}");
+        assert!((fit.pose.y - truth.y).abs() < 1e-6, "{fit:?}");
+        assert!(wrap_angle(fit.pose.theta - truth.theta).abs() < 1e-6);
+        assert_eq!(fit.inliers, world.len() - 1);
+    }
+
+    /// One observation cannot fix a pose.
+    #[test]
+    fn relocalization_needs_two_observations() {
+        let sensor = RangeBearing::new(0.05, 0.01);
+        let l = Vector2::new(2.0, 1.0);
+        let z = sensor.observe(&(), &Pose2::identity(), &l).unwrap();
+        let one = [Fixed {
+            setting: &(),
+            z,
+            landmark: l,
+            landmark_cov: SMatrix::identity() * 1e-6,
+        }];
+        assert!(relocalize(&sensor, &one, &Pose2::new(1.0, 0.0, 0.0), 13.8).is_none());
+    }
 }

@@ -1,0 +1,87 @@
+//! Recovery from a lift (the robot carried elsewhere while the wheels report nothing),
+//! through the public pipeline: a range–bearing sensor maps a ring of landmarks from a
+//! noisy circle, then the robot is put down metres away in one step. The recovery
+//! relocalizes the pose on the established landmarks, sizes the inflation from the
+//! displacement and linearizes the step's observations there: the estimate is back at the
+//! map's accuracy in that step and 2σ covers the error afterwards. With the fixed
+//! inflation alone the first update, linearized metres away, lands short of the robot with
+//! a small σ.
+
+mod common;
+
+use common::*;
+
+use nalgebra::Vector2;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use vslam_geometry::Pose2;
+use vslam_map::{FaultRecovery, Recovery, SlamConfig};
+use vslam_sensors::RangeBearing;
+
+/// What a run with a lift of `lift` at step `at` shows from the lift on: (the position
+/// error after the lift's step, the largest per-axis |error| / 2σ over the 100 steps
+/// from it, whether a fault was suspected at the lift).
+fn lifted(relocalize: bool, seed: u64, lift: Vector2<f64>) -> (f64, f64, bool) {
+    let sensor = RangeBearing::new(0.05, 0.01);
+    let world = ring2(24, 6.0);
+    let config = SlamConfig {
+        recovery: Recovery::InflatePose(FaultRecovery {
+            relocalize,
+            ..FaultRecovery::default()
+        }),
+        ..SlamConfig::default()
+    };
+    let noise = per_step_noise(0.02, 0.02);
+    let mut slam = slam_at_origin(noise, sensor, config);
+    let mut rng = ChaCha8Rng::seed_from_u64(100 + seed);
+    let at = 300;
+    let (mut error_at_lift, mut worst, mut suspected) = (f64::NAN, 0.0_f64, false);
+    for (k, s) in circle(at + 100, 0.1, 0.5, 3.0, noise, seed)
+        .iter()
+        .enumerate()
+    {
+        let truth = if k >= at {
+            Pose2::new(s.truth.x + lift.x, s.truth.y + lift.y, s.truth.theta)
+        } else {
+            s.truth
+        };
+        let obs = observe(&sensor, (), &truth, &world, &[0.05, 0.01], &mut rng);
+        let report = slam.step(&s.control, s.dt, &obs).unwrap();
+        let (p, c) = (slam.pose(), slam.pose_covariance());
+        if k < at {
+            continue;
+        }
+        let (ex, ey) = (p.x - truth.x, p.y - truth.y);
+        if k == at {
+            suspected = report.fault_suspected;
+            error_at_lift = ex.hypot(ey);
+        }
+        let rx = ex.abs() / (2.0 * c[(0, 0)].sqrt());
+        let ry = ey.abs() / (2.0 * c[(1, 1)].sqrt());
+        worst = worst.max(rx).max(ry);
+    }
+    (error_at_lift, worst, suspected)
+}
+
+/// A 2 m lift: with the relocalization the lift's own step brings the estimate back
+/// within 5 cm (measured ≤ 0.032 m over seeds 0–4) and the error stays within 2 × 2σ on
+/// each axis for the 100 steps from it (measured ≤ 1.57); the fixed inflation alone is
+/// 0.09–0.27 m off after that step and its error reaches 9.7 × 2σ (seed 2).
+#[test]
+fn a_lift_of_metres_is_recovered_at_once_with_the_error_covered() {
+    let lift = Vector2::new(-1.5, 1.3);
+    let mut worst_fixed = 0.0_f64;
+    for seed in 0..5 {
+        let (error, worst, suspected) = lifted(true, seed, lift);
+        assert!(suspected, "seed {seed}: the lift was not noticed");
+        assert!(error < 0.05, "seed {seed}: {error:.3} m off after the lift");
+        assert!(worst <= 2.0, "seed {seed}: error {worst:.2} × 2σ");
+        let (fixed_error, fixed_worst, _) = lifted(false, seed, lift);
+        assert!(
+            fixed_error > error,
+            "seed {seed}: {fixed_error:.3} m with the fixed inflation"
+        );
+        worst_fixed = worst_fixed.max(fixed_worst);
+    }
+    assert!(worst_fixed > 3.0, "fixed inflation: {worst_fixed:.2} × 2σ");
+}
