@@ -128,8 +128,19 @@ fn sim_writes_every_file_and_a_stable_summary() {
     }
     let mut pinned = round(&summary, 3);
     let obj = pinned.as_object_mut().unwrap();
-    obj.remove("ms_per_step");
-    obj.remove("total_seconds");
+    for timing in [
+        "ms_per_step",
+        "total_seconds",
+        "cpu_ms_per_step",
+        "cpu_seconds",
+    ] {
+        // The CPU times are there where the platform has a process CPU clock.
+        let present = obj.remove(timing).is_some();
+        assert!(
+            present || !cfg!(target_os = "linux"),
+            "summary.json lacks {timing}"
+        );
+    }
     insta::assert_json_snapshot!("short_run_summary", pinned);
     let _ = std::fs::remove_dir_all(&dir);
 }

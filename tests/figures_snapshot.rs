@@ -69,6 +69,14 @@ fn without_timings(s: &Summary) -> Value {
     for timing in ["ms_per_step", "total_seconds"] {
         assert!(o.remove(timing).is_some(), "the summary lost {timing}");
     }
+    // Process CPU time, where the platform has a clock for it.
+    for timing in ["cpu_ms_per_step", "cpu_seconds"] {
+        let present = o.remove(timing).is_some();
+        assert!(
+            present || !cfg!(target_os = "linux"),
+            "the summary lost {timing}"
+        );
+    }
     v
 }
 

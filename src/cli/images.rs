@@ -7,6 +7,7 @@ use serde::Serialize;
 use vslam::eval::{Summary, write_run_outputs};
 
 use super::progress::bar;
+use super::table::{num, per_step, reasons};
 
 /// What `summary.json` says about a KITTI run besides its summary.
 #[derive(Debug, Serialize)]
@@ -127,16 +128,21 @@ pub fn run_images(dir: &Path, skip_bad_frames: bool, out: &Path) -> Result<()> {
 fn table_rows(m: &Summary) -> String {
     let mut t = String::from("                      odometry   estimate\n");
     t += &format!(
-        "  ATE [m]             {:>8.3}   {:>8.3}\n",
-        m.ate_odometry_m, m.ate_estimate_m
+        "  ATE [m]             {:>8}   {:>8}\n",
+        num(m.ate_odometry_m, 3),
+        num(m.ate_estimate_m, 3)
     );
     t += &format!(
-        "  final error [m]     {:>8.3}   {:>8.3}\n",
-        m.final_error_odometry_m, m.final_error_estimate_m
+        "  final error [m]     {:>8}   {:>8}\n",
+        num(m.final_error_odometry_m, 3),
+        num(m.final_error_estimate_m, 3)
     );
     t += &format!(
-        "  landmarks {} mapped; {} matches accepted by the filter; {:.3} ms/step\n",
-        m.landmarks_mapped, m.matches_accepted, m.ms_per_step
+        "  landmarks {} mapped; {} matches accepted by the filter; {}\n",
+        m.landmarks_mapped,
+        m.matches_accepted,
+        per_step(m.ms_per_step, m.cpu_ms_per_step)
     );
+    t += &reasons("", &m.undefined);
     t
 }

@@ -9,6 +9,7 @@ mod images;
 mod mrclam;
 mod progress;
 mod sim;
+mod table;
 
 /// EKF visual SLAM with a pan–tilt camera: simulation, Monte Carlo, real data.
 #[derive(Debug, Parser)]
@@ -38,8 +39,14 @@ enum Command {
     },
     /// Run a scenario over K seeds and report the Monte Carlo NEES consistency.
     Montecarlo {
-        /// Number of runs (seeds FIRST, FIRST+1, …).
-        #[arg(long, default_value_t = 20)]
+        /// Number of runs (seeds FIRST, FIRST+1, …), from 1 to 10000 (the library's
+        /// limit, `vslam::eval::MAX_MONTE_CARLO_RUNS`; a run of the default scenario
+        /// takes about a second).
+        #[arg(
+            long,
+            default_value_t = 20,
+            value_parser = clap::value_parser!(u64).range(1..=MAX_RUNS)
+        )]
         runs: u64,
         /// The first seed (default: the scenario's).
         #[arg(long, value_name = "FIRST")]
@@ -85,6 +92,9 @@ enum Command {
         out: PathBuf,
     },
 }
+
+/// The most `--runs` accepted: the library's limit.
+const MAX_RUNS: u64 = vslam::eval::MAX_MONTE_CARLO_RUNS as u64;
 
 /// Sensor model for real data.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

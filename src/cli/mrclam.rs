@@ -9,6 +9,7 @@ use vslam::mrclam::{MrclamOptions, PlanarModel, run};
 use vslam_datasets::Mrclam;
 use vslam_map::{Association, Jacobians, PastPose, UpdateConfig};
 
+use super::table::{opt_unit, per_step, reasons};
 use super::{AssociationKind, ModelKind};
 
 /// Arguments of `vslam mrclam`. Noise defaults are chosen from the data (see
@@ -185,9 +186,9 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
     write_run_outputs(&args.out, &run.result, &run.info)
         .with_context(|| format!("writing the outputs to {}", args.out.display()))?;
     let s = &run.result.summary;
-    let f = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.3}"));
+    let f = |v: Option<f64>| opt_unit(v, 3, "m");
     print!(
-        "vslam mrclam: robot {}, {} model, {} association, {} steps, outputs in {}\n  ATE odometry {} m, estimate {} m, aligned estimate {} m; final error {} / {} m\n  landmarks {} / {} mapped, RMSE {} m; {} ms/step\n",
+        "vslam mrclam: robot {}, {} model, {} association, {} steps, outputs in {}\n  ATE odometry {}, estimate {}, aligned estimate {}; final error {} / {}\n  landmarks {} / {} mapped, RMSE {}; {}\n{}",
         args.robot,
         run.info.model,
         run.info.association,
@@ -201,7 +202,8 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
         s.landmarks_mapped,
         s.landmarks_true,
         f(s.landmark_rmse_m),
-        f(Some(s.ms_per_step)),
+        per_step(s.ms_per_step, s.cpu_ms_per_step),
+        reasons("", &s.undefined),
     );
     Ok(())
 }

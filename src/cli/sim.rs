@@ -8,6 +8,7 @@ use vslam::simulation::SimInfo;
 use vslam_sim::Scenario;
 
 use super::progress::bar;
+use super::table::{UNDEFINED, num, opt, opt_unit, per_step, reasons};
 
 fn load(scenario: Option<&Path>) -> Result<Scenario> {
     match scenario {
@@ -48,7 +49,6 @@ pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, images: bool, out: &P
     )
     .with_context(|| format!("writing the outputs to {}", out.display()))?;
     let m = &result.summary;
-    let opt = |x: Option<f64>| x.map_or("-".to_owned(), |v| format!("{v:.3}"));
     let mut table = String::new();
     table += &format!(
         "vslam sim: seed {}, {} steps, outputs in {}\n",
@@ -58,32 +58,35 @@ pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, images: bool, out: &P
     );
     table += "                      odometry   estimate\n";
     table += &format!(
-        "  ATE [m]             {:>8.3}   {:>8.3}\n",
-        m.ate_odometry_m, m.ate_estimate_m
+        "  ATE [m]             {:>8}   {:>8}\n",
+        num(m.ate_odometry_m, 3),
+        num(m.ate_estimate_m, 3)
     );
     table += &format!(
-        "  final error [m]     {:>8.3}   {:>8.3}\n",
-        m.final_error_odometry_m, m.final_error_estimate_m
+        "  final error [m]     {:>8}   {:>8}\n",
+        num(m.final_error_odometry_m, 3),
+        num(m.final_error_estimate_m, 3)
     );
     table += &format!(
-        "  heading RMSE [deg]  {:>8.2}   {:>8.2}\n",
-        m.heading_rmse_odometry_deg, m.heading_rmse_estimate_deg
+        "  heading RMSE [deg]  {:>8}   {:>8}\n",
+        num(m.heading_rmse_odometry_deg, 2),
+        num(m.heading_rmse_estimate_deg, 2)
     );
     table += &format!(
-        "  landmarks {} / {} mapped, RMSE {} m; mean NEES {}, mean NIS/dof {}; {:.3} ms/step\n",
+        "  landmarks {} / {} mapped, RMSE {}; mean NEES {}, mean NIS/dof {}; {}\n",
         m.landmarks_mapped,
         m.landmarks_true,
-        opt(m.landmark_rmse_m),
-        opt(m.mean_nees),
-        opt(m.mean_nis_per_dof),
-        m.ms_per_step
+        opt_unit(m.landmark_rmse_m, 3, "m"),
+        opt(m.mean_nees, 3),
+        opt(m.mean_nis_per_dof, 3),
+        per_step(m.ms_per_step, m.cpu_ms_per_step)
     );
     for f in &m.faults {
         table += &format!(
-            "  {} at {:.1} s: peak error {:.3} m, back within 2σ {}\n",
+            "  {} at {:.1} s: peak error {}, back within 2σ {}\n",
             f.kind,
             f.start_s,
-            f.peak_error_m,
+            opt_unit(Some(f.peak_error_m), 3, "m"),
             f.recovered_after_s
                 .map_or("never".to_owned(), |s| format!("{s:.1} s after"))
         );
@@ -100,6 +103,7 @@ pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, images: bool, out: &P
             m.landmarks_duplicate,
         );
     }
+    table += &reasons("", &m.undefined);
     print!("{table}");
     Ok(())
 }
@@ -127,9 +131,6 @@ pub fn run_montecarlo(
     first_seed: Option<u64>,
     out: &Path,
 ) -> Result<()> {
-    if runs == 0 {
-        bail!("--runs must be at least 1");
-    }
     let s = load(scenario)?;
     let first = first_seed.unwrap_or(s.seed);
     let pb = bar(runs, "runs");
@@ -143,28 +144,36 @@ pub fn run_montecarlo(
         "vslam montecarlo: {runs} runs from seed {first}, outputs in {}\n",
         out.display()
     );
-    table += "  seed   ATE odo [m]  ATE est [m]  ratio  mean NEES\n";
+    table += "  seed   ATE odo [m]  ATE est [m]      ratio  mean NEES\n";
     for r in &summary.per_run {
         table += &format!(
-            "  {:>4}   {:>10.3}  {:>11.3}  {:>5.3}  {:>9}\n",
+            "  {:>4}   {:>10}  {:>11}  {:>9}  {:>9}\n",
             r.seed,
-            r.ate_odometry_m,
-            r.ate_estimate_m,
-            r.ratio,
-            r.mean_nees.map_or("-".into(), |v| format!("{v:.2}"))
+            num(r.ate_odometry_m, 3),
+            num(r.ate_estimate_m, 3),
+            opt(r.ratio, 3),
+            opt(r.mean_nees, 2)
         );
     }
     table += &format!(
-        "  mean NEES inside its 95 % band [{:.2}, {:.2}] on {} of {} steps; worst ATE ratio {:.3}; all faults recovered: {}\n",
+        "  mean NEES inside its 95 % band [{:.2}, {:.2}] {}; worst ATE ratio {}; all faults recovered: {}\n",
         summary.nees_band_95[0],
         summary.nees_band_95[1],
-        summary
-            .nees_fraction_inside
-            .map_or("-".into(), |f| format!("{:.1} %", 100.0 * f)),
-        summary.nees_steps_counted,
-        summary.worst_ate_ratio,
+        summary.nees_fraction_inside.map_or_else(
+            || format!("{UNDEFINED} (no step counted)"),
+            |f| format!(
+                "on {} % of {} steps",
+                num(100.0 * f, 1),
+                summary.nees_steps_counted
+            )
+        ),
+        opt(summary.worst_ate_ratio, 3),
         summary.all_faults_recovered
     );
+    for r in &summary.per_run {
+        table += &reasons(&format!("seed {}: ", r.seed), &r.undefined);
+    }
+    table += &reasons("", &summary.undefined);
     print!("{table}");
     Ok(())
 }

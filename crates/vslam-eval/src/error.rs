@@ -38,6 +38,18 @@ pub enum EvalError {
         /// What was wrong.
         reason: String,
     },
+    /// A count given from outside is over the limit the crate accepts (e.g. more Monte
+    /// Carlo runs than [`crate::MAX_MONTE_CARLO_RUNS`]); refused before any work.
+    #[error("{what} = {value} is over the limit of {limit}")]
+    OverLimit {
+        /// What was counted (`runs`).
+        what: &'static str,
+        /// The count given (for an iterator that did not tell its length, the first
+        /// count past the limit).
+        value: u128,
+        /// The largest count accepted.
+        limit: u128,
+    },
     /// The pipeline refused a step's control or time step.
     #[error("step {step} (t = {t} s)")]
     Step {

@@ -37,7 +37,9 @@ pub use metrics::{
     heading_error, landmark_errors, landmark_rmse, monte_carlo_nees, position_error, robot_nees,
     step_errors,
 };
-pub use montecarlo::{MonteCarloResult, MonteCarloRun, MonteCarloSummary, monte_carlo};
+pub use montecarlo::{
+    MAX_MONTE_CARLO_RUNS, MonteCarloResult, MonteCarloRun, MonteCarloSummary, monte_carlo,
+};
 pub use output::{SummaryFile, Track, tum, write_json, write_run_outputs};
 pub use runner::{FaultOutcome, RunOptions, RunResult, recovery, run};
 pub use summary::{ObservationCounts, RunTotals, Summary};

@@ -149,7 +149,7 @@ pub fn landmark_errors(landmarks: &[EstimatedLandmark], world: &World) -> Vec<La
                 estimate: l.mean,
                 sigma: l.cov.diagonal().map(|v| v.max(0.0).sqrt()),
                 truth,
-                error: truth.map(|t| (l.mean - t).norm()),
+                error: truth.map(|t| norm(&(l.mean - t))),
             }
         })
         .collect()
@@ -160,17 +160,58 @@ pub fn landmark_rmse(errors: &[LandmarkError]) -> Option<f64> {
     rms(errors.iter().filter_map(|e| e.error))
 }
 
-pub(crate) fn rms(values: impl Iterator<Item = f64>) -> Option<f64> {
-    mean(values.map(|v| v * v)).map(f64::sqrt)
+/// Below this a plain sum of squares may have lost digits to underflow (√ of the smallest
+/// normal `f64` is 1.5e-154).
+const SMALLEST_PLAIN: f64 = 1e-150;
+
+/// ‖v‖ without overflow or underflow: the plain √(Σ vᵢ²) where that is safe, else scaled
+/// by the largest |vᵢ| (finite wherever the true norm is representable).
+pub(crate) fn norm(v: &Vector3<f64>) -> f64 {
+    let plain = v.norm();
+    if plain.is_finite() && (plain >= SMALLEST_PLAIN || plain == 0.0 && v.iter().all(|x| *x == 0.0))
+    {
+        return plain;
+    }
+    let scale = v.amax();
+    if !v.iter().all(|x| x.is_finite()) || scale == 0.0 {
+        return plain;
+    }
+    scale * (v / scale).norm()
 }
 
-pub(crate) fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
-    let (mut sum, mut n) = (0.0, 0usize);
-    for v in values {
-        sum += v;
-        n += 1;
+/// Root mean square, `None` for no value. The plain √(Σ vᵢ² / n) where that neither
+/// overflows nor underflows, else scaled by the largest |vᵢ|: finite values always give
+/// a finite RMS (it is at most the largest of them); NaN if any value is NaN, +∞ if any
+/// is infinite.
+pub(crate) fn rms(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let values: Vec<f64> = values.collect();
+    let plain = mean(values.iter().map(|v| v * v)).map(f64::sqrt)?;
+    if plain.is_finite() && (plain >= SMALLEST_PLAIN || values.iter().all(|v| *v == 0.0)) {
+        return Some(plain);
     }
-    (n > 0).then(|| sum / n as f64)
+    if values.iter().any(|v| v.is_nan()) {
+        return Some(f64::NAN);
+    }
+    let scale = values.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+    if !scale.is_finite() || scale == 0.0 {
+        return Some(scale);
+    }
+    mean(values.iter().map(|v| (v / scale).powi(2))).map(|m| scale * m.sqrt())
+}
+
+/// Arithmetic mean, `None` for no value. The plain Σ vᵢ / n where the sum is finite,
+/// else Σ (vᵢ / n), so that finite values always give a finite mean.
+pub(crate) fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let values: Vec<f64> = values.collect();
+    if values.is_empty() {
+        return None;
+    }
+    let n = values.len() as f64;
+    let sum: f64 = values.iter().fold(0.0, |s, v| s + v);
+    if sum.is_finite() || !values.iter().all(|v| v.is_finite()) {
+        return Some(sum / n);
+    }
+    Some(values.iter().fold(0.0, |s, v| s + v / n))
 }
 
 /// The two-sided band of a mean of `runs` NEES values with `dof` degrees of freedom each:
@@ -311,6 +352,37 @@ pub(crate) mod tests {
             landmarks_mapped: 0,
             step_seconds: 0.002,
         }
+    }
+
+    /// Squaring overflowed for errors near 1e308 (the RMSE became +∞, `null` in
+    /// summary.json) and underflowed to 0 for errors near 1e-200; both are representable.
+    #[test]
+    fn rms_mean_and_norm_are_finite_for_finite_values() {
+        let huge = [1e308, 1e308, 0.0];
+        let r = rms(huge.iter().copied()).unwrap();
+        assert!(
+            (r / (1e308 * (2.0f64 / 3.0).sqrt()) - 1.0).abs() < 1e-12,
+            "{r}"
+        );
+        let tiny = rms([3e-200, 4e-200].into_iter()).unwrap();
+        assert!(
+            (tiny / (12.5f64.sqrt() * 1e-200) - 1.0).abs() < 1e-12,
+            "{tiny}"
+        );
+        assert_eq!(rms([0.0, 0.0].into_iter()), Some(0.0));
+        assert_eq!(rms(std::iter::empty()), None);
+        assert!(rms([1.0, f64::NAN].into_iter()).unwrap().is_nan());
+        assert_eq!(rms([1.0, f64::INFINITY].into_iter()), Some(f64::INFINITY));
+        // Plain values keep the plain computation's bits.
+        assert_eq!(rms([3.0, 4.0].into_iter()), Some(12.5f64.sqrt()));
+        let m = mean([f64::MAX, f64::MAX].into_iter()).unwrap();
+        assert_eq!(m, f64::MAX);
+        assert_eq!(mean([1.0, 2.0].into_iter()), Some(1.5));
+        let v = Vector3::new(1e308, 1e308, 0.0);
+        assert!((norm(&v) / (1e308 * 2.0f64.sqrt()) - 1.0).abs() < 1e-12);
+        assert_eq!(norm(&Vector3::new(3.0, 4.0, 0.0)), 5.0);
+        assert!((norm(&Vector3::new(3e-200, 4e-200, 0.0)) / 5e-200 - 1.0).abs() < 1e-12);
+        assert!(norm(&Vector3::new(f64::NAN, 0.0, 0.0)).is_nan());
     }
 
     #[test]

@@ -19,8 +19,16 @@ fn write(path: &Path, text: &str) -> Result<(), EvalError> {
     std::fs::write(path, text).map_err(|e| EvalError::io(path, e))
 }
 
+/// A CSV cell: the number, or empty when it is undefined (`None`, NaN or ±∞).
 fn opt(v: Option<f64>) -> String {
-    v.map(|v| v.to_string()).unwrap_or_default()
+    v.filter(|v| v.is_finite())
+        .map(|v| v.to_string())
+        .unwrap_or_default()
+}
+
+/// A CSV cell of a figure that is a number where it is defined: empty when not finite.
+fn num(v: f64) -> String {
+    opt(Some(v))
 }
 
 /// The header of `steps.csv`.
@@ -30,7 +38,13 @@ sq_error_odometry_m2,sq_error_estimate_m2,heading_error_odometry_rad,heading_err
 nees,nis,nis_dof,landmarks_mapped,ms";
 
 /// `steps.csv`: the header [`STEPS_CSV_HEADER`] and one row per record (angles in
-/// radians; σ from the covariance diagonal; empty cells for undefined NEES/NIS).
+/// radians; σ from the covariance diagonal).
+///
+/// Every cell is a finite number or empty, and an empty cell means undefined: `nees`
+/// where the pose covariance is not positive definite (as at the start), `nis` where the
+/// step had no update (then `nis_dof` is 0); any other column only where its value is not
+/// finite (a non-finite pose, or a squared error past the largest `f64`), never `NaN` or
+/// `inf`. Why a run's figures are undefined is in `summary.json`'s `undefined`.
 pub fn steps_csv(records: &[StepRecord]) -> String {
     let mut s = String::with_capacity(200 * (records.len() + 1));
     s.push_str(STEPS_CSV_HEADER);
@@ -50,30 +64,30 @@ pub fn steps_csv(records: &[StepRecord]) -> String {
         let _ = writeln!(
             s,
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            r.t,
-            r.truth.x,
-            r.truth.y,
-            r.truth.theta,
-            r.odometry.x,
-            r.odometry.y,
-            r.odometry.theta,
-            r.estimate.x,
-            r.estimate.y,
-            r.estimate.theta,
-            sd(0),
-            sd(1),
-            sd(2),
-            odometry_error,
-            estimate_error,
-            odometry_sq_error,
-            estimate_sq_error,
-            odometry_heading_error,
-            estimate_heading_error,
+            num(r.t),
+            num(r.truth.x),
+            num(r.truth.y),
+            num(r.truth.theta),
+            num(r.odometry.x),
+            num(r.odometry.y),
+            num(r.odometry.theta),
+            num(r.estimate.x),
+            num(r.estimate.y),
+            num(r.estimate.theta),
+            num(sd(0)),
+            num(sd(1)),
+            num(sd(2)),
+            num(odometry_error),
+            num(estimate_error),
+            num(odometry_sq_error),
+            num(estimate_sq_error),
+            num(odometry_heading_error),
+            num(estimate_heading_error),
             opt(nees),
             opt(r.nis),
             r.nis_dof,
             r.landmarks_mapped,
-            r.step_seconds * 1e3,
+            num(r.step_seconds * 1e3),
         );
     }
     s
@@ -84,7 +98,8 @@ pub const MAP_CSV_HEADER: &str =
     "feature_id,x,y,z,sigma_x,sigma_y,sigma_z,true_x,true_y,true_z,error_m";
 
 /// `map.csv`: one row per estimated landmark with its σ, its true position and error
-/// (empty when the world has no such id).
+/// (empty when the world has no such id). As in [`steps_csv`], every cell is a finite
+/// number or empty (undefined: no truth, or a value that is not finite).
 pub fn map_csv(landmarks: &[EstimatedLandmark], world: &World) -> String {
     let mut s = String::from(MAP_CSV_HEADER);
     s.push('\n');
@@ -94,12 +109,12 @@ pub fn map_csv(landmarks: &[EstimatedLandmark], world: &World) -> String {
             s,
             "{},{},{},{},{},{},{},{},{},{},{}",
             e.feature_id,
-            e.estimate.x,
-            e.estimate.y,
-            e.estimate.z,
-            e.sigma.x,
-            e.sigma.y,
-            e.sigma.z,
+            num(e.estimate.x),
+            num(e.estimate.y),
+            num(e.estimate.z),
+            num(e.sigma.x),
+            num(e.sigma.y),
+            num(e.sigma.z),
             opt(t.map(|t| t.x)),
             opt(t.map(|t| t.y)),
             opt(t.map(|t| t.z)),

@@ -3,7 +3,7 @@
 //! any sensor a user adds.
 
 use std::collections::HashMap;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use nalgebra::Matrix3;
 use serde::Serialize;
@@ -41,11 +41,24 @@ pub struct FaultOutcome {
     pub start_s: f64,
     /// End of the event \[s\].
     pub end_s: f64,
-    /// Largest position error of the estimate from the event's start until it recovered \[m\].
+    /// Largest position error of the estimate from the event's start until it recovered
+    /// \[m\] (left out of the files when not finite, with the reason in the summary's
+    /// `undefined`).
+    #[serde(
+        skip_serializing_if = "crate::summary::is_not_finite",
+        default = "f64_nan"
+    )]
     pub peak_error_m: f64,
     /// Seconds after the event's end until the position error is within 2σ of the
-    /// estimate's own covariance on both axes and stays so for 1 s; `None` if never.
+    /// estimate's own covariance on both axes and stays so for 1 s; `None` if never (left
+    /// out of the files, and named in the summary's `undefined`).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub recovered_after_s: Option<f64>,
+}
+
+/// A figure absent from a file.
+fn f64_nan() -> f64 {
+    f64::NAN
 }
 
 /// Everything one run produced.
@@ -118,8 +131,15 @@ where
     let (mut steps, mut first_t) = (0u64, None);
     let (mut last_record, mut since_record, mut seconds_since) = (f64::NEG_INFINITY, 0u64, 0.0);
     let mut total_seconds = 0.0;
+    let mut total_cpu = Some(Duration::ZERO);
     loop {
-        let fb = source.wants_feedback().then(|| feedback(slam));
+        // An active source chooses its sensor's setting from the estimate inside
+        // `next_step`: that choice, and the feedback it is made from, are part of the
+        // step's time (with the source's own step, which the interface does not separate
+        // from it). A passive source's reading or simulating is not.
+        let active = source.wants_feedback();
+        let mut span = Span::start();
+        let fb = active.then(|| feedback(slam));
         let mut step = match source.next_step(fb.as_ref()) {
             Ok(Some(step)) => step,
             Ok(None) => break,
@@ -130,8 +150,10 @@ where
                 });
             }
         };
+        if !active {
+            span = Span::start();
+        }
         // A front end that searches where the map predicts is part of the step's time.
-        let clock = Instant::now();
         if source.wants_predictions() {
             let predictor = slam.predictor(&step.control, step.dt);
             source
@@ -152,7 +174,8 @@ where
         if !ended.is_empty() {
             slam.forget_features(&ended);
         }
-        let seconds = clock.elapsed().as_secs_f64();
+        let (seconds, cpu) = span.stop();
+        total_cpu = total_cpu.zip(cpu).map(|(a, b)| a + b);
         first_t.get_or_insert(step.t);
         steps += 1;
         total_seconds += seconds;
@@ -264,6 +287,7 @@ where
             steps,
             first_t: first_t.unwrap_or(0.0),
             seconds: total_seconds,
+            cpu_seconds: total_cpu.map(|d| d.as_secs_f64()),
             landmarks_mapped: slam.num_landmarks(),
             landmarks_unidentified: unidentified,
             landmarks_at_point: at_point,
@@ -279,6 +303,46 @@ where
         events,
         summary,
     })
+}
+
+/// The process's CPU time so far (every thread), where the platform has a clock for it.
+fn process_cpu_time() -> Option<Duration> {
+    #[cfg(target_os = "linux")]
+    {
+        let t = rustix::time::clock_gettime(rustix::time::ClockId::ProcessCPUTime);
+        let secs = u64::try_from(t.tv_sec).ok()?;
+        let nanos = u32::try_from(t.tv_nsec).ok()?;
+        (nanos < 1_000_000_000).then(|| Duration::new(secs, nanos))
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        None
+    }
+}
+
+/// The timed span of one step: wall-clock and process CPU time.
+struct Span {
+    wall: Instant,
+    cpu: Option<Duration>,
+}
+
+impl Span {
+    fn start() -> Self {
+        Self {
+            cpu: process_cpu_time(),
+            wall: Instant::now(),
+        }
+    }
+
+    /// Wall-clock seconds and CPU time since the start (no CPU time without a clock).
+    fn stop(&self) -> (f64, Option<Duration>) {
+        let wall = self.wall.elapsed().as_secs_f64();
+        let cpu = self
+            .cpu
+            .zip(process_cpu_time())
+            .map(|(a, b)| b.saturating_sub(a));
+        (wall, cpu)
+    }
 }
 
 /// J C Jᵀ: a landmark's covariance carried to its Euclidean point.

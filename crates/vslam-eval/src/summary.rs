@@ -2,14 +2,16 @@
 //! largest errors, heading), consistency (NEES, NIS), the map, what the observations did,
 //! faults and time. Written as `summary.json`.
 
+use std::collections::BTreeMap;
+
 use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::EvalError;
 use crate::align::{aligned_ate_rmse, ate_rmse};
 use crate::metrics::{
-    EstimatedLandmark, NeesBand, StepErrors, StepRecord, landmark_errors, landmark_rmse, mean, rms,
-    step_errors,
+    EstimatedLandmark, NeesBand, StepErrors, StepRecord, landmark_errors, landmark_rmse, mean,
+    position_error, rms, step_errors,
 };
 use crate::runner::FaultOutcome;
 use vslam_map::World;
@@ -48,8 +50,13 @@ pub struct ObservationCounts {
     pub landmarks_removed: usize,
 }
 
-/// The summary of a run. Optional values are `null` when undefined (no landmark with a
-/// known truth, no NEES, no update, an alignment that cannot be formed).
+/// The summary of a run.
+///
+/// Every figure is a finite number or undefined, and an undefined one says why: an
+/// `Option` figure is `None` (no landmark with a known truth, no NEES, no update, an
+/// alignment that cannot be formed, no CPU clock) and an `f64` one is NaN (a non-finite
+/// pose, an error past the largest `f64`); in `summary.json` either is left out (never
+/// `null`, `NaN` or `inf`) and [`Summary::undefined`] maps its key to the reason in words.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Summary {
     /// Pipeline steps run.
@@ -57,6 +64,7 @@ pub struct Summary {
     /// Records evaluated against the truth.
     pub evaluated_records: usize,
     /// Time from the first step to the last record \[s\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub duration_s: f64,
     /// Landmarks in the true world.
     pub landmarks_true: usize,
@@ -87,45 +95,75 @@ pub struct Summary {
     /// `observations.wrong_matches`).
     pub matches_wrong: usize,
     /// ATE of the baseline (dead reckoning): RMSE of its position error \[m\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub ate_odometry_m: f64,
     /// ATE of the estimate \[m\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub ate_estimate_m: f64,
     /// ATE of the baseline after a best-fit SE(2) alignment (path shape only) \[m\].
+    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub ate_aligned_odometry_m: Option<f64>,
     /// ATE of the estimate after a best-fit SE(2) alignment \[m\].
+    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub ate_aligned_estimate_m: Option<f64>,
     /// Final position error of the baseline \[m\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub final_error_odometry_m: f64,
     /// Final position error of the estimate \[m\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub final_error_estimate_m: f64,
     /// Largest position error of the baseline \[m\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub max_error_odometry_m: f64,
     /// Largest position error of the estimate \[m\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub max_error_estimate_m: f64,
     /// RMSE of the baseline's heading error \[deg\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub heading_rmse_odometry_deg: f64,
     /// RMSE of the estimate's heading error \[deg\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub heading_rmse_estimate_deg: f64,
     /// |final heading error| of the baseline \[deg\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub final_heading_error_odometry_deg: f64,
     /// |final heading error| of the estimate \[deg\].
+    #[serde(skip_serializing_if = "is_not_finite", default = "nan")]
     pub final_heading_error_estimate_deg: f64,
     /// RMSE of the mapped landmarks' position errors \[m\].
+    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub landmark_rmse_m: Option<f64>,
     /// Mean robot NEES over the records where it is defined (3 for a consistent filter).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub mean_nees: Option<f64>,
     /// Records with a defined NEES.
     pub nees_steps: usize,
     /// Fraction of those records with NEES inside the two-sided 95 % χ²(3) interval.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub nees_fraction_in_95: Option<f64>,
     /// Mean NIS over the records with an update.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub mean_nis: Option<f64>,
     /// Mean of NIS / dof over the records with an update (1 for a consistent filter).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
     pub mean_nis_per_dof: Option<f64>,
-    /// Mean wall-clock time per pipeline step \[ms\].
+    /// Mean wall-clock time per pipeline step \[ms\]: a step's span holds what the
+    /// pipeline does for it — an active source's choice of the sensor's setting from the
+    /// estimate, a front end's measuring where the map predicts, the filter's step — but
+    /// not a passive source's reading or simulating of its data (see [`crate::run`]).
     pub ms_per_step: f64,
+    /// Mean process CPU time per pipeline step over the same spans \[ms\] (every thread
+    /// of the process; `None` where the platform has no process CPU clock). The CPU
+    /// clock's own reads are inside its span, so for steps of a few microseconds it may
+    /// exceed [`Summary::ms_per_step`] a little.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub cpu_ms_per_step: Option<f64>,
     /// Total wall-clock time of the pipeline steps \[s\].
     pub total_seconds: f64,
+    /// Total process CPU time of the pipeline steps \[s\] (`None` as
+    /// [`Summary::cpu_ms_per_step`]).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub cpu_seconds: Option<f64>,
     /// What the observations did.
     #[serde(flatten)]
     pub observations: ObservationCounts,
@@ -133,6 +171,80 @@ pub struct Summary {
     pub faults: Vec<FaultOutcome>,
     /// Times \[s\] of the steps where the pipeline suspected an odometry failure.
     pub fault_detections_s: Vec<f64>,
+    /// Every figure that is undefined (left out of `summary.json`), by its key, with the
+    /// reason in words (e.g. `"landmark_rmse_m": "no mapped landmark names a world
+    /// landmark with a known position"`); a fault's figure is keyed `faults[i].name`.
+    /// Empty, and left out, when every figure is defined.
+    #[serde(skip_serializing_if = "BTreeMap::is_empty", default)]
+    pub undefined: BTreeMap<String, String>,
+}
+
+/// Whether a figure is left out of the files (NaN or ±∞).
+pub(crate) fn is_not_finite(v: &f64) -> bool {
+    !v.is_finite()
+}
+
+/// An `f64` figure absent from a file.
+fn nan() -> f64 {
+    f64::NAN
+}
+
+/// The undefined figures of a summary, keyed, with their reasons.
+#[derive(Debug, Default)]
+struct Undefined(BTreeMap<String, String>);
+
+impl Undefined {
+    /// `v`, noting `why(v)` under `key` when it is not finite (returned as NaN).
+    fn figure(&mut self, key: &str, v: f64, why: impl FnOnce(f64) -> String) -> f64 {
+        if v.is_finite() {
+            return v;
+        }
+        self.0.insert(key.to_owned(), why(v));
+        f64::NAN
+    }
+
+    /// `v` when it is a finite number; else `None`, noting `none` (when `v` is `None`) or
+    /// `why(v)` (when it is not finite) under `key`.
+    fn option(
+        &mut self,
+        key: &str,
+        v: Option<f64>,
+        none: &str,
+        why: impl FnOnce(f64) -> String,
+    ) -> Option<f64> {
+        match v {
+            Some(v) if v.is_finite() => Some(v),
+            Some(v) => {
+                self.0.insert(key.to_owned(), why(v));
+                None
+            }
+            None => {
+                self.0.insert(key.to_owned(), none.to_owned());
+                None
+            }
+        }
+    }
+}
+
+/// Why a figure computed from finite-or-not values is not finite.
+fn not_finite(v: f64, inputs: &str, unit: &str) -> String {
+    if v.is_nan() {
+        format!("{inputs} is not a finite number, so neither is the figure")
+    } else {
+        format!("not representable: the figure exceeds the largest f64 (1.8e308 {unit})")
+            .replace(" )", ")")
+    }
+}
+
+/// The largest value, NaN when any is NaN (`f64::max` would pass it over).
+fn max_of(values: impl Iterator<Item = f64>) -> f64 {
+    values.fold(0.0, |m: f64, v| {
+        if m.is_nan() || v.is_nan() {
+            f64::NAN
+        } else {
+            m.max(v)
+        }
+    })
 }
 
 /// Two true points closer than this \[m\] are one physical point: a match of a landmark
@@ -181,6 +293,8 @@ pub struct RunTotals<'a> {
     pub first_t: f64,
     /// Wall-clock time of all pipeline steps \[s\].
     pub seconds: f64,
+    /// Process CPU time of all pipeline steps \[s\] (`None` where there is no clock).
+    pub cpu_seconds: Option<f64>,
     /// Landmarks in the map at the end.
     pub landmarks_mapped: usize,
     /// Landmarks with a point but no identity (see [`Summary::landmarks_unidentified`]).
@@ -223,16 +337,50 @@ impl Summary {
             .iter()
             .filter_map(|r| r.nis.map(|n| (n, r.nis_dof)))
             .collect();
-        let max = |f: fn(&StepErrors) -> f64| errors.iter().map(f).fold(0.0, f64::max);
+        let max = |f: fn(&StepErrors) -> f64| max_of(errors.iter().map(f));
         let xy = |p: &vslam_geometry::Pose2| (p.x, p.y);
         let truth: Vec<_> = records.iter().map(|r| xy(&r.truth)).collect();
         let est: Vec<_> = records.iter().map(|r| xy(&r.estimate)).collect();
         let odo: Vec<_> = records.iter().map(|r| xy(&r.odometry)).collect();
+        // The RMSE of the position errors: the plain sum of squares where it is finite, else
+        // from the (hypot) errors, scaled, which is finite wherever every error is.
+        let ate = |path: &[(f64, f64)], of: fn(&StepRecord) -> vslam_geometry::Pose2| match ate_rmse(
+            path, &truth,
+        ) {
+            Some(v) if v.is_finite() => v,
+            _ => rms(records.iter().map(|r| position_error(&r.truth, &of(r)))).unwrap_or(f64::NAN),
+        };
         let landmark_errors = landmark_errors(landmarks, world);
-        Ok(Self {
+        let mut undefined = Undefined::default();
+        let u = &mut undefined;
+        let positions = |what: &'static str| {
+            move |v: f64| not_finite(v, &format!("a position of the {what} or of the truth"), "m")
+        };
+        let headings = |what: &'static str| {
+            move |v: f64| {
+                not_finite(
+                    v,
+                    &format!("a heading of the {what} or of the truth"),
+                    "deg",
+                )
+            }
+        };
+        let aligned = |u: &mut Undefined, key: &str, path: &[(f64, f64)], what: &str| {
+            u.option(
+                key,
+                aligned_ate_rmse(path, &truth),
+                &format!("a position of the {what} or of the truth is not a finite number"),
+                |_| format!("not representable: the alignment of the {what} overflows f64"),
+            )
+        };
+        let no_nees = "no record has a NEES (the pose covariance is never positive definite)";
+        let no_nis = "no record has an update (no NIS)";
+        let summary = Self {
             steps: totals.steps,
             evaluated_records: records.len(),
-            duration_s: last.t - totals.first_t,
+            duration_s: u.figure("duration_s", last.t - totals.first_t, |v| {
+                not_finite(v, "a step's time", "s")
+            }),
             landmarks_true: world.len(),
             landmarks_mapped: totals.landmarks_mapped,
             landmarks_without_position: totals.landmarks_mapped.saturating_sub(
@@ -242,23 +390,68 @@ impl Summary {
             ),
             landmarks_unidentified: totals.landmarks_unidentified,
             landmarks_at_point: totals.landmarks_at_point.landmarks,
-            ate_odometry_m: ate_rmse(&odo, &truth).unwrap_or(f64::NAN),
-            ate_estimate_m: ate_rmse(&est, &truth).unwrap_or(f64::NAN),
-            ate_aligned_odometry_m: aligned_ate_rmse(&odo, &truth),
-            ate_aligned_estimate_m: aligned_ate_rmse(&est, &truth),
-            final_error_odometry_m: fin.odometry_error,
-            final_error_estimate_m: fin.estimate_error,
-            max_error_odometry_m: max(|e| e.odometry_error),
-            max_error_estimate_m: max(|e| e.estimate_error),
-            heading_rmse_odometry_deg: rms(errors.iter().map(|e| e.odometry_heading_error))
-                .unwrap_or(0.0)
-                .to_degrees(),
-            heading_rmse_estimate_deg: rms(errors.iter().map(|e| e.estimate_heading_error))
-                .unwrap_or(0.0)
-                .to_degrees(),
-            final_heading_error_odometry_deg: fin.odometry_heading_error.abs().to_degrees(),
-            final_heading_error_estimate_deg: fin.estimate_heading_error.abs().to_degrees(),
-            landmark_rmse_m: landmark_rmse(&landmark_errors),
+            ate_odometry_m: u.figure(
+                "ate_odometry_m",
+                ate(&odo, |r| r.odometry),
+                positions("odometry"),
+            ),
+            ate_estimate_m: u.figure(
+                "ate_estimate_m",
+                ate(&est, |r| r.estimate),
+                positions("estimate"),
+            ),
+            ate_aligned_odometry_m: aligned(u, "ate_aligned_odometry_m", &odo, "odometry"),
+            ate_aligned_estimate_m: aligned(u, "ate_aligned_estimate_m", &est, "estimate"),
+            final_error_odometry_m: u.figure(
+                "final_error_odometry_m",
+                fin.odometry_error,
+                positions("odometry"),
+            ),
+            final_error_estimate_m: u.figure(
+                "final_error_estimate_m",
+                fin.estimate_error,
+                positions("estimate"),
+            ),
+            max_error_odometry_m: u.figure(
+                "max_error_odometry_m",
+                max(|e| e.odometry_error),
+                positions("odometry"),
+            ),
+            max_error_estimate_m: u.figure(
+                "max_error_estimate_m",
+                max(|e| e.estimate_error),
+                positions("estimate"),
+            ),
+            heading_rmse_odometry_deg: u.figure(
+                "heading_rmse_odometry_deg",
+                rms(errors.iter().map(|e| e.odometry_heading_error))
+                    .unwrap_or(0.0)
+                    .to_degrees(),
+                headings("odometry"),
+            ),
+            heading_rmse_estimate_deg: u.figure(
+                "heading_rmse_estimate_deg",
+                rms(errors.iter().map(|e| e.estimate_heading_error))
+                    .unwrap_or(0.0)
+                    .to_degrees(),
+                headings("estimate"),
+            ),
+            final_heading_error_odometry_deg: u.figure(
+                "final_heading_error_odometry_deg",
+                fin.odometry_heading_error.abs().to_degrees(),
+                headings("odometry"),
+            ),
+            final_heading_error_estimate_deg: u.figure(
+                "final_heading_error_estimate_deg",
+                fin.estimate_heading_error.abs().to_degrees(),
+                headings("estimate"),
+            ),
+            landmark_rmse_m: u.option(
+                "landmark_rmse_m",
+                landmark_rmse(&landmark_errors),
+                "no mapped landmark names a world landmark with a known position",
+                |v| not_finite(v, "a landmark's estimated or true position", "m"),
+            ),
             landmarks_duplicate: duplicates(landmarks) + totals.landmarks_at_point.duplicates,
             landmarks_within_10cm: landmark_errors
                 .iter()
@@ -267,25 +460,86 @@ impl Summary {
                 + totals.landmarks_at_point.within_10cm,
             matches_accepted: totals.observations.matched,
             matches_wrong: totals.observations.wrong_matches,
-            mean_nees: mean(nees.iter().copied()),
-            nees_steps: nees.len(),
-            nees_fraction_in_95: (!nees.is_empty()).then(|| {
-                nees.iter().filter(|&&n| band3.contains(n)).count() as f64 / nees.len() as f64
+            mean_nees: u.option("mean_nees", mean(nees.iter().copied()), no_nees, |v| {
+                not_finite(v, "a NEES", "")
             }),
-            mean_nis: mean(nis.iter().map(|(n, _)| *n)),
-            mean_nis_per_dof: mean(
-                nis.iter()
-                    .filter(|(_, d)| *d > 0)
-                    .map(|(n, d)| n / *d as f64),
+            nees_steps: nees.len(),
+            nees_fraction_in_95: u.option(
+                "nees_fraction_in_95",
+                (!nees.is_empty()).then(|| {
+                    nees.iter().filter(|&&n| band3.contains(n)).count() as f64 / nees.len() as f64
+                }),
+                no_nees,
+                |v| not_finite(v, "a NEES", ""),
             ),
-            ms_per_step: 1e3 * totals.seconds / totals.steps.max(1) as f64,
-            total_seconds: totals.seconds,
+            mean_nis: u.option("mean_nis", mean(nis.iter().map(|(n, _)| *n)), no_nis, |v| {
+                not_finite(v, "a NIS", "")
+            }),
+            mean_nis_per_dof: u.option(
+                "mean_nis_per_dof",
+                mean(
+                    nis.iter()
+                        .filter(|(_, d)| *d > 0)
+                        .map(|(n, d)| n / *d as f64),
+                ),
+                if nis.is_empty() {
+                    no_nis
+                } else {
+                    "no update has a NIS with a degree of freedom"
+                },
+                |v| not_finite(v, "a NIS", ""),
+            ),
+            ms_per_step: u.figure(
+                "ms_per_step",
+                1e3 * totals.seconds / totals.steps.max(1) as f64,
+                |v| not_finite(v, "the wall-clock time", "ms"),
+            ),
+            cpu_ms_per_step: u.option(
+                "cpu_ms_per_step",
+                totals.cpu_seconds.map(|c| 1e3 * c / totals.steps.max(1) as f64),
+                NO_CPU_CLOCK,
+                |v| not_finite(v, "the CPU time", "ms"),
+            ),
+            total_seconds: u.figure("total_seconds", totals.seconds, |v| {
+                not_finite(v, "the wall-clock time", "s")
+            }),
+            cpu_seconds: u.option("cpu_seconds", totals.cpu_seconds, NO_CPU_CLOCK, |v| {
+                not_finite(v, "the CPU time", "s")
+            }),
             observations: totals.observations,
-            faults: totals.faults.to_vec(),
+            faults: totals
+                .faults
+                .iter()
+                .enumerate()
+                .map(|(i, f)| {
+                    let key = |name: &str| format!("faults[{i}].{name}");
+                    if f.recovered_after_s.is_none() {
+                        u.0.insert(
+                            key("recovered_after_s"),
+                            format!(
+                                "never recovered: the {} fault's position error was not back within 2σ on both axes for 1 s before the run's end",
+                                f.kind
+                            ),
+                        );
+                    }
+                    FaultOutcome {
+                        peak_error_m: u.figure(&key("peak_error_m"), f.peak_error_m, positions("estimate")),
+                        ..f.clone()
+                    }
+                })
+                .collect(),
             fault_detections_s: totals.fault_detections.to_vec(),
+            undefined: BTreeMap::new(),
+        };
+        Ok(Self {
+            undefined: undefined.0,
+            ..summary
         })
     }
 }
+
+/// Why there is no CPU time.
+const NO_CPU_CLOCK: &str = "not measured: the run gave no process CPU time (the runner measures it where the platform has a process CPU clock)";
 
 /// How many landmarks name a true landmark that an earlier one already names.
 fn duplicates(landmarks: &[EstimatedLandmark]) -> usize {
@@ -342,6 +596,7 @@ mod tests {
             steps: 3,
             first_t: 0.0,
             seconds: 0.006,
+            cpu_seconds: Some(0.003),
             landmarks_mapped: 2,
             landmarks_unidentified: 0,
             landmarks_at_point: Default::default(),
@@ -421,6 +676,7 @@ mod tests {
             steps: 1,
             first_t: 0.0,
             seconds: 0.001,
+            cpu_seconds: None,
             landmarks_mapped: 7,
             landmarks_unidentified: 1,
             landmarks_at_point: at_point,
@@ -442,6 +698,7 @@ mod tests {
             steps: 0,
             first_t: 0.0,
             seconds: 0.0,
+            cpu_seconds: None,
             landmarks_mapped: 0,
             landmarks_unidentified: 0,
             landmarks_at_point: Default::default(),

@@ -132,6 +132,7 @@ fn stand_in_result(run: &StandIn, landmarks: Vec<EstimatedLandmark>) -> RunResul
             steps: run.records.len() as u64,
             first_t: 0.0,
             seconds: 0.0,
+            cpu_seconds: None,
             landmarks_mapped: landmarks.len(),
             landmarks_unidentified: 0,
             landmarks_at_point: Default::default(),

@@ -549,3 +549,49 @@ fn landmarks_without_truth_or_feature_id_are_counted_not_reported() {
     assert_eq!(r.landmarks.len(), 1);
     assert_eq!(r.landmarks[0].feature_id, 0);
 }
+
+/// Spins for 20 ms of wall-clock time.
+fn twenty_ms_of_choosing() {
+    let t = std::time::Instant::now();
+    while t.elapsed() < std::time::Duration::from_millis(20) {
+        std::hint::spin_loop();
+    }
+}
+
+/// An active source chooses its sensor's setting from the estimate inside `next_step`:
+/// that time is inside the step's timed span (wall clock and process CPU time); a
+/// passive source's `next_step` (reading or simulating its data) is not.
+#[test]
+fn an_active_sources_choice_is_timed_with_the_step_and_a_passive_read_is_not() {
+    let start = Pose2::identity();
+    let steps = drive(6, start, |_| Vector2::new(0.3, 0.1), &four_landmarks());
+    let timed = |wants: bool| {
+        let mut source = Script::new(start, steps.clone());
+        source.wants = wants;
+        source.chore = twenty_ms_of_choosing;
+        run(
+            &mut slam(SlamConfig::default(), start),
+            &mut source,
+            &RunOptions::default(),
+        )
+        .summary
+    };
+    let (active, passive) = (timed(true), timed(false));
+    assert!(active.ms_per_step >= 20.0, "{}", active.ms_per_step);
+    assert!(passive.ms_per_step < 20.0, "{}", passive.ms_per_step);
+    assert!((active.total_seconds - 6.0 * active.ms_per_step / 1e3).abs() < 1e-12);
+    if cfg!(target_os = "linux") {
+        let (a, p) = (
+            active.cpu_ms_per_step.expect("a CPU clock on Linux"),
+            passive.cpu_ms_per_step.expect("a CPU clock on Linux"),
+        );
+        // The spin is CPU work (less where the machine preempts it), the pipeline's step
+        // a fraction of a millisecond.
+        assert!(a > p + 2.0, "active {a} ms, passive {p} ms of CPU per step");
+        assert!(active.cpu_seconds.is_some());
+        assert!(!active.undefined.contains_key("cpu_ms_per_step"));
+    } else {
+        assert!(active.cpu_ms_per_step.is_none());
+        assert!(active.undefined["cpu_ms_per_step"].contains("no process CPU time"));
+    }
+}

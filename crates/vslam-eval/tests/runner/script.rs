@@ -35,6 +35,8 @@ pub(crate) struct Script {
     pub(crate) events: Vec<Event>,
     pub(crate) wants: bool,
     pub(crate) got: Vec<Option<Feedback>>,
+    /// Work done in every `next_step` (what an active sensor's choice costs).
+    pub(crate) chore: fn(),
 }
 
 impl Script {
@@ -47,6 +49,7 @@ impl Script {
             events: Vec::new(),
             wants: false,
             got: Vec::new(),
+            chore: || {},
         }
     }
 }
@@ -64,6 +67,7 @@ impl StepSource<(), 2, 2> for Script {
 
     fn next_step(&mut self, feedback: Option<&Feedback>) -> Result<Option<Step>, ScriptError> {
         self.got.push(feedback.cloned());
+        (self.chore)();
         let Some(step) = self.steps.get(self.next).cloned() else {
             return Ok(None);
         };
