@@ -29,6 +29,7 @@ mod montecarlo;
 pub mod output;
 mod runner;
 mod summary;
+mod undefined;
 
 pub use align::{aligned_ate_rmse, ate_rmse, best_fit_se2};
 pub use error::EvalError;

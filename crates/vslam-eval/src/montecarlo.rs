@@ -12,7 +12,8 @@ use serde::Serialize;
 use crate::EvalError;
 use crate::metrics::{MonteCarloNees, monte_carlo_nees, robot_nees};
 use crate::runner::{FaultOutcome, RunResult};
-use crate::summary::{Summary, is_not_finite};
+use crate::summary::Summary;
+use crate::undefined::is_not_finite;
 
 /// The most runs [`monte_carlo`] accepts (`vslam montecarlo --runs`). A run of the
 /// default scenario takes about a second, so this is hours of work — more than any use

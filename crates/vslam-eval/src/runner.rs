@@ -45,8 +45,8 @@ pub struct FaultOutcome {
     /// \[m\] (left out of the files when not finite, with the reason in the summary's
     /// `undefined`).
     #[serde(
-        skip_serializing_if = "crate::summary::is_not_finite",
-        default = "f64_nan"
+        skip_serializing_if = "crate::undefined::is_not_finite",
+        default = "crate::undefined::nan"
     )]
     pub peak_error_m: f64,
     /// Seconds after the event's end until the position error is within 2σ of the
@@ -54,11 +54,6 @@ pub struct FaultOutcome {
     /// out of the files, and named in the summary's `undefined`).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub recovered_after_s: Option<f64>,
-}
-
-/// A figure absent from a file.
-fn f64_nan() -> f64 {
-    f64::NAN
 }
 
 /// Everything one run produced.
@@ -104,6 +99,15 @@ where
 /// called after every step. The baseline of a record is the source's where it has one,
 /// else dead reckoning of the controls with the pipeline's own motion model from the
 /// start state (prediction without updates).
+///
+/// Each step is timed, by the wall clock and (on Linux) the process CPU clock, over what
+/// the pipeline costs: for an active source ([`StepSource::wants_feedback`]) from the
+/// feedback's computation through `next_step`, in which the source chooses its sensor's
+/// setting from it — the interface does not separate that choice from the rest of the
+/// source's step (the simulator's measurement, a renderer's frame), so that is counted
+/// too — and for a passive source from after `next_step` (its reading or simulating is
+/// not the pipeline's); then the front end's measuring where the map predicts, the
+/// filter's step and the forgetting of ended features.
 ///
 /// # Errors
 /// [`EvalError::Source`] when the source fails, [`EvalError::Step`] when the pipeline
