@@ -398,5 +398,25 @@ fn a_bad_mrclam_options_file_fails_with_one_line_naming_the_key() {
     let err = String::from_utf8(o.stderr).unwrap();
     assert!(err.contains("sigma_bering"), "{err}");
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    // An endless options file is read up to its limit, then refused.
+    if std::path::Path::new("/dev/zero").exists() {
+        let o = bin()
+            .args([
+                "mrclam",
+                data,
+                "--robot",
+                "1",
+                "--options",
+                "/dev/zero",
+                "--out",
+            ])
+            .arg(dir.join("zero"))
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let err = String::from_utf8(o.stderr).unwrap();
+        assert!(err.contains("/dev/zero") && err.contains("limit"), "{err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

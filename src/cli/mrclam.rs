@@ -112,8 +112,22 @@ pub fn options(args: &MrclamArgs) -> Result<MrclamOptions> {
     });
     let mut o = match &args.options {
         Some(path) => {
-            let text = std::fs::read_to_string(path)
+            // An options file is a few lines of TOML: read at most the scenario files'
+            // limit (an endless file such as /dev/zero is an error, not an abort).
+            use std::io::Read;
+            let limit = vslam::sim::scenario::MAX_SCENARIO_BYTES;
+            let mut bytes = Vec::new();
+            std::fs::File::open(path)
+                .and_then(|f| f.take(limit + 1).read_to_end(&mut bytes))
                 .with_context(|| format!("reading {}", path.display()))?;
+            if bytes.len() as u64 > limit {
+                anyhow::bail!(
+                    "reading {}: larger than the limit of {limit} bytes",
+                    path.display()
+                );
+            }
+            let text =
+                String::from_utf8(bytes).with_context(|| format!("reading {}", path.display()))?;
             MrclamOptions::from_toml_str(&text, &path.display().to_string(), model)?
         }
         None => MrclamOptions::for_model(model.unwrap_or_default()),
