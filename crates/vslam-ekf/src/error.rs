@@ -93,6 +93,26 @@ pub enum EkfError {
         /// Index of the first non-positive pivot.
         pivot: usize,
     },
+    /// An operation would compute a covariance that f64 cannot resolve: the rounding-error
+    /// bound of its result (γ times an envelope of the magnitudes it is computed from)
+    /// exceeds `tolerance` times the variance `value` at state index `index` — for
+    /// example an update that would bring a variance of 1e13 down to 1e-6, or a result that
+    /// rounds to a negative variance. The operation is refused so that P stays a covariance.
+    #[error(
+        "{what}: rounding-error bound {bound} exceeds {tolerance} × the variance {value} at index {index}: beyond f64 precision"
+    )]
+    PrecisionLoss {
+        /// Which result (the predicted, updated or inserted covariance).
+        what: String,
+        /// The state index of the variance.
+        index: usize,
+        /// The variance as computed.
+        value: f64,
+        /// The rounding-error bound.
+        bound: f64,
+        /// The largest fraction of `value` the bound may be.
+        tolerance: f64,
+    },
     /// An index that should name an angle component is outside its block.
     #[error("{what}: angle index {index} is outside a block of dimension {dim}")]
     InvalidAngleIndex {
@@ -122,6 +142,9 @@ pub enum EkfError {
         /// The number of bytes that could not be allocated.
         bytes: usize,
     },
+    /// A precision-guard tolerance outside (0, 0.5].
+    #[error("variance accuracy {0} is not in (0, 0.5]")]
+    InvalidTolerance(f64),
     /// A probability outside the open interval (0, 1).
     #[error("probability {0} is not in (0, 1)")]
     InvalidProbability(f64),
@@ -141,6 +164,7 @@ impl EkfError {
             | EkfError::NotPositiveDefinite { what, .. }
             | EkfError::CorrelationAboveOne { what, .. }
             | EkfError::NotPositiveSemidefinite { what, .. }
+            | EkfError::PrecisionLoss { what, .. }
             | EkfError::InvalidAngleIndex { what, .. }
             | EkfError::EmptyBlock(what) => *what = format!("{}: {what}", context()),
             _ => {}

@@ -90,6 +90,8 @@ pub struct Ekf {
     angle_idx: Vec<usize>,
     next_id: u64,
     pub(crate) options: UpdateOptions,
+    /// The precision guard's tolerance (`precision.rs`).
+    pub(crate) variance_accuracy: f64,
     pub(crate) ws: Workspace,
 }
 
@@ -164,6 +166,7 @@ impl Ekf {
             angle_idx: angles,
             next_id: 0,
             options: UpdateOptions::default(),
+            variance_accuracy: crate::precision::DEFAULT_VARIANCE_ACCURACY,
             ws: Workspace::default(),
         };
         ekf.wrap_angles();
@@ -414,8 +417,8 @@ impl Ekf {
     ///
     /// # Errors
     /// [`EkfError::DimensionMismatch`], [`EkfError::NonFinite`], [`EkfError::NotSymmetric`],
-    /// [`EkfError::NegativeVariance`], [`EkfError::CorrelationAboveOne`] (Q); the filter is
-    /// unchanged on error.
+    /// [`EkfError::NegativeVariance`], [`EkfError::CorrelationAboveOne`] (Q),
+    /// [`EkfError::PrecisionLoss`] (a predicted variance f64 cannot resolve); unchanged then.
     pub fn predict(
         &mut self,
         new_robot_mean: &[f64],
@@ -479,6 +482,7 @@ impl Ekf {
         check_finite_mat("predicted covariance", prr)?;
         check_finite_mat("predicted cross-covariance", t.as_ref())?;
         let t = MatRef::from_column_major_slice(&self.ws.c, n - r, r);
+        self.guard_predict(prr, jacobian, noise)?;
         let mut v = self.p.view_mut();
         v.as_mut().submatrix_mut(0, 0, r, r).copy_from(prr);
         v.as_mut().submatrix_mut(r, 0, n - r, r).copy_from(t);
@@ -530,8 +534,8 @@ impl Ekf {
     /// [`EkfError::DimensionMismatch`], [`EkfError::NonFinite`], [`EkfError::NotSymmetric`],
     /// [`EkfError::NegativeVariance`], [`EkfError::CorrelationAboveOne`] and
     /// [`EkfError::NotPositiveSemidefinite`] (`added_cov`), [`EkfError::InvalidAngleIndex`],
-    /// [`EkfError::CapacityOverflow`], [`EkfError::AllocationFailed`] (growing the
-    /// covariance storage); the filter is unchanged on error.
+    /// [`EkfError::PrecisionLoss`] (a new variance f64 cannot resolve), [`EkfError::CapacityOverflow`],
+    /// [`EkfError::AllocationFailed`] (growing the storage); the filter is unchanged on error.
     pub fn insert_landmark(
         &mut self,
         mean: &[f64],
@@ -584,6 +588,7 @@ impl Ekf {
         let pll = Mat::from_fn(d, d, |i, j| 0.5 * (pll[(i, j)] + pll[(j, i)]));
         check_finite_mat("inserted cross-covariance", b)?;
         check_finite_mat("inserted covariance", pll.as_ref())?;
+        self.guard_insert(pll.as_ref(), sources, &src_ranges, added_cov)?;
         self.p.reserve(n + d, false)?;
         let b = MatRef::from_column_major_slice(&self.ws.c, n, d);
         self.p.push_block(b, pll.as_ref());

@@ -11,7 +11,8 @@
 //!   factorizes the small S by Cholesky, and applies P ← P − K S Kᵀ as one symmetric
 //!   rank-k pass over P, with no n×n temporary and — once its buffers have grown — no
 //!   allocation. The Joseph form is an option ([`UpdateOptions`]). P stays exactly
-//!   (bit-for-bit) symmetric. [`Ekf::update_iterated`] is the guarded iterated update
+//!   (bit-for-bit) symmetric, and an update f64 cannot resolve is refused (see the
+//!   covariance guarantee below). [`Ekf::update_iterated`] is the guarded iterated update
 //!   (Gauss–Newton on the step's MAP cost), relinearizing through a callback.
 //! - [`Ekf::nis`], [`Ekf::joint_nis`], [`Ekf::innovation_covariance`] and
 //!   [`Ekf::marginal_covariance`] read only the small blocks of P they need.
@@ -23,6 +24,37 @@
 //!
 //! Every mutating call validates its input first and leaves the filter unchanged when it
 //! returns an [`EkfError`].
+//!
+//! # The covariance guarantee
+//!
+//! After every accepted operation P is finite, exactly (bit-for-bit) symmetric and has no
+//! negative variance; an operation that f64 cannot carry out to that standard is refused
+//! with [`EkfError::PrecisionLoss`] (naming the state index, the variance it would have
+//! computed, its rounding bound and the tolerance), and the filter is left unchanged.
+//!
+//! The mechanism is a *checked* operation, a precision guard: every variance that predict,
+//! an update (plain, stacked, iterated; standard or Joseph) or an insertion computes by
+//! cancellation gets a rounding-error bound — γ_m (Higham's m·u/(1 − m·u)) times an O(n·k)
+//! envelope of the magnitudes it is computed from, for an update including the first-order
+//! effect of the rounding of P Hᵀ, S and its factor through the gain — and the operation is
+//! refused when a bound exceeds a tolerance times its variance
+//! ([`Ekf::set_variance_accuracy`], default [`DEFAULT_VARIANCE_ACCURACY`] = 1e-6; any
+//! tolerance up to 0.5 keeps every variance positive). Inflation (a sum of non-negative
+//! terms), cloning and marginalization (exact copies) need no guard. The fuzzer's case —
+//! five predicts inflating P to ~1e13, then one precise update over a block, which used to
+//! leave a variance of −0.0013 — is refused: no f64 computation on P can bring a variance
+//! of 1e13 down to 1e-6.
+//!
+//! Positive semidefiniteness beyond the diagonal: an accepted operation computes each
+//! entry (i, j) to within about the tolerance times √(Pᵢᵢ Pⱼⱼ) of its result, but errors
+//! already in P can be amplified by later updates that shrink correlated variances, which
+//! no O(n·k) check bounds (a square-root or UDU form of P would). Over 10⁵ random
+//! operations with variances from 1e-6 to 1e13 (`tests/psd.rs`), the strict tolerance 1e-9
+//! kept the smallest eigenvalue above −1e-6 of the largest (worst −1.8e-7 standard,
+//! −1.1e-9 Joseph); the default 1e-6 did not (−0.6): it is chosen so that the pipeline's
+//! updates are never refused (their largest ratio is ~7e-9; at 1e-9 two of vslam-map's
+//! pipeline tests fail). The strict guard refuses updates that shrink a variance by more
+//! than ~10⁴–10⁶ at once (the envelope is pessimistic).
 //!
 //! # Example: a constant-velocity tracker (no SLAM)
 //!
@@ -131,6 +163,7 @@ mod gating;
 mod innovation;
 mod kernel;
 mod observations;
+mod precision;
 mod small;
 mod storage;
 mod types;
@@ -141,6 +174,7 @@ pub use error::{EkfError, Result};
 pub use filter::Ekf;
 pub use gating::{Gate, chi2_cdf, chi2_quantile};
 pub use observations::Observations;
+pub use precision::DEFAULT_VARIANCE_ACCURACY;
 pub use types::{
     Block, BlockId, BlockKind, IteratedReport, IterationStop, UpdateOptions, UpdateReport,
 };

@@ -11,11 +11,96 @@ use crate::error::{EkfError, Result};
 use crate::filter::{Ekf, Workspace, check_finite_mat, panel};
 use crate::kernel::sym_rank_update;
 use crate::observations::Observations;
+use crate::precision::{check_bound, gamma};
 use crate::small::{
     backward_solve_in_place, cholesky_into, forward_solve_into, quadratic_form_inverse,
 };
 use crate::types::{IteratedReport, IterationStop, UpdateReport};
 use crate::validate::{check_finite_slice, wrap_angle};
+
+/// The precision guard of an update (see `precision.rs`), before P ← P − U diag(s) Uᵀ.
+///
+/// The computed posterior is, to first order, the exact Schur complement of the augmented
+/// matrix [[S, Cᵀ], [C, P]] perturbed by the rounding of C, S, its factor and the final
+/// pass; a perturbation bounded entrywise by γ fₐ f_b maps to posterior entry (i, j) as at
+/// most γ gᵢ gⱼ with g = [|K| I] f. Here f is √Pᵢᵢ + ‖Uᵢ‖ on a state row (bounding |P| and
+/// |U||U|ᵀ) and Σ_l |H_sl| √P_ll + √R_ss on a measurement row s (bounding |C|, |H P Hᵀ|
+/// and |R|). With four such stages and m the longest chain of rounded operations of one,
+/// bᵢ = 4 γ_m gᵢ² bounds the error of entry (i, i), and of entry (i, j) in the
+/// posterior's correlation coordinates by √(bᵢ bⱼ / dᵢ dⱼ). Refused: a posterior variance
+/// dᵢ = Pᵢᵢ − Σₖ sₖ uᵢₖ² with bᵢ > `tolerance` · dᵢ (≤ 0.5) (bᵢ also covers the rigorous
+/// 2 γ_{K+1} (Pᵢᵢ + ‖Uᵢ‖²) between this preview and the kernel's result, so every stored
+/// variance is positive or an exact zero).
+/// O(n·k) besides K.
+#[allow(clippy::too_many_arguments)]
+fn check_posterior_variances(
+    obs: &Observations,
+    ranges: &[(usize, usize)],
+    p: MatRef<'_, f64>,
+    u: MatRef<'_, f64>,
+    signs: &[f64],
+    kg: MatRef<'_, f64>,
+    fs: &mut Vec<f64>,
+    post: &mut Vec<f64>,
+    g: &mut Vec<f64>,
+    tolerance: f64,
+) -> Result<()> {
+    let (n, k) = (u.nrows(), kg.ncols());
+    // The measurement rows' envelope.
+    fs.clear();
+    fs.resize(k, 0.0);
+    let mut e = 0;
+    // The longest sum of one entry of C or S: one observation's block dimensions.
+    let mut dims = 0;
+    for i in 0..obs.len() {
+        let rows = obs.rows(i);
+        let mut obs_dims = 0;
+        for (q, (_, h)) in obs.jacobians(i).enumerate() {
+            let (start, len) = ranges[e + q];
+            obs_dims += len;
+            for (r, f) in fs[rows.clone()].iter_mut().enumerate() {
+                *f += (0..len)
+                    .map(|l| h[(r, l)].abs() * p[(start + l, start + l)].max(0.0).sqrt())
+                    .sum::<f64>();
+            }
+        }
+        e += obs.jacobians(i).len();
+        dims = dims.max(obs_dims);
+        let noise = obs.noise(i);
+        for (r, f) in fs[rows].iter_mut().enumerate() {
+            *f += noise[(r, r)].sqrt();
+        }
+    }
+    post.clear();
+    post.extend((0..n).map(|i| p[(i, i)]));
+    // ‖Uᵢ‖², then fᵢ and gᵢ.
+    g.clear();
+    g.resize(n, 0.0);
+    for (kk, &sk) in signs.iter().enumerate() {
+        let col = u.col(kk);
+        for i in 0..n {
+            let sq = col[i] * col[i];
+            post[i] -= sk * sq;
+            g[i] += sq;
+        }
+    }
+    for (i, gi) in g.iter_mut().enumerate() {
+        *gi = p[(i, i)].max(0.0).sqrt() + gi.sqrt();
+    }
+    for (s, &f) in fs.iter().enumerate() {
+        let col = kg.col(s);
+        for i in 0..n {
+            g[i] += col[i].abs() * f;
+        }
+    }
+    // C or S, the Cholesky factor and the solves (k each), the final pass (K + 1).
+    let gm = 4.0 * gamma(dims + 2 * k + signs.len() + 2);
+    for i in 0..n {
+        let bound = gm * g[i] * g[i];
+        check_bound("updated covariance", i, post[i], bound, tolerance)?;
+    }
+    Ok(())
+}
 
 impl Ekf {
     /// Checks every Jacobian of `obs` against the state (known block, as many columns as
@@ -56,13 +141,17 @@ impl Ekf {
     /// S = H C + R = L Lᵀ, W = C L⁻ᵀ and v = L⁻¹ y: x ← x + W v, P ← P − W Wᵀ
     /// (= P − K S Kᵀ with K = C S⁻¹), and NIS = vᵀ v. The Joseph form is an option
     /// ([`UpdateOptions`](crate::UpdateOptions)). The updated mean is checked to be finite
+    /// and every updated variance to be resolvable in f64 (the precision guard of the crate
+    /// documentation, O(n·k) and for the standard form one more n×k triangular solve for K)
     /// before anything is committed. Once its buffers have grown to the largest problem
     /// seen, the update allocates nothing.
     ///
     /// # Errors
     /// [`EkfError::UnknownBlock`], [`EkfError::DimensionMismatch`], [`EkfError::NonFinite`]
     /// (an intermediate result, or an updated mean that overflows),
-    /// [`EkfError::NotPositiveDefinite`] (S); the filter is unchanged on error.
+    /// [`EkfError::NotPositiveDefinite`] (S), [`EkfError::PrecisionLoss`] (an updated
+    /// variance below what f64 resolves after its rounding: for example a variance of 1e13
+    /// brought down to 1e-6 by one precise measurement); the filter is unchanged on error.
     pub fn update(&mut self, obs: &Observations) -> Result<UpdateReport> {
         if obs.is_empty() {
             return Ok(UpdateReport::default());
@@ -83,6 +172,7 @@ impl Ekf {
             v,
             dx,
             signs,
+            gp,
             ranges,
             kernel,
             ..
@@ -217,6 +307,16 @@ impl Ekf {
         }
         check_finite_slice("updated mean", dx)?;
         let u = MatRef::from_column_major_slice(ubuf, n, signs.len());
+        if !joseph {
+            // The guard needs K = C S⁻¹ (Kᵀ = L⁻ᵀ Wᵀ), which the Joseph form has already.
+            let mut kg = panel(kbuf, n, k);
+            kg.copy_from(w);
+            solve_upper_triangular_in_place(l.transpose(), kg.as_mut().transpose_mut(), Par::Seq);
+        }
+        let kg = MatRef::from_column_major_slice(kbuf, n, k);
+        // (`gp` is predict's scratch, free here.)
+        let tol = self.variance_accuracy;
+        check_posterior_variances(obs, ranges, p, u, signs, kg, gp, abuf, ksbuf, tol)?;
         // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
         sym_rank_update(data, ld, np, u, signs, kernel);

@@ -9,7 +9,7 @@ use common::{Rng, assert_sym_psd, random_insert, random_obs, random_obs_over};
 use faer::{Mat, MatRef};
 use proptest::prelude::*;
 use reference::{RefObs, batch};
-use vslam_ekf::{Block, BlockId, BlockKind, Ekf, UpdateOptions};
+use vslam_ekf::{Block, BlockId, BlockKind, Ekf, EkfError, UpdateOptions};
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
@@ -59,31 +59,51 @@ proptest! {
     }
 }
 
-/// Many updates of the same landmark with tiny noise (a badly conditioned gain): P stays
-/// symmetric PSD and the observed directions' variance collapses without going negative.
+/// Many updates of the same landmarks with tiny noise (a badly conditioned gain): each is
+/// either accepted, leaving P symmetric PSD with the observed directions' variance
+/// collapsing without going negative, or — when one update would shrink a variance
+/// further than f64 resolves — refused with the filter unchanged. With noise 1e-10 on
+/// unit variances the first update of each landmark is refused; with 1e-3, all are
+/// accepted.
 #[test]
 fn repeated_confident_updates_stay_psd() {
-    for joseph in [false, true] {
-        let mut rng = Rng(5);
-        let mut ekf = Ekf::new(&[0.0, 0.0, 0.0], Mat::<f64>::identity(3, 3).as_ref(), &[2])
-            .unwrap()
-            .with_options(UpdateOptions { joseph });
-        let mut ids = Vec::new();
-        for _ in 0..10 {
-            let (mean, angles, sources, added) = random_insert(&mut rng, &ekf, 3);
-            let srcs: Vec<(Block, MatRef<'_, f64>)> =
-                sources.iter().map(|(b, j)| (*b, j.as_ref())).collect();
-            ids.push(
-                ekf.insert_landmark(&mean, &angles, &srcs, added.as_ref())
-                    .unwrap(),
+    for (noise, all_accepted) in [(1e-10, false), (1e-3, true)] {
+        for joseph in [false, true] {
+            let mut rng = Rng(5);
+            let mut ekf = Ekf::new(&[0.0, 0.0, 0.0], Mat::<f64>::identity(3, 3).as_ref(), &[2])
+                .unwrap()
+                .with_options(UpdateOptions { joseph });
+            let mut ids = Vec::new();
+            for _ in 0..10 {
+                let (mean, angles, sources, added) = random_insert(&mut rng, &ekf, 3);
+                let srcs: Vec<(Block, MatRef<'_, f64>)> =
+                    sources.iter().map(|(b, j)| (*b, j.as_ref())).collect();
+                ids.push(
+                    ekf.insert_landmark(&mean, &angles, &srcs, added.as_ref())
+                        .unwrap(),
+                );
+            }
+            let mut accepted = 0;
+            for t in 0..200 {
+                let mut o = random_obs(&mut rng, ids[t % 3], 3, 3, 2);
+                o.noise = Mat::from_fn(2, 2, |i, j| if i == j { noise } else { 0.0 });
+                let before = ekf.clone();
+                match ekf.update(&batch(&[o])) {
+                    Ok(_) => accepted += 1,
+                    Err(EkfError::PrecisionLoss { .. }) => {
+                        assert_eq!(ekf.covariance(), before.covariance());
+                        assert_eq!(ekf.mean(), before.mean());
+                    }
+                    Err(e) => panic!("{e}"),
+                }
+                assert_sym_psd(ekf.covariance(), 1e-9, "confident updates");
+            }
+            assert_eq!(
+                accepted == 200,
+                all_accepted,
+                "noise {noise}: {accepted} accepted"
             );
         }
-        for t in 0..200 {
-            let mut o = random_obs(&mut rng, ids[t % 3], 3, 3, 2);
-            o.noise = Mat::from_fn(2, 2, |i, j| if i == j { 1e-10 } else { 0.0 });
-            ekf.update(&batch(&[o])).unwrap();
-        }
-        assert_sym_psd(ekf.covariance(), 1e-9, "confident updates");
     }
 }
 

@@ -340,13 +340,14 @@ fn a_multi_block_iterate_raising_the_cost_is_not_kept() {
     assert_same_state(&e, &plain, "two ranges");
 }
 
-/// An iterate that raises the cost is not kept. h(x) = sin x of a scalar state with a huge
-/// prior (so that J is essentially the measurement term) at x₀ = 1.4, near the top of the
+/// An iterate that raises the cost is not kept. h(x) = sin x of a scalar state with a wide
+/// prior (P₀ = 30 ≫ R / H², so that J is nearly the measurement term; a prior of 1e6, shrunk
+/// to ~3e-3 in one step, is refused by the precision guard) at x₀ = 1.4, near the top of the
 /// sine: the plain update jumps to x₁ = x₀ − tan x₀ ≈ −4.40, where Gauss–Newton's next
 /// step (≈ −1.33) has a higher J. The state stays the plain update's, bit for bit.
 #[test]
 fn an_iterate_raising_the_cost_is_not_kept() {
-    let (x0, p0, r, z) = (1.4, 1e6, 1e-4, 0.0);
+    let (x0, p0, r, z) = (1.4, 30.0, 1e-4, 0.0);
     let problem = Problem {
         ekf: Ekf::new(&[x0], mat![[p0]].as_ref(), &[]).unwrap(),
         naive: NaiveEkf::new(&[x0], mat![[p0]].as_ref(), &[]),
