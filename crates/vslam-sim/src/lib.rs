@@ -1,6 +1,6 @@
 //! Simulation for vslam (the reference paper's Section V): worlds of 3-D point landmarks,
 //! waypoint trajectories within a Pioneer II's limits, true motion, odometry with Gaussian
-//! velocity noise (eq. 5) and slip/lift fault events, simulated sensors (the PTZ camera
+//! velocity noise (eq. 5) and slip/lift/outage fault events, simulated sensors (the PTZ camera
 //! with its field of view, image bounds, pixel noise and pan–tilt schedules, or any
 //! observation model fixed to the robot), and TOML scenarios.
 //!

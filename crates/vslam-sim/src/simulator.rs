@@ -13,7 +13,8 @@
 //! - faults break this on purpose: in a **slip** the true velocities are
 //!   (v_factor·v, omega_factor·ω) of the wheel velocities; in a **lift** the robot is
 //!   carried by (dx, dy, dθ) (spread evenly over the event's steps) while the wheels are
-//!   still, so the odometry reports only its noise around zero.
+//!   still, so the odometry reports only its noise around zero; in an **outage** the
+//!   frames of the event's steps are empty while motion and odometry go on as usual.
 
 use nalgebra::Vector3;
 use rand::RngExt;
