@@ -5,12 +5,15 @@
 //! - `cargo xtask bench-ekf`: runs the estimator benchmark and writes `target/bench/ekf.json`.
 //! - `cargo xtask bench-vision`: runs the image front end's benchmark (`benches/vision.rs`)
 //!   and writes `target/bench/vision.json`.
+//! - `cargo xtask fuzz [--time SECONDS] [--runs N] [TARGET...]`: runs the fuzz targets of
+//!   `fuzz/` (nightly and cargo-fuzz) and reports their execution counts (see `fuzz.rs`).
 
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
 mod bench_ekf;
+mod fuzz;
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -18,7 +21,8 @@ fn main() -> Result<()> {
         Some("ci") => ci(),
         Some("bench-ekf") => bench_ekf::run(&args[1..]),
         Some("bench-vision") => cargo(&["bench", "--package", "vslam", "--bench", "vision"]),
-        _ => bail!("usage: cargo xtask <ci|bench-ekf|bench-vision>"),
+        Some("fuzz") => fuzz::run(&args[1..]),
+        _ => bail!("usage: cargo xtask <ci|bench-ekf|bench-vision|fuzz>"),
     }
 }
 
