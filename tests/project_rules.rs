@@ -31,7 +31,9 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
 /// Every `.rs` file of the repository's sources (not build outputs), sorted.
 fn repository_rust_files() -> Vec<PathBuf> {
     let mut files = Vec::new();
-    for d in ["src", "tests", "benches", "xtask", "crates", "examples", "fuzz"] {
+    for d in [
+        "src", "tests", "benches", "xtask", "crates", "examples", "fuzz",
+    ] {
         rust_files(&root().join(d), &mut files);
     }
     files.sort();

@@ -40,8 +40,21 @@ impl TumPose {
     /// θ = atan2(2(qw qz + qx qy), 1 − 2(qy² + qz²)) (the scale of q does not matter),
     /// wrapped to (−π, π]. Roll, pitch and tz are discarded.
     pub fn to_pose2(&self) -> Pose2 {
-        let [qx, qy, qz, qw] = self.quaternion;
-        let n2 = qx * qx + qy * qy + qz * qz + qw * qw;
+        let [mut qx, mut qy, mut qz, mut qw] = self.quaternion;
+        let mut n2 = qx * qx + qy * qy + qz * qz + qw * qw;
+        if !(n2 > 1e-300 && n2 < 1e300) {
+            // Scaled by its largest component: the yaw does not depend on the norm, and
+            // unscaled a quaternion of 1e200 overflowed to a NaN heading (1e-170
+            // underflowed to 0 instead of π/2). An all-zero quaternion is refused by the
+            // reader; ordinary quaternions keep their bits.
+            let scale = self
+                .quaternion
+                .iter()
+                .fold(0.0f64, |m, c| m.max(c.abs()))
+                .max(f64::MIN_POSITIVE);
+            [qx, qy, qz, qw] = self.quaternion.map(|c| c / scale);
+            n2 = qx * qx + qy * qy + qz * qz + qw * qw;
+        }
         let yaw = (2.0 * (qw * qz + qx * qy)).atan2(n2 - 2.0 * (qy * qy + qz * qz));
         Pose2::new(self.translation[0], self.translation[1], wrap_angle(yaw))
     }
@@ -137,6 +150,17 @@ mod tests {
         let mut buf = Vec::new();
         write_tum(&mut buf, poses).unwrap();
         read_tum(buf.as_slice()).unwrap()
+    }
+
+    /// The fuzzer's reproducer (fuzz/artifacts-found/tum/huge-quaternion.tum): a
+    /// quaternion of 1e200 gave a NaN heading, one of 1e-170 a heading of 0.
+    #[test]
+    fn huge_and_tiny_quaternions_give_their_heading() {
+        for c in [1e200, 1e-170, 1e308, 5e-324] {
+            let poses = read_tum(format!("0 0 0 0 0 0 {c:e} {c:e}\n").as_bytes()).unwrap();
+            let yaw = poses[0].to_pose2().theta;
+            assert!((yaw - PI / 2.0).abs() < 1e-12, "{c:e}: yaw {yaw}");
+        }
     }
 
     #[test]

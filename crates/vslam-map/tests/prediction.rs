@@ -87,7 +87,12 @@ fn a_bad_control_is_an_error_from_predict_and_changes_nothing() {
         .predictor(&Vector2::new(f64::NAN, 0.0), 0.1)
         .predict(&())
         .unwrap_err();
-    assert!(err.to_string().contains("control"), "{err}");
+    // The cause is in the error's chain (each cause printed once, as the CLI prints it).
+    let chain: Vec<String> =
+        std::iter::successors(Some(&err as &dyn std::error::Error), |e| e.source())
+            .map(|e| e.to_string())
+            .collect();
+    assert!(chain.join(": ").contains("control"), "{chain:?}");
     assert!(
         slam.predictor(&Vector2::zeros(), -1.0)
             .predict(&())
