@@ -40,17 +40,8 @@ where
     let noise = sensor.noise_for(z);
     match from {
         Viewpoint::Robot => {
-            let r = at.robot_mean();
-            let pose = vslam_geometry::Pose2::new(r[0], r[1], r[2]);
-            let lin = sensor.linearize(setting, &pose, &l)?;
-            let y = sensor.residual(z, &lin.z);
-            // The pose is the first three components of the robot state.
-            let mut h_r = SMatrix::<f64, Z, R>::zeros();
-            h_r.fixed_view_mut::<Z, 3>(0, 0).copy_from(&lin.d_robot);
-            let mut h_l = lin.d_landmark;
-            if let Some(g) = gauge {
-                (h_r, h_l) = g.constrain(Block::Robot, landmark, &h_r, &h_l);
-            }
+            let (y, h_r, h_l) =
+                from_robot::<O, R, Z, L>(sensor, gauge, at.robot_mean(), &l, setting, z, landmark)?;
             out.push(
                 y.as_slice(),
                 &[
@@ -103,14 +94,8 @@ where
 {
     let l = SVector::<f64, L>::from_column_slice(prior.block_mean(landmark)?);
     let noise = sensor.noise_for(z);
-    let pose = vslam_geometry::Pose2::new(robot_at[0], robot_at[1], robot_at[2]);
-    let lin = sensor.linearize(setting, &pose, &l)?;
-    let mut h_r = SMatrix::<f64, Z, R>::zeros();
-    h_r.fixed_view_mut::<Z, 3>(0, 0).copy_from(&lin.d_robot);
-    let mut h_l = lin.d_landmark;
-    if let Some(g) = gauge {
-        (h_r, h_l) = g.constrain(Block::Robot, landmark, &h_r, &h_l);
-    }
+    let (e, h_r, h_l) =
+        from_robot::<O, R, Z, L>(sensor, gauge, robot_at.as_slice(), &l, setting, z, landmark)?;
     let r = prior.robot_mean();
     let d = SVector::<f64, R>::from_fn(|i, _| {
         let diff = r[i] - robot_at[i];
@@ -120,7 +105,7 @@ where
             diff
         }
     });
-    let y = sensor.residual(z, &lin.z) - h_r * d;
+    let y = e - h_r * d;
     out.push(
         y.as_slice(),
         &[
@@ -130,4 +115,32 @@ where
         view(&noise),
     )?;
     Ok(())
+}
+
+/// The residual z ⊖ h and the Jacobians (robot block, landmark) of an observation taken
+/// from the robot at state `robot` (its pose the first three components), OC-projected
+/// when a gauge is given.
+#[allow(clippy::type_complexity)]
+fn from_robot<O, const R: usize, const Z: usize, const L: usize>(
+    sensor: &O,
+    gauge: Option<&Gauge<R>>,
+    robot: &[f64],
+    l: &SVector<f64, L>,
+    setting: &O::Setting,
+    z: &SVector<f64, Z>,
+    landmark: LandmarkId,
+) -> Result<(SVector<f64, Z>, SMatrix<f64, Z, R>, SMatrix<f64, Z, L>), MapError>
+where
+    O: ObservationModel<Z, L>,
+{
+    let pose = vslam_geometry::Pose2::new(robot[0], robot[1], robot[2]);
+    let lin = sensor.linearize(setting, &pose, l)?;
+    let y = sensor.residual(z, &lin.z);
+    let mut h_r = SMatrix::<f64, Z, R>::zeros();
+    h_r.fixed_view_mut::<Z, 3>(0, 0).copy_from(&lin.d_robot);
+    let mut h_l = lin.d_landmark;
+    if let Some(g) = gauge {
+        (h_r, h_l) = g.constrain(Block::Robot, landmark, &h_r, &h_l);
+    }
+    Ok((y, h_r, h_l))
 }

@@ -61,21 +61,18 @@ impl<S: Sensing<Z>, const Z: usize> StepSource<S::Setting, 2, Z> for SimSource<S
         Some(self.sim.total_steps())
     }
 
-    /// The faults that start within the run (a fault scheduled after its end never
-    /// happens), each ending at the run's end at the latest.
+    /// The faults (the scenario reader keeps every one within the run).
     fn events(&self) -> Vec<Event> {
         let dt = self.sim.dt();
-        let last = self.sim.total_steps() - 1;
         self.sim
             .faults()
             .iter()
-            .filter(|f| f.first_step < last)
             .map(|f| Event {
                 // Motion step m runs from m·dt to (m + 1)·dt, so steps [first, end) span
                 // [first·dt, end·dt]: the records they move are those at (first + 1)·dt to
                 // end·dt.
                 start: f.first_step as f64 * dt,
-                end: f.end_step.min(last) as f64 * dt,
+                end: f.end_step as f64 * dt,
                 label: f.kind.as_str().into(),
             })
             .collect()

@@ -2,41 +2,11 @@
 //! pairs of the wrong length, a true path that leaves the world, endless files, and the
 //! camera outage; each refused with an error naming the key (or file) and the limit.
 
-use nalgebra::Matrix3;
-use vslam_eval::RunOptions;
-use vslam_map::{Slam, StepSource};
+mod common;
+
+use common::{edited, parse_err, run};
 use vslam_sim::scenario::{FaultConfig, WorldConfig};
-use vslam_sim::{Scenario, SimError, SimSource, Simulator};
-
-/// The default scenario with `old` replaced by `new` (which must occur exactly once).
-fn edited(old: &str, new: &str) -> String {
-    let text = Scenario::default_toml();
-    assert_eq!(
-        text.matches(old).count(),
-        1,
-        "`{old}` is not unique in the default"
-    );
-    text.replacen(old, new, 1)
-}
-
-fn parse_err(text: &str) -> SimError {
-    Scenario::from_toml_str(text).expect_err("the scenario should be rejected")
-}
-
-/// The scenario's run through the PTZ pipeline it configures.
-fn run(s: &Scenario) -> vslam_eval::RunResult {
-    let mut source = SimSource::new(Simulator::ptz(s).unwrap());
-    let sim = source.simulator();
-    let mut slam = Slam::new(
-        *sim.motion_model(),
-        *sim.camera(),
-        s.slam.clone(),
-        source.start(),
-        Matrix3::zeros(),
-    )
-    .unwrap();
-    vslam_eval::run(&mut slam, &mut source, &RunOptions::default(), |_| {}).unwrap()
-}
+use vslam_sim::{Scenario, SimError, Simulator};
 
 /// The limits of issue 17's reproducers: each value used to be accepted and gave a run
 /// that never ends; now each is an error naming the key and the limit, before any work.

@@ -1,32 +1,18 @@
 //! Scenario parsing and validation: the default parses and round-trips; unknown keys,
 //! missing keys and out-of-range values are errors naming the dotted key.
 
-use nalgebra::Matrix3;
-use vslam_eval::RunOptions;
 use vslam_map::{
-    Association, FaultRecovery, Jacobians, MapError, PastPose, Recovery, Slam, SlamConfig,
-    StepSource, UpdateConfig,
+    Association, FaultRecovery, Jacobians, MapError, PastPose, Recovery, SlamConfig, UpdateConfig,
 };
 use vslam_sim::scenario::{FaultConfig, PanTiltConfig, WorldConfig};
-use vslam_sim::{Scenario, SimError, SimSource, Simulator};
+use vslam_sim::{Scenario, SimError, Simulator};
+
+mod common;
+
+use common::{edited, parse_err, run};
 
 fn default_text() -> &'static str {
     Scenario::default_toml()
-}
-
-/// The default scenario with `old` replaced by `new` (which must occur exactly once).
-fn edited(old: &str, new: &str) -> String {
-    let text = default_text();
-    assert_eq!(
-        text.matches(old).count(),
-        1,
-        "`{old}` is not unique in the default"
-    );
-    text.replacen(old, new, 1)
-}
-
-fn parse_err(text: &str) -> SimError {
-    Scenario::from_toml_str(text).expect_err("the scenario should be rejected")
 }
 
 #[test]
@@ -516,22 +502,6 @@ fn every_slam_config_error_is_named_under_slam() {
     let mut s = Scenario::default_scenario();
     s.slam.recovery = Recovery::Off;
     s.validate().unwrap();
-}
-
-/// The scenario's run through the PTZ pipeline it configures (as the `vslam sim` command
-/// wires it).
-fn run(s: &Scenario) -> vslam_eval::RunResult {
-    let mut source = SimSource::new(Simulator::ptz(s).unwrap());
-    let sim = source.simulator();
-    let mut slam = Slam::new(
-        *sim.motion_model(),
-        *sim.camera(),
-        s.slam.clone(),
-        source.start(),
-        Matrix3::zeros(),
-    )
-    .unwrap();
-    vslam_eval::run(&mut slam, &mut source, &RunOptions::default(), |_| {}).unwrap()
 }
 
 /// The default scenario, 3 s long, with one 0.5 s lift from `at`.
