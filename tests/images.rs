@@ -60,6 +60,15 @@ fn the_rendered_default_scenario_runs_from_images_and_beats_its_odometry() {
         m.matches_accepted
     );
     assert!(m.landmarks_duplicate as f64 <= 0.05 * m.landmarks_mapped as f64);
+    // Anchored to the exactly known start: the tracks of the start's pan sweep live on
+    // to their second view (63 % within 0.1 m when a returning track ended at its first
+    // miss).
+    assert!(
+        m.landmarks_within_10cm as f64 >= 0.9 * m.landmarks_mapped as f64,
+        "{} of {} within 0.1 m",
+        m.landmarks_within_10cm,
+        m.landmarks_mapped
+    );
     assert!(
         m.ate_estimate_m <= 0.25 * m.ate_odometry_m,
         "ATE {} vs odometry {}",
@@ -72,9 +81,9 @@ fn the_rendered_default_scenario_runs_from_images_and_beats_its_odometry() {
 }
 
 /// Seed 2 of the rendered default scenario meets the landmark target (≥ 90 % within
-/// 0.1 m of the true point under their corner; seeds 1–4 do, seed 0 does not: README), and
-/// every mapped landmark is accounted for: judged as a world landmark, judged at the point
-/// under its corner (a corner of the scenery), or said to be neither.
+/// 0.1 m of the true point under their corner; seeds 0–9 do: README), and every mapped
+/// landmark is accounted for: judged as a world landmark, judged at the point under its
+/// corner (a corner of the scenery), or said to be neither.
 #[test]
 fn seed_2_maps_its_landmarks_within_10_cm() {
     let mut s = Scenario::default_scenario();

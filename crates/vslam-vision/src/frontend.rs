@@ -34,7 +34,8 @@ pub struct FrontEndOptions {
     /// The search when the predictions look lost (off: `None`).
     pub lost: Option<LostSearch>,
     /// How long a track that left the image is looked for again where the camera's
-    /// motion brings it back \[frames\] (0: a track that leaves is ended).
+    /// motion brings it back \[frames\] (0: a track that leaves is ended); one back in
+    /// view but not found is looked for in the next images, up to this limit.
     pub dormant_frames: u32,
     /// How long a track lost inside the image (its corner not detected or not
     /// recognized) is looked for again \[frames\] (0: a lost track is ended); once the
@@ -613,10 +614,13 @@ impl FrontEnd {
                     // previous image (this one is already where it is).
                     revived_tracks.push((track, z));
                 }
-                // Lost in view: looked for again, up to its limit.
-                None if missed => self.dormant.push(Dormant { track, ago, missed }),
-                // Back in view but not found: seen no more.
-                None => expired.push(track.id),
+                // Not found (lost in view, or back in view but its corner not detected
+                // yet, say at the image's edge or hidden for a frame): looked for again,
+                // up to its limit. Ending a returning track at its first miss lost most
+                // of the tracks of the start's pan sweep, and with them the views from
+                // the exactly known start pose (seed 0 of the rendered default scenario:
+                // 63 % of the landmarks within 0.1 m, against 98 %).
+                None => self.dormant.push(Dormant { track, ago, missed }),
             }
         }
         Ok(Revival {
