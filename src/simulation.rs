@@ -2,10 +2,13 @@
 //! the PTZ pipeline configured by the scenario's `[slam]` table, the runner, and Monte
 //! Carlo over seeds.
 
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, SMatrix, SVector};
 use serde::Serialize;
 use vslam_eval::{MonteCarloResult, RunOptions, RunResult};
+use vslam_geometry::PanTilt;
 use vslam_map::{Slam, StepSource};
+use vslam_sensors::{BIAS_OMEGA, CalibratedUnicycle, PtzCamera, SCALE_OMEGA, SCALE_V, Unicycle};
+use vslam_sim::scenario::OdometryNoiseConfig;
 use vslam_sim::{FrontEndStats, ImageSource, Overlay, Scenario, SimSource, Simulator};
 use vslam_vision::FrontEndOptions;
 
@@ -19,6 +22,113 @@ pub struct SimInfo {
     /// What the image front end did, for a run from rendered images.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub front_end: Option<FrontEndStats>,
+    /// What the filter learned of the odometry, for a run with `[calibration]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<LearnedCalibration>,
+}
+
+/// One calibration state at the end of a run: the estimate, its σ, and the simulated
+/// truth (the scenario's `[odometry]` error).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LearnedValue {
+    /// The final estimate.
+    pub estimate: f64,
+    /// Its standard deviation.
+    pub sigma: f64,
+    /// The simulated truth.
+    pub truth: f64,
+}
+
+impl LearnedValue {
+    /// |estimate − truth| in σ's (infinite for a wrong value known exactly, 0 for a
+    /// right one).
+    pub fn sigmas_off(&self) -> f64 {
+        let e = (self.estimate - self.truth).abs();
+        if e == 0.0 { 0.0 } else { e / self.sigma }
+    }
+}
+
+/// The odometry calibration the filter ended with ([`vslam_sensors::CalibratedUnicycle`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LearnedCalibration {
+    /// s_v: true forward velocity over reported.
+    pub scale_v: LearnedValue,
+    /// s_ω: true turn rate over reported.
+    pub scale_omega: LearnedValue,
+    /// b_ω \[rad/s\].
+    pub bias_omega: LearnedValue,
+}
+
+impl LearnedCalibration {
+    fn of(x: &SVector<f64, 6>, p: &SMatrix<f64, 6, 6>, odometry: &OdometryNoiseConfig) -> Self {
+        let value = |i: usize, truth: f64| LearnedValue {
+            estimate: x[i],
+            sigma: p[(i, i)].max(0.0).sqrt(),
+            truth,
+        };
+        Self {
+            scale_v: value(SCALE_V, odometry.scale_v),
+            scale_omega: value(SCALE_OMEGA, odometry.scale_omega),
+            bias_omega: value(BIAS_OMEGA, odometry.bias_omega),
+        }
+    }
+}
+
+/// A simulation run: its result and, with `[calibration]`, what the filter learned.
+#[derive(Debug, Clone)]
+pub struct SimRun {
+    /// The run and its evaluation.
+    pub result: RunResult,
+    /// The learned odometry calibration (runs with `[calibration]`).
+    pub calibration: Option<LearnedCalibration>,
+}
+
+/// Runs the PTZ pipeline over `source` with the scenario's `[slam]` configuration, the
+/// simulator's odometry model and camera, from the exactly known start; with
+/// `[calibration]` the robot state carries the odometry's scales and bias.
+fn run_source<S>(
+    scenario: &Scenario,
+    motion: Unicycle,
+    camera: PtzCamera,
+    source: &mut S,
+    progress: impl FnMut(u64),
+) -> Result<SimRun, Error>
+where
+    S: StepSource<PanTilt, 2, 2>,
+{
+    let start = source.start();
+    let options = RunOptions::default();
+    match &scenario.calibration {
+        None => {
+            let mut slam = Slam::new(
+                motion,
+                camera,
+                scenario.slam.clone(),
+                start,
+                Matrix3::zeros(),
+            )?;
+            let result = vslam_eval::run(&mut slam, source, &options, progress)?;
+            Ok(SimRun {
+                result,
+                calibration: None,
+            })
+        }
+        Some(c) => {
+            let model = CalibratedUnicycle::new(motion, c.walk)?;
+            let (x0, p0) = c.prior.start(&start)?;
+            let mut slam = Slam::new(model, camera, scenario.slam.clone(), x0, p0)?;
+            let result = vslam_eval::run(&mut slam, source, &options, progress)?;
+            let calibration = Some(LearnedCalibration::of(
+                &slam.robot_state(),
+                &slam.robot_covariance(),
+                &scenario.odometry,
+            ));
+            Ok(SimRun {
+                result,
+                calibration,
+            })
+        }
+    }
 }
 
 /// A run from rendered images: the run, what the front end did, and its pictures.
@@ -26,6 +136,8 @@ pub struct SimInfo {
 pub struct ImagesRun {
     /// The run and its evaluation.
     pub result: RunResult,
+    /// The learned odometry calibration (runs with `[calibration]`).
+    pub calibration: Option<LearnedCalibration>,
     /// The front end's counts.
     pub stats: FrontEndStats,
     /// The pictures of the front end's work (every `images.overlay_every` frames).
@@ -59,16 +171,11 @@ pub fn sim_front_end() -> FrontEndOptions {
 pub fn run_images(scenario: &Scenario, progress: impl FnMut(u64)) -> Result<ImagesRun, Error> {
     let mut source = ImageSource::new(scenario, sim_front_end())?;
     let sim = source.simulator();
-    let mut slam = Slam::new(
-        *sim.motion_model(),
-        *sim.camera(),
-        scenario.slam.clone(),
-        source.start(),
-        Matrix3::zeros(),
-    )?;
-    let result = vslam_eval::run(&mut slam, &mut source, &RunOptions::default(), progress)?;
+    let (motion, camera) = (*sim.motion_model(), *sim.camera());
+    let run = run_source(scenario, motion, camera, &mut source, progress)?;
     Ok(ImagesRun {
-        result,
+        result: run.result,
+        calibration: run.calibration,
         stats: source.stats(),
         overlays: source.take_overlays(),
     })
@@ -98,13 +205,34 @@ pub fn setup(scenario: &Scenario) -> Result<(PtzSlam, SimSource<vslam_sim::PtzSe
 /// # Errors
 /// As [`setup`], and the runner's errors.
 pub fn run(scenario: &Scenario, progress: impl FnMut(u64)) -> Result<RunResult, Error> {
-    let (mut slam, mut source) = setup(scenario)?;
-    Ok(vslam_eval::run(
-        &mut slam,
-        &mut source,
-        &RunOptions::default(),
-        progress,
-    )?)
+    Ok(run_calibrated(scenario, progress)?.result)
+}
+
+/// Runs a scenario as [`run`] does, and returns with the run what the filter learned of
+/// the odometry when the scenario has a `[calibration]` table.
+///
+/// ```
+/// use vslam::sim::Scenario;
+/// let text = Scenario::default_toml()
+///     .replace("duration = 120.0", "duration = 30.0")
+///     .replace("at = 30.0", "at = 12.0")
+///     .replace("at = 75.0", "at = 20.0")
+///     .replace("scale_v = 1.0", "scale_v = 1.05")
+///     + "[calibration]\n";
+/// let run = vslam::simulation::run_calibrated(&Scenario::from_toml_str(&text)?, |_| {})?;
+/// let s_v = run.calibration.unwrap().scale_v;
+/// assert_eq!(s_v.truth, 1.05);
+/// assert!(s_v.sigma < 0.1, "the prior's 10 % shrinks: σ {}", s_v.sigma);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
+///
+/// # Errors
+/// As [`run`].
+pub fn run_calibrated(scenario: &Scenario, progress: impl FnMut(u64)) -> Result<SimRun, Error> {
+    let mut source = SimSource::new(Simulator::ptz(scenario)?);
+    let sim = source.simulator();
+    let (motion, camera) = (*sim.motion_model(), *sim.camera());
+    run_source(scenario, motion, camera, &mut source, progress)
 }
 
 /// Runs a scenario with the seeds `first_seed, first_seed + 1, …` (`runs` of them) and

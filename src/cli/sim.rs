@@ -28,15 +28,13 @@ pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, images: bool, out: &P
         s.images = Some(vslam_sim::scenario::ImagesConfig::default());
     }
     let pb = bar(s.step_count() + 1, "sim");
-    let (result, front_end) = if s.images.is_some() {
+    let (result, front_end, calibration) = if s.images.is_some() {
         let run = vslam::simulation::run_images(&s, |done| pb.set_position(done))?;
         write_overlays(out, &run.overlays)?;
-        (run.result, Some(run.stats))
+        (run.result, Some(run.stats), run.calibration)
     } else {
-        (
-            vslam::simulation::run(&s, |done| pb.set_position(done))?,
-            None,
-        )
+        let run = vslam::simulation::run_calibrated(&s, |done| pb.set_position(done))?;
+        (run.result, None, run.calibration)
     };
     pb.finish_and_clear();
     write_run_outputs(
@@ -45,6 +43,7 @@ pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, images: bool, out: &P
         &SimInfo {
             seed: s.seed,
             front_end,
+            calibration,
         },
     )
     .with_context(|| format!("writing the outputs to {}", out.display()))?;
@@ -101,6 +100,20 @@ pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, images: bool, out: &P
             m.observations.unverified_matches,
             m.landmarks_within_10cm,
             m.landmarks_duplicate,
+        );
+    }
+    if let Some(c) = &calibration {
+        let show = |name: &str, v: &vslam::simulation::LearnedValue| {
+            format!(
+                "{name} {:.4} ± {:.4} (true {})",
+                v.estimate, v.sigma, v.truth
+            )
+        };
+        table += &format!(
+            "  odometry calibration learned: {}, {}, {}\n",
+            show("s_v", &c.scale_v),
+            show("s_ω", &c.scale_omega),
+            show("b_ω [rad/s]", &c.bias_omega)
         );
     }
     table += &reasons("", &m.undefined);

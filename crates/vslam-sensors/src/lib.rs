@@ -26,6 +26,7 @@
 //! assert!((init.landmark - landmark).norm() < 1e-9);
 //! ```
 
+mod calibrated;
 mod epipolar;
 mod error;
 mod inverse_depth;
@@ -36,6 +37,10 @@ pub mod testing;
 mod traits;
 mod unicycle;
 
+pub use calibrated::{
+    BIAS_OMEGA, CALIBRATED_STATE, CalibratedUnicycle, CalibrationPrior, CalibrationWalk,
+    SCALE_OMEGA, SCALE_V,
+};
 pub use epipolar::{DepthRange, ImageSegment, ViewTrail};
 pub use error::SensorError;
 pub use inverse_depth::{InverseDepthBearing, InverseDepthLandmark, TwoViewInverseDepth};

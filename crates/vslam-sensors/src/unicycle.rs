@@ -115,7 +115,12 @@ impl Unicycle {
         Ok(Pose2::new(s[0], s[1], s[2]))
     }
 
-    fn check(state: &Vector3<f64>, u: &Vector2<f64>, dt: f64) -> Result<(), SensorError> {
+    /// Checks a pose, a control and a step (finite; `dt` ≥ 0), naming the bad value.
+    pub(crate) fn check(
+        state: &Vector3<f64>,
+        u: &Vector2<f64>,
+        dt: f64,
+    ) -> Result<(), SensorError> {
         finite_pose(&Pose2::new(state[0], state[1], state[2]))?;
         finite("odometry v", u[0])?;
         finite("odometry omega", u[1])?;

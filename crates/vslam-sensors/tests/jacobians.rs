@@ -7,7 +7,8 @@ use proptest::prelude::*;
 use vslam_geometry::{PanTilt, Pose2, check_jacobian, strategies};
 use vslam_sensors::testing::{check_inverse_model, check_motion_model, check_observation_model};
 use vslam_sensors::{
-    BearingOnly, InverseModel, ObservationModel, PtzCamera, RangeBearing, Unicycle, View,
+    BearingOnly, CalibratedUnicycle, CalibrationWalk, InverseModel, ObservationModel, PtzCamera,
+    RangeBearing, Unicycle, UnicycleNoise, View,
 };
 
 const TOL: f64 = 1e-6;
@@ -110,6 +111,22 @@ proptest! {
     #[test]
     fn unicycle_jacobians(pose in strategies::pose2(50.0), v in -2.0f64..2.0, w in -3.0f64..3.0, dt in 0.0f64..1.0) {
         check_motion_model(&Unicycle::default(), &pose.to_vector(), &Vector2::new(v, w), dt, TOL).map_err(|e| TestCaseError::fail(e.to_string()))?;
+    }
+
+    #[test]
+    fn calibrated_unicycle_jacobians(
+        pose in strategies::pose2(50.0),
+        scales in (0.5f64..2.0, 0.5f64..2.0, -0.2f64..0.2),
+        v in -2.0f64..2.0,
+        w in -3.0f64..3.0,
+        dt in 0.0f64..1.0,
+    ) {
+        let model = CalibratedUnicycle::new(
+            Unicycle::new(UnicycleNoise { k_v: 0.05, k_omega: 0.05, ..UnicycleNoise::default() }).unwrap(),
+            CalibrationWalk { bias_omega: 1e-3, ..CalibrationWalk::default() },
+        ).unwrap();
+        let x = nalgebra::SVector::from([pose.x, pose.y, pose.theta, scales.0, scales.1, scales.2]);
+        check_motion_model(&model, &x, &Vector2::new(v, w), dt, TOL).map_err(|e| TestCaseError::fail(e.to_string()))?;
     }
 
     #[test]

@@ -6,17 +6,19 @@
 //! covers the motion from t = (k−1)·dt to k·dt and the image taken at k·dt:
 //!
 //! - the true pose integrates the **true velocities** with [`Unicycle::propagate_pose`];
-//! - the odometry reports the **wheel velocities** plus zero-mean Gaussian noise with
-//!   σ_v² = sigma_v² + (k_v v)², σ_ω² = sigma_omega² + (k_ω ω)² (eq. 5). Normally the true
-//!   velocities are the wheel velocities (the commanded ones), so the filter's model
-//!   "true = reported + noise" holds exactly;
+//! - the odometry reports the **wheel velocities** through its systematic errors
+//!   (v / `scale_v`, (ω − `bias_omega`) / `scale_omega`; by default exact) plus zero-mean
+//!   Gaussian noise with σ_v² = sigma_v² + (k_v v)², σ_ω² = sigma_omega² + (k_ω ω)²
+//!   (eq. 5). Normally the true velocities are the wheel velocities (the commanded ones),
+//!   so without systematic errors the filter's model "true = reported + noise" holds
+//!   exactly, and with them the self-calibrating model's does;
 //! - faults break this on purpose: in a **slip** the true velocities are
 //!   (v_factor·v, omega_factor·ω) of the wheel velocities; in a **lift** the robot is
 //!   carried by (dx, dy, dθ) (spread evenly over the event's steps) while the wheels are
 //!   still, so the odometry reports only its noise around zero; in an **outage** the
 //!   frames of the event's steps are empty while motion and odometry go on as usual.
 
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -420,15 +422,14 @@ impl<S: Sensing<Z>, const Z: usize> Simulator<S, Z> {
         (step.velocity, odometry, step.fault.map(|f| f.kind))
     }
 
-    /// Wheel velocities plus the eq. 5 noise (as the model gives it for a step of `dt`).
+    /// Wheel velocities through the odometry's scale and bias errors (exact with the
+    /// defaults), plus the eq. 5 noise (as the model gives it for a step of `dt`).
     fn noisy(&mut self, wheels: Odometry, dt: f64) -> Odometry {
-        let n = self.model.control_noise_for(&wheels.to_vector(), dt);
+        let (v, omega) = self.scenario.odometry.reported(wheels.v, wheels.omega);
+        let n = self.model.control_noise_for(&Vector2::new(v, omega), dt);
         let ev: f64 = self.odometry_rng.sample(StandardNormal);
         let ew: f64 = self.odometry_rng.sample(StandardNormal);
-        Odometry::new(
-            wheels.v + n[(0, 0)].sqrt() * ev,
-            wheels.omega + n[(1, 1)].sqrt() * ew,
-        )
+        Odometry::new(v + n[(0, 0)].sqrt() * ev, omega + n[(1, 1)].sqrt() * ew)
     }
 }
 

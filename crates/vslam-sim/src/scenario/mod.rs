@@ -9,7 +9,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use vslam_geometry::{MountOffsets, Pose2};
-use vslam_sensors::{ImageSize, Intrinsics, PixelNoise, PtzCamera, UnicycleNoise};
+use vslam_sensors::{
+    CalibrationPrior, CalibrationWalk, ImageSize, Intrinsics, PixelNoise, PtzCamera, UnicycleNoise,
+};
 
 use crate::SimError;
 
@@ -85,6 +87,25 @@ pub struct Scenario {
     /// Run from rendered images instead of labelled pixels (absent: labelled pixels).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub images: Option<ImagesConfig>,
+    /// Odometry self-calibration: the filter's robot state carries the odometry's scale
+    /// factors and turn-rate bias ([`vslam_sensors::CalibratedUnicycle`]); absent: the
+    /// pose alone, the odometry taken as exact but for its noise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<CalibrationConfig>,
+}
+
+/// The `[calibration]` table: the calibration states' prior and random walk (absent keys
+/// take [`CalibrationPrior::default`] and [`CalibrationWalk::default`]: scales known to
+/// 10 %, drifting 1e-4 /√s, no bias).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationConfig {
+    /// The start: nominal values with these σ's.
+    #[serde(default)]
+    pub prior: CalibrationPrior,
+    /// The random walk.
+    #[serde(default)]
+    pub walk: CalibrationWalk,
 }
 
 /// The start pose and the initialization phase: the robot stands still at the start for
@@ -226,7 +247,11 @@ fn default_heading_gain() -> f64 {
     2.0
 }
 
-/// Odometry velocity noise (paper eq. 5); the fields of [`UnicycleNoise`].
+/// Odometry velocity noise (paper eq. 5; the fields of [`UnicycleNoise`]) and the
+/// odometry's systematic errors: the wheels report v = v_true / `scale_v` and
+/// ω = (ω_true − `bias_omega`) / `scale_omega`, before the noise, so the factors a
+/// self-calibrating filter ([`vslam_sensors::CalibratedUnicycle`]) should learn are
+/// exactly these. The defaults (1, 1, 0) report the true velocities.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OdometryNoiseConfig {
@@ -244,9 +269,26 @@ pub struct OdometryNoiseConfig {
     /// of dt is σ²·reference_dt/dt); absent: the paper's per-step noise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reference_dt: Option<f64>,
+    /// True forward velocity over reported, in [0.5, 2].
+    #[serde(default = "one")]
+    pub scale_v: f64,
+    /// True turn rate over reported (after the bias), in [0.5, 2].
+    #[serde(default = "one")]
+    pub scale_omega: f64,
+    /// Turn rate the wheels do not report \[rad/s\], in [−0.5, 0.5].
+    #[serde(default)]
+    pub bias_omega: f64,
 }
 
 impl OdometryNoiseConfig {
+    /// What the wheels report for the true velocities, before the noise (see the type).
+    pub fn reported(&self, v_true: f64, omega_true: f64) -> (f64, f64) {
+        (
+            v_true / self.scale_v,
+            (omega_true - self.bias_omega) / self.scale_omega,
+        )
+    }
+
     /// As the sensor crate's noise type.
     pub fn to_noise(&self) -> UnicycleNoise {
         UnicycleNoise {

@@ -66,6 +66,23 @@ impl Scenario {
         if let Some(r) = o.reference_dt {
             positive("odometry.reference_dt", r)?;
         }
+        in_range("odometry.scale_v", o.scale_v, 0.5, 2.0)?;
+        in_range("odometry.scale_omega", o.scale_omega, 0.5, 2.0)?;
+        in_range("odometry.bias_omega", o.bias_omega, -0.5, 0.5)?;
+        if let Some(c) = &self.calibration {
+            non_negative("calibration.prior.sigma_scale_v", c.prior.sigma_scale_v)?;
+            non_negative(
+                "calibration.prior.sigma_scale_omega",
+                c.prior.sigma_scale_omega,
+            )?;
+            non_negative(
+                "calibration.prior.sigma_bias_omega",
+                c.prior.sigma_bias_omega,
+            )?;
+            non_negative("calibration.walk.scale_v", c.walk.scale_v)?;
+            non_negative("calibration.walk.scale_omega", c.walk.scale_omega)?;
+            non_negative("calibration.walk.bias_omega", c.walk.bias_omega)?;
+        }
         self.validate_faults()?;
         self.validate_camera()?;
         self.validate_pan_tilt()?;

@@ -1,0 +1,297 @@
+//! Unicycle odometry that calibrates itself: the robot state carries the odometry's scale
+//! factors and turn-rate bias, estimated by the filter like the pose.
+//!
+//! State x = (x, y, θ, s_v, s_ω, b_ω). The reported velocities u = (v, ω) relate to the
+//! true ones by v_true = s_v·v and ω_true = s_ω·ω + b_ω, so
+//! x' = x + s_v v cos θ T, y' = y + s_v v sin θ T, θ' = θ + (s_ω ω + b_ω) T, and the three
+//! calibration states follow a random walk (variance `walk²·T` per step). The reported
+//! velocities carry [`Unicycle`]'s noise (paper eq. 5). A calibration state whose prior
+//! variance and walk are both zero stays exactly at its start value: with the bias's at
+//! zero the model is the scale-only one, and with all three it is [`Unicycle`] itself.
+//!
+//! **When it learns the truth.** The readings are the model's inputs, and their noise is
+//! in the regressor of the scales (errors in variables). When the noise is proportional to
+//! the motion (`k_v`, `k_omega`: an encoder's), a reading of a still or straight-driving
+//! robot is exact and the scales are learned (the default room with 5 % and 3 % scale
+//! errors and noise k = 0.05 over a floor of 0.002: s_v 1.0514 ± 0.0042, s_ω
+//! 1.0264 ± 0.0037). A constant noise floor (`sigma_v`, `sigma_omega`) makes every
+//! reading of a robot that is not turning pure noise; the filter regresses the camera's
+//! "no turn" on it and drives s_ω towards 0 (the default room's floor of 0.03 rad/s:
+//! s_ω 0.24 ± 0.015 for a true 1.03). Tempering the scale's regressor by the reading's
+//! signal-to-floor ratio made it worse (−0.07). The cure is to make the true velocities
+//! states and the readings observations of them; not done.
+//!
+//! ```
+//! use nalgebra::Vector2;
+//! use vslam_geometry::Pose2;
+//! use vslam_sensors::{CalibratedUnicycle, CalibrationPrior, MotionModel, testing};
+//!
+//! let model = CalibratedUnicycle::default();
+//! let (x, p) = CalibrationPrior::default().start(&Pose2::identity())?;
+//! assert_eq!((x[3], x[4], x[5]), (1.0, 1.0, 0.0));
+//! assert!(p[(3, 3)] > 0.0 && p[(0, 0)] == 0.0);
+//! // Both Jacobians against numeric differences, at a state with 5 % scale error:
+//! let x = nalgebra::SVector::from([1.0, 2.0, 0.3, 1.05, 0.97, 0.01]);
+//! let err = testing::check_motion_model(&model, &x, &Vector2::new(0.4, 0.2), 0.1, 1e-6)?;
+//! assert!(err < 1e-6);
+//! # Ok::<(), vslam_sensors::SensorError>(())
+//! ```
+
+use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
+use vslam_geometry::{Pose2, wrap_angle};
+
+use crate::error::{finite, finite_pose, non_negative};
+use crate::{MotionLinearization, MotionModel, SensorError, Unicycle};
+
+/// The size of [`CalibratedUnicycle`]'s robot state: (x, y, θ, s_v, s_ω, b_ω).
+pub const CALIBRATED_STATE: usize = 6;
+
+/// Index of s_v, the forward-velocity scale, in the robot state.
+pub const SCALE_V: usize = 3;
+/// Index of s_ω, the turn-rate scale, in the robot state.
+pub const SCALE_OMEGA: usize = 4;
+/// Index of b_ω, the turn-rate bias \[rad/s\], in the robot state.
+pub const BIAS_OMEGA: usize = 5;
+
+/// The random walk of the calibration states, as densities: over a step of T seconds a
+/// state's variance grows by `walk² · T`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationWalk {
+    /// Of s_v \[1/√s\].
+    pub scale_v: f64,
+    /// Of s_ω \[1/√s\].
+    pub scale_omega: f64,
+    /// Of b_ω \[rad/s/√s\].
+    pub bias_omega: f64,
+}
+
+impl Default for CalibrationWalk {
+    /// Slow drifts (1e-4 /√s: 0.1 % over 100 s) and no bias.
+    fn default() -> Self {
+        Self {
+            scale_v: 1e-4,
+            scale_omega: 1e-4,
+            bias_omega: 0.0,
+        }
+    }
+}
+
+/// Where the calibration states start: at their nominal values (scales 1, bias 0) with
+/// these standard deviations.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationPrior {
+    /// σ of s_v at the start (dimensionless).
+    pub sigma_scale_v: f64,
+    /// σ of s_ω at the start (dimensionless).
+    pub sigma_scale_omega: f64,
+    /// σ of b_ω at the start \[rad/s\]; 0 (with a zero walk) leaves the bias out.
+    pub sigma_bias_omega: f64,
+}
+
+impl Default for CalibrationPrior {
+    /// Scales known to 10 % (1σ), no bias.
+    fn default() -> Self {
+        Self {
+            sigma_scale_v: 0.1,
+            sigma_scale_omega: 0.1,
+            sigma_bias_omega: 0.0,
+        }
+    }
+}
+
+impl CalibrationPrior {
+    /// Checks the σ's (finite, ≥ 0); the error names the first bad one and its value.
+    pub fn validate(&self) -> Result<(), SensorError> {
+        non_negative("sigma_scale_v", self.sigma_scale_v)?;
+        non_negative("sigma_scale_omega", self.sigma_scale_omega)?;
+        non_negative("sigma_bias_omega", self.sigma_bias_omega)
+    }
+
+    /// The robot state at `pose` with nominal calibration, and its covariance: the pose
+    /// known exactly (as the paper starts), the calibration states with these σ's.
+    ///
+    /// # Errors
+    /// A non-finite pose; a σ that is negative or not finite (naming it).
+    pub fn start(
+        &self,
+        pose: &Pose2,
+    ) -> Result<(SVector<f64, CALIBRATED_STATE>, SMatrix<f64, 6, 6>), SensorError> {
+        finite_pose(pose)?;
+        self.validate()?;
+        let x = SVector::from([pose.x, pose.y, pose.theta, 1.0, 1.0, 0.0]);
+        let mut p = SMatrix::zeros();
+        p[(SCALE_V, SCALE_V)] = self.sigma_scale_v.powi(2);
+        p[(SCALE_OMEGA, SCALE_OMEGA)] = self.sigma_scale_omega.powi(2);
+        p[(BIAS_OMEGA, BIAS_OMEGA)] = self.sigma_bias_omega.powi(2);
+        Ok((x, p))
+    }
+}
+
+/// The unicycle with odometry scale factors and a turn-rate bias in its state (see the
+/// module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CalibratedUnicycle {
+    /// The reported velocities' noise (paper eq. 5), as for [`Unicycle`].
+    pub odometry: Unicycle,
+    /// The calibration states' random walk.
+    pub walk: CalibrationWalk,
+}
+
+impl CalibratedUnicycle {
+    /// A model from its parts; errors name a negative or non-finite parameter.
+    pub fn new(odometry: Unicycle, walk: CalibrationWalk) -> Result<Self, SensorError> {
+        let m = Self { odometry, walk };
+        m.validate()?;
+        Ok(m)
+    }
+
+    fn check(x: &SVector<f64, 6>, u: &Vector2<f64>, dt: f64) -> Result<(), SensorError> {
+        Unicycle::check(&x.fixed_rows::<3>(0).into_owned(), u, dt)?;
+        finite("scale_v", x[SCALE_V])?;
+        finite("scale_omega", x[SCALE_OMEGA])?;
+        finite("bias_omega", x[BIAS_OMEGA])?;
+        Ok(())
+    }
+
+    /// The true velocities (s_v·v, s_ω·ω + b_ω) the state implies for the readings u.
+    pub fn true_velocities(&self, x: &SVector<f64, 6>, u: &Vector2<f64>) -> (f64, f64) {
+        (x[SCALE_V] * u[0], x[SCALE_OMEGA] * u[1] + x[BIAS_OMEGA])
+    }
+}
+
+impl MotionModel<6, 2> for CalibratedUnicycle {
+    fn propagate(
+        &self,
+        x: &SVector<f64, 6>,
+        u: &Vector2<f64>,
+        dt: f64,
+    ) -> Result<SVector<f64, 6>, SensorError> {
+        Self::check(x, u, dt)?;
+        let (s, c) = x[2].sin_cos();
+        let (v, w) = self.true_velocities(x, u);
+        Ok(SVector::from([
+            x[0] + v * c * dt,
+            x[1] + v * s * dt,
+            wrap_angle(x[2] + w * dt),
+            x[SCALE_V],
+            x[SCALE_OMEGA],
+            x[BIAS_OMEGA],
+        ]))
+    }
+
+    fn linearize(
+        &self,
+        x: &SVector<f64, 6>,
+        u: &Vector2<f64>,
+        dt: f64,
+    ) -> Result<MotionLinearization<6, 2>, SensorError> {
+        let next = self.propagate(x, u, dt)?;
+        let (s, c) = x[2].sin_cos();
+        let (v, _) = self.true_velocities(x, u);
+        let mut d_state = SMatrix::<f64, 6, 6>::identity();
+        d_state[(0, 2)] = -v * s * dt;
+        d_state[(1, 2)] = v * c * dt;
+        d_state[(0, SCALE_V)] = u[0] * c * dt;
+        d_state[(1, SCALE_V)] = u[0] * s * dt;
+        d_state[(2, SCALE_OMEGA)] = u[1] * dt;
+        d_state[(2, BIAS_OMEGA)] = dt;
+        let mut d_control = SMatrix::<f64, 6, 2>::zeros();
+        d_control[(0, 0)] = x[SCALE_V] * c * dt;
+        d_control[(1, 0)] = x[SCALE_V] * s * dt;
+        d_control[(2, 1)] = x[SCALE_OMEGA] * dt;
+        Ok(MotionLinearization {
+            state: next,
+            d_state,
+            d_control,
+        })
+    }
+
+    fn control_noise(&self, u: &Vector2<f64>) -> Matrix2<f64> {
+        self.odometry.control_noise(u)
+    }
+
+    fn control_noise_for(&self, u: &Vector2<f64>, dt: f64) -> Matrix2<f64> {
+        self.odometry.control_noise_for(u, dt)
+    }
+
+    fn state_noise(&self, _x: &SVector<f64, 6>, dt: f64) -> SMatrix<f64, 6, 6> {
+        let mut q = SMatrix::zeros();
+        let dt = dt.max(0.0);
+        q[(SCALE_V, SCALE_V)] = self.walk.scale_v.powi(2) * dt;
+        q[(SCALE_OMEGA, SCALE_OMEGA)] = self.walk.scale_omega.powi(2) * dt;
+        q[(BIAS_OMEGA, BIAS_OMEGA)] = self.walk.bias_omega.powi(2) * dt;
+        q
+    }
+
+    fn validate(&self) -> Result<(), SensorError> {
+        self.odometry.validate()?;
+        non_negative("walk.scale_v", self.walk.scale_v)?;
+        non_negative("walk.scale_omega", self.walk.scale_omega)?;
+        non_negative("walk.bias_omega", self.walk.bias_omega)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn nominal_calibration_moves_like_the_unicycle() {
+        let m = CalibratedUnicycle::default();
+        let (x, _) = CalibrationPrior::default()
+            .start(&Pose2::new(1.0, -2.0, 0.4))
+            .unwrap();
+        let u = Vector2::new(0.7, -0.3);
+        let a = m.propagate(&x, &u, 0.1).unwrap();
+        let b = Unicycle::default()
+            .propagate(&x.fixed_rows::<3>(0).into_owned(), &u, 0.1)
+            .unwrap();
+        for i in 0..3 {
+            assert!((a[i] - b[i]).abs() < 1e-15, "{i}: {} vs {}", a[i], b[i]);
+        }
+    }
+
+    /// Noise proportional to the velocities only: no floor.
+    fn proportional() -> CalibratedUnicycle {
+        let noise = crate::UnicycleNoise {
+            sigma_v: 0.0,
+            sigma_omega: 0.0,
+            k_v: 0.05,
+            k_omega: 0.05,
+            reference_dt: None,
+        };
+        CalibratedUnicycle::new(Unicycle::new(noise).unwrap(), CalibrationWalk::default()).unwrap()
+    }
+
+    #[test]
+    fn scales_and_bias_act_on_the_true_velocities() {
+        let x = SVector::from([0.0, 0.0, 0.0, 1.05, 0.97, 0.02]);
+        let n = proportional()
+            .propagate(&x, &Vector2::new(1.0, 0.5), 2.0)
+            .unwrap();
+        assert!((n[0] - 2.1).abs() < 1e-12, "{}", n[0]);
+        assert!((n[2] - (0.97 * 0.5 + 0.02) * 2.0).abs() < 1e-12, "{}", n[2]);
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let m = CalibratedUnicycle::default();
+        let x = SVector::from([0.0, 0.0, 0.0, f64::NAN, 1.0, 0.0]);
+        let e = m.propagate(&x, &Vector2::zeros(), 0.1).unwrap_err();
+        assert!(e.to_string().contains("scale_v"), "{e}");
+        let bad = CalibrationWalk {
+            bias_omega: -1.0,
+            ..CalibrationWalk::default()
+        };
+        let e = CalibratedUnicycle::new(Unicycle::default(), bad).unwrap_err();
+        assert!(e.to_string().contains("walk.bias_omega"), "{e}");
+        let prior = CalibrationPrior {
+            sigma_scale_omega: f64::INFINITY,
+            ..CalibrationPrior::default()
+        };
+        let e = prior.start(&Pose2::identity()).unwrap_err();
+        assert!(e.to_string().contains("sigma_scale_omega"), "{e}");
+    }
+}

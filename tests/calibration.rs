@@ -1,0 +1,82 @@
+//! Odometry self-calibration in the simulation: the default room with scale errors of
+//! 5 % (v) and 3 % (ω) and encoder-like noise (proportional to the motion, a floor of
+//! 0.002), no faults. With `[calibration]` the filter learns most of each scale error and
+//! its ATE drops well below the uncalibrated filter's (seeds 0–19: median ratio to the
+//! odometry 0.11 against 0.29; README). The figures were not tuned on these seeds: the
+//! prior (10 %) and the walk (1e-4 /√s) are the defaults.
+
+use vslam::sim::Scenario;
+use vslam::simulation::run_calibrated;
+
+/// The default scenario without its faults, with encoder-like noise and scale errors;
+/// `calibrated` adds the `[calibration]` table.
+fn scenario(seed: u64, calibrated: bool) -> Scenario {
+    let text = Scenario::default_toml()
+        .replace("sigma_v = 0.03", "sigma_v = 0.002")
+        .replace("sigma_omega = 0.03", "sigma_omega = 0.002")
+        .replace("scale_v = 1.0", "scale_v = 1.05")
+        .replace("scale_omega = 1.0", "scale_omega = 1.03");
+    let mut s = Scenario::from_toml_str(&text).unwrap();
+    s.faults.clear();
+    s.seed = seed;
+    if calibrated {
+        s.calibration = Some(Default::default());
+    }
+    s
+}
+
+#[test]
+fn the_filter_learns_the_odometry_scales_and_beats_its_uncalibrated_self() {
+    let mut ratios = Vec::new();
+    for seed in 0..5 {
+        let with = run_calibrated(&scenario(seed, true), |_| {}).unwrap();
+        let without = run_calibrated(&scenario(seed, false), |_| {}).unwrap();
+        assert!(without.calibration.is_none());
+        let c = with.calibration.unwrap();
+        assert_eq!((c.scale_v.truth, c.scale_omega.truth), (1.05, 1.03));
+        // Most of each error is learned: what is left is under 30 % of it.
+        for (name, v, error) in [("s_v", c.scale_v, 0.05), ("s_ω", c.scale_omega, 0.03)] {
+            assert!(
+                (v.estimate - v.truth).abs() <= 0.3 * error,
+                "seed {seed}: {name} {} ± {} for {}",
+                v.estimate,
+                v.sigma,
+                v.truth
+            );
+            assert!(v.sigma > 0.0 && v.sigma < 0.1, "{name}: σ {}", v.sigma);
+        }
+        // No bias in the scenario, none in the prior: the bias state stays exactly 0.
+        assert_eq!((c.bias_omega.estimate, c.bias_omega.sigma), (0.0, 0.0));
+        let (a, b) = (&with.result.summary, &without.result.summary);
+        ratios.push(a.ate_estimate_m / b.ate_estimate_m);
+    }
+    ratios.sort_by(f64::total_cmp);
+    assert!(
+        ratios[2] < 0.6,
+        "ATE with / without calibration: {ratios:?}"
+    );
+}
+
+#[test]
+fn calibration_keys_are_checked_and_named() {
+    let base = Scenario::default_toml();
+    for (edit, key) in [
+        ("scale_v = 1.0", "odometry.scale_v"),
+        ("scale_omega = 1.0", "odometry.scale_omega"),
+        ("bias_omega = 0.0", "odometry.bias_omega"),
+    ] {
+        let name = edit.split(" = ").next().unwrap();
+        let bad = base.replace(edit, &format!("{name} = 3.0"));
+        let e = Scenario::from_toml_str(&bad).unwrap_err();
+        assert!(e.to_string().contains(key), "{e}");
+    }
+    let bad = format!("{base}\n[calibration]\nprior = {{ sigma_scale_v = -0.1 }}\n");
+    let e = Scenario::from_toml_str(&bad).unwrap_err();
+    assert!(
+        e.to_string().contains("calibration.prior.sigma_scale_v"),
+        "{e}"
+    );
+    let bad = format!("{base}\n[calibration]\nwalk = {{ scale_v = 1e-4, spin = 1 }}\n");
+    let e = Scenario::from_toml_str(&bad).unwrap_err();
+    assert!(e.to_string().contains("spin"), "{e}");
+}
