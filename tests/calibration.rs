@@ -2,7 +2,7 @@
 //! 5 % (v) and 3 % (ω) and encoder-like noise (proportional to the motion, a floor of
 //! 0.002), no faults. With `[calibration]` the filter learns most of each scale error and
 //! its ATE drops well below the uncalibrated filter's (seeds 0–19: median ratio to the
-//! odometry 0.11 against 0.29; README). The figures were not tuned on these seeds: the
+//! odometry 0.107 against 0.289; README). The figures were not tuned on these seeds: the
 //! prior (10 %) and the walk (1e-4 /√s) are the defaults.
 
 use vslam::sim::Scenario;

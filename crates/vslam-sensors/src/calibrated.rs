@@ -1,25 +1,29 @@
 //! Unicycle odometry that calibrates itself: the robot state carries the odometry's scale
 //! factors and turn-rate bias, estimated by the filter like the pose.
 //!
-//! State x = (x, y, θ, s_v, s_ω, b_ω). The reported velocities u = (v, ω) relate to the
-//! true ones by v_true = s_v·v and ω_true = s_ω·ω + b_ω, so
-//! x' = x + s_v v cos θ T, y' = y + s_v v sin θ T, θ' = θ + (s_ω ω + b_ω) T, and the three
-//! calibration states follow a random walk (variance `walk²·T` per step). The reported
-//! velocities carry [`Unicycle`]'s noise (paper eq. 5). A calibration state whose prior
-//! variance and walk are both zero stays exactly at its start value: with the bias's at
-//! zero the model is the scale-only one, and with all three it is [`Unicycle`] itself.
+//! State x = (x, y, θ, s_v, s_ω, b_ω). For readings u = (v, ω) well above the
+//! odometry's noise floor the true velocities are v_true = s_v·v and
+//! ω_true = s_ω·ω + b_ω. A reading within a few σ₀ of zero (σ₀: the floor, the constant
+//! parts `sigma_v`, `sigma_omega` of [`Unicycle`]'s noise over the step) is noise and
+//! says nothing about a scale, so the scale acts on the reading's signal part
+//! g(u) = u·L(u), L a smooth step from 0 to 1 around |u| = 3σ₀ (width 0.5σ₀):
 //!
-//! **When it learns the truth.** The readings are the model's inputs, and their noise is
-//! in the regressor of the scales (errors in variables). When the noise is proportional to
-//! the motion (`k_v`, `k_omega`: an encoder's), a reading of a still or straight-driving
-//! robot is exact and the scales are learned (the default room with 5 % and 3 % scale
-//! errors and noise k = 0.05 over a floor of 0.002: s_v 1.0514 ± 0.0042, s_ω
-//! 1.0264 ± 0.0037). A constant noise floor (`sigma_v`, `sigma_omega`) makes every
-//! reading of a robot that is not turning pure noise; the filter regresses the camera's
-//! "no turn" on it and drives s_ω towards 0 (the default room's floor of 0.03 rad/s:
-//! s_ω 0.24 ± 0.015 for a true 1.03). Tempering the scale's regressor by the reading's
-//! signal-to-floor ratio made it worse (−0.07). The cure is to make the true velocities
-//! states and the readings observations of them; not done.
+//! v_true = v + (s_v − 1)·g(v),  ω_true = ω + (s_ω − 1)·g(ω) + b_ω,
+//!
+//! and the pose moves as [`Unicycle`]'s does with these velocities. With no floor (noise
+//! proportional to the motion) g(u) = u and the model is the plain one. The calibration
+//! states follow a random walk (variance `walk²·T` per step); the readings carry
+//! [`Unicycle`]'s noise (paper eq. 5). A calibration state whose prior variance and walk
+//! are both zero stays at its start value: with the bias's at zero the model is the
+//! scale-only one, with all three it is [`Unicycle`] itself.
+//!
+//! **Why the gate.** The readings are the model's inputs, so their noise sits in the
+//! scales' regressor (errors in variables). When the robot stands still or drives
+//! straight, a reading above a constant floor is pure noise, and the filter regresses the
+//! camera's "no turn" on it, driving s_ω towards 0: the default room (floor 0.03 rad/s,
+//! true s_ω 1.03) ended at s_ω 0.24 ± 0.015 with the plain model, at −0.07 with the
+//! softer step u³ / (u² + σ₀²), and at 1.023 ± 0.006 with this gate (a hard cut at 2, 3
+//! or 5 σ₀ gave the same to 0.007).
 //!
 //! ```
 //! use nalgebra::Vector2;
@@ -156,10 +160,43 @@ impl CalibratedUnicycle {
     }
 
     /// The true velocities (s_v·v, s_ω·ω + b_ω) the state implies for the readings u.
-    pub fn true_velocities(&self, x: &SVector<f64, 6>, u: &Vector2<f64>) -> (f64, f64) {
-        (x[SCALE_V] * u[0], x[SCALE_OMEGA] * u[1] + x[BIAS_OMEGA])
+    pub fn true_velocities(&self, x: &SVector<f64, 6>, u: &Vector2<f64>, dt: f64) -> (f64, f64) {
+        let [(gv, _), (gw, _)] = self.signals(u, dt);
+        (
+            u[0] + (x[SCALE_V] - 1.0) * gv,
+            u[1] + (x[SCALE_OMEGA] - 1.0) * gw + x[BIAS_OMEGA],
+        )
+    }
+
+    /// The readings' signal parts (g(v), g(ω)) with their derivatives, over a step of
+    /// `dt` (the noise floor is the control noise at rest for that step).
+    fn signals(&self, u: &Vector2<f64>, dt: f64) -> [(f64, f64); 2] {
+        let floor = self.odometry.control_noise_for(&Vector2::zeros(), dt);
+        [
+            signal(u[0], floor[(0, 0)].sqrt()),
+            signal(u[1], floor[(1, 1)].sqrt()),
+        ]
     }
 }
+
+/// Readings within this many σ of the noise floor are taken as noise by the scales.
+pub const SIGNAL_GATE_SIGMAS: f64 = 3.0;
+/// The width of the gate's smooth step, in σ of the floor.
+const SIGNAL_GATE_WIDTH: f64 = 0.5;
+
+/// The part g(u) = u·L(u) of a reading the scale acts on, and g′(u), with the logistic
+/// step L = 1 / (1 + exp(−(|u| − 3σ₀) / (0.5σ₀))); (u, 1) with no floor (σ₀ = 0).
+fn signal(u: f64, floor_sigma: f64) -> (f64, f64) {
+    if floor_sigma <= 0.0 {
+        return (u, 1.0);
+    }
+    let w = SIGNAL_GATE_WIDTH * floor_sigma;
+    let z = (u.abs() - SIGNAL_GATE_SIGMAS * floor_sigma) / w;
+    let l = 1.0 / (1.0 + (-z).exp());
+    (u * l, l + u.abs() * l * (1.0 - l) / w)
+}
+
+impl CalibratedUnicycle {}
 
 impl MotionModel<6, 2> for CalibratedUnicycle {
     fn propagate(
@@ -170,7 +207,7 @@ impl MotionModel<6, 2> for CalibratedUnicycle {
     ) -> Result<SVector<f64, 6>, SensorError> {
         Self::check(x, u, dt)?;
         let (s, c) = x[2].sin_cos();
-        let (v, w) = self.true_velocities(x, u);
+        let (v, w) = self.true_velocities(x, u, dt);
         Ok(SVector::from([
             x[0] + v * c * dt,
             x[1] + v * s * dt,
@@ -189,18 +226,21 @@ impl MotionModel<6, 2> for CalibratedUnicycle {
     ) -> Result<MotionLinearization<6, 2>, SensorError> {
         let next = self.propagate(x, u, dt)?;
         let (s, c) = x[2].sin_cos();
-        let (v, _) = self.true_velocities(x, u);
+        let (v, _) = self.true_velocities(x, u, dt);
+        let [(gv, dgv), (gw, dgw)] = self.signals(u, dt);
         let mut d_state = SMatrix::<f64, 6, 6>::identity();
         d_state[(0, 2)] = -v * s * dt;
         d_state[(1, 2)] = v * c * dt;
-        d_state[(0, SCALE_V)] = u[0] * c * dt;
-        d_state[(1, SCALE_V)] = u[0] * s * dt;
-        d_state[(2, SCALE_OMEGA)] = u[1] * dt;
+        d_state[(0, SCALE_V)] = gv * c * dt;
+        d_state[(1, SCALE_V)] = gv * s * dt;
+        d_state[(2, SCALE_OMEGA)] = gw * dt;
         d_state[(2, BIAS_OMEGA)] = dt;
+        let dv = 1.0 + (x[SCALE_V] - 1.0) * dgv;
+        let dw = 1.0 + (x[SCALE_OMEGA] - 1.0) * dgw;
         let mut d_control = SMatrix::<f64, 6, 2>::zeros();
-        d_control[(0, 0)] = x[SCALE_V] * c * dt;
-        d_control[(1, 0)] = x[SCALE_V] * s * dt;
-        d_control[(2, 1)] = x[SCALE_OMEGA] * dt;
+        d_control[(0, 0)] = dv * c * dt;
+        d_control[(1, 0)] = dv * s * dt;
+        d_control[(2, 1)] = dw * dt;
         Ok(MotionLinearization {
             state: next,
             d_state,
@@ -273,6 +313,20 @@ mod tests {
             .unwrap();
         assert!((n[0] - 2.1).abs() < 1e-12, "{}", n[0]);
         assert!((n[2] - (0.97 * 0.5 + 0.02) * 2.0).abs() < 1e-12, "{}", n[2]);
+    }
+
+    #[test]
+    fn a_reading_within_the_noise_floor_carries_no_scale() {
+        // The default floor is σ₀ = 0.02: a reading of 0.02 (1σ₀) is noise, the scale acts
+        // on under 2 % of it; one of 0.5 is signal.
+        let m = CalibratedUnicycle::default();
+        let x = SVector::from([0.0, 0.0, 0.0, 1.0, 0.5, 0.0]);
+        let (_, w) = m.true_velocities(&x, &Vector2::new(0.0, 0.02), 0.1);
+        assert!((w - 0.02).abs() < 0.5 * 0.02 * 0.02, "{w}");
+        let lin = m.linearize(&x, &Vector2::new(0.0, 0.02), 0.1).unwrap();
+        assert!(lin.d_state[(2, SCALE_OMEGA)].abs() < 0.02 * 0.02 * 0.1);
+        let (_, w) = m.true_velocities(&x, &Vector2::new(0.0, 0.5), 0.1);
+        assert!((w - 0.25).abs() < 1e-9, "{w}");
     }
 
     #[test]

@@ -122,10 +122,30 @@ proptest! {
         dt in 0.0f64..1.0,
     ) {
         let model = CalibratedUnicycle::new(
-            Unicycle::new(UnicycleNoise { k_v: 0.05, k_omega: 0.05, ..UnicycleNoise::default() }).unwrap(),
+            // No floor: the plain model (the gate is checked below).
+            Unicycle::new(UnicycleNoise { sigma_v: 0.0, sigma_omega: 0.0, k_v: 0.05, k_omega: 0.05, reference_dt: None }).unwrap(),
             CalibrationWalk { bias_omega: 1e-3, ..CalibrationWalk::default() },
         ).unwrap();
         let x = nalgebra::SVector::from([pose.x, pose.y, pose.theta, scales.0, scales.1, scales.2]);
+        check_motion_model(&model, &x, &Vector2::new(v, w), dt, TOL).map_err(|e| TestCaseError::fail(e.to_string()))?;
+    }
+
+    /// Readings around the noise floor's gate, where the scale's share of a reading rises
+    /// steeply (from 0 to 1 over ±1σ₀ around 3σ₀). The floor is 0.2 here so that the
+    /// step keeps ~100 of the numeric differences' first steps (1e-3): with the default
+    /// 0.02 the checker's own truncation error reaches 3e-6, while the analytic
+    /// derivative matches a 50-digit one to 1e-31 (checked with mpmath).
+    #[test]
+    fn calibrated_unicycle_jacobians_near_the_noise_floor(
+        pose in strategies::pose2(50.0),
+        scales in (0.5f64..2.0, 0.5f64..2.0),
+        v in -1.5f64..1.5,
+        w in -1.5f64..1.5,
+        dt in 0.01f64..1.0,
+    ) {
+        let noise = UnicycleNoise { sigma_v: 0.2, sigma_omega: 0.2, ..UnicycleNoise::default() };
+        let model = CalibratedUnicycle::new(Unicycle::new(noise).unwrap(), CalibrationWalk::default()).unwrap();
+        let x = nalgebra::SVector::from([pose.x, pose.y, pose.theta, scales.0, scales.1, 0.0]);
         check_motion_model(&model, &x, &Vector2::new(v, w), dt, TOL).map_err(|e| TestCaseError::fail(e.to_string()))?;
     }
 
