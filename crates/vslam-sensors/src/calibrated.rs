@@ -22,7 +22,7 @@
 //! straight, a reading above a constant floor is pure noise, and the filter regresses the
 //! camera's "no turn" on it, driving s_ω towards 0: the default room (floor 0.03 rad/s,
 //! true s_ω 1.03) ended at s_ω 0.24 ± 0.015 with the plain model, at −0.07 with the
-//! softer step u³ / (u² + σ₀²), and at 1.023 ± 0.006 with this gate (a hard cut at 2, 3
+//! softer step u³ / (u² + σ₀²), and at 1.021 ± 0.006 with this gate (a hard cut at 2, 3
 //! or 5 σ₀ gave the same to 0.007).
 //!
 //! ```
