@@ -61,6 +61,27 @@ pub fn kitti_front_end() -> FrontEndOptions {
     }
 }
 
+/// [`kitti_front_end`] with features followed by Lucas–Kanade
+/// ([`vslam_vision::LkFollow`]'s defaults, none of them fitted to KITTI: tracks and mapped
+/// landmarks, 15×15 window, 3 levels, NCC ≥ 0.8 against the track's first patch), for
+/// `vslam kitti --lk`. Not the KITTI default: measured on both excerpt sequences, seeds
+/// 0–2, it makes tracks longer (mean 1.6 → 2.7 frames on `sequence_1`, 1.8 → 3.6–4.0 on
+/// `sequence_2`) and the views of tracks more consistent, but the share of landmark matches
+/// within 2 px of their re-projection falls (`sequence_1` 64–68 % → 55–56 %,
+/// `sequence_2` 46–52 % → 20–21 %: the landmarks that fail are mostly on moving cars and
+/// on the scaffolding's repeated bars, which LK follows for longer), the estimate's ATE
+/// is better on two runs of six and worse on four, and the front end takes about 19 ms per
+/// frame instead of 9. Variants measured without a better result: the previous patch
+/// instead of the first, a forward–backward check of 0.5 px, 7×7 or 11×11 windows, a
+/// minimum eigenvalue of 30–300, NCC ≥ 0.9, landmarks left to the corner search, the
+/// prediction instead of the image motion as a landmark's starting guess.
+pub fn kitti_lk_front_end() -> FrontEndOptions {
+    FrontEndOptions {
+        lk: Some(vslam_vision::LkFollow::default()),
+        ..kitti_front_end()
+    }
+}
+
 /// The pixel noise σ the filter assumes on KITTI \[px\]: the planar model drops the car's
 /// pitch and roll, which change by up to 0.26° per frame and 0.78° over five frames
 /// (3 and 10 px), so 1 px makes the landmarks' ellipses too small to hold them.
@@ -72,6 +93,19 @@ pub const KITTI_PIXEL_SIGMA: f64 = 2.0;
 /// The data set's errors (a file or image that cannot be read), the pipeline's, the
 /// runner's.
 pub fn run_kitti(dir: &Path, seed: u64, progress: impl FnMut(u64)) -> Result<KittiRun, Error> {
+    run_kitti_with(dir, seed, kitti_front_end(), progress)
+}
+
+/// [`run_kitti`] with the front end's options `front` (e.g. [`kitti_lk_front_end`]).
+///
+/// # Errors
+/// As [`run_kitti`], and [`Error`] for invalid front-end options.
+pub fn run_kitti_with(
+    dir: &Path,
+    seed: u64,
+    front: FrontEndOptions,
+    progress: impl FnMut(u64),
+) -> Result<KittiRun, Error> {
     let sequence = KittiSequence::load(dir)?;
     let defaults = KittiSourceOptions::default();
     let options = KittiSourceOptions {
@@ -82,7 +116,7 @@ pub fn run_kitti(dir: &Path, seed: u64, progress: impl FnMut(u64)) -> Result<Kit
         },
         ..defaults
     };
-    let mut source = KittiSource::new(sequence, &options, kitti_front_end())?;
+    let mut source = KittiSource::new(sequence, &options, front)?;
     let mut slam: PtzSlam = Slam::new(
         Unicycle::new(kitti_filter_noise())?,
         *source.camera(),

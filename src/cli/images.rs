@@ -21,9 +21,14 @@ struct KittiInfo<'a> {
 }
 
 /// `vslam kitti DIR`: one excerpt sequence, every output, the tracks picture, a table.
-pub fn run_kitti(dir: &Path, seed: u64, out: &Path) -> Result<()> {
+pub fn run_kitti(dir: &Path, seed: u64, lk: bool, out: &Path) -> Result<()> {
     let pb = bar(51, "kitti");
-    let run = vslam::images::run_kitti(dir, seed, |done| pb.set_position(done))
+    let front = if lk {
+        vslam::images::kitti_lk_front_end()
+    } else {
+        vslam::images::kitti_front_end()
+    };
+    let run = vslam::images::run_kitti_with(dir, seed, front, |done| pb.set_position(done))
         .with_context(|| format!("KITTI sequence {}", dir.display()))?;
     pb.finish_and_clear();
     let odometry =

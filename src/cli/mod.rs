@@ -74,6 +74,10 @@ enum Command {
         /// Seed of the odometry noise.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Follow features by Lucas–Kanade (`vslam::images::kitti_lk_front_end`; measured,
+        /// not the default).
+        #[arg(long)]
+        lk: bool,
         /// Output directory.
         #[arg(long, default_value = "out/kitti")]
         out: PathBuf,
@@ -138,7 +142,7 @@ pub fn main() -> Result<()> {
         }) => sim::run_montecarlo(scenario.as_deref(), runs, first_seed, &out),
         Some(Command::Scenario { default }) => sim::print_scenario(default),
         Some(Command::Mrclam(args)) => mrclam::run_cli(&args),
-        Some(Command::Kitti { dir, seed, out }) => images::run_kitti(&dir, seed, &out),
+        Some(Command::Kitti { dir, seed, lk, out }) => images::run_kitti(&dir, seed, lk, &out),
         Some(Command::Images {
             dir,
             skip_bad_frames,

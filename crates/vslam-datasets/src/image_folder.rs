@@ -504,7 +504,12 @@ impl StepSource<PanTilt, 2, 2> for ImageFolderSource {
             .front
             .process(&image, &predictions, &|s| along_trail(trail, s))?;
         self.corners += found.corners.len() as u64;
-        self.matched += found.matches.len() as u64;
+        // Every landmark match: among the corners, or followed by Lucas–Kanade.
+        self.matched += found
+            .observations
+            .iter()
+            .filter(|o| matches!(o.found, vslam_vision::Found::Matched))
+            .count() as u64;
         self.ended = found.ended.iter().map(|&f| FeatureId(f)).collect();
         for o in &found.observations {
             step.measurements.push(Measurement {

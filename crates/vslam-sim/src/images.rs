@@ -316,7 +316,12 @@ impl ImageSource {
         s.frames += 1;
         s.corners += found.corners.len() as u64;
         s.searched += found.searched.len() as u64;
-        s.matched += found.matches.len() as u64;
+        // Every landmark match: among the corners, or followed by Lucas–Kanade.
+        s.matched += found
+            .observations
+            .iter()
+            .filter(|o| matches!(o.found, vslam_vision::Found::Matched))
+            .count() as u64;
         let mut live = std::collections::HashMap::new();
         for o in &found.observations {
             if let vslam_vision::Found::Tracked { length } = o.found {

@@ -13,12 +13,18 @@ use image::GrayImage;
 use nalgebra::Vector2;
 
 use crate::VisionError;
+mod follow;
+mod lost;
 use crate::harris::{Corner, HarrisOptions, detect_corners};
+use crate::lk::Pyramid;
 use crate::matching::{Match, MatchOptions, Prediction, match_predictions};
 use crate::patch::{Patch, describe};
 use crate::tracker::{
     SearchSegment, SegmentSearch, Track, Tracker, TrackerOptions, search_segments,
 };
+pub use follow::{LandmarkGuess, LkFollow, LkReference};
+pub use lost::LostSearch;
+use lost::wide_search;
 
 /// The front end's settings: one small struct per component.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -50,6 +56,10 @@ pub struct FrontEndOptions {
     /// Whether a landmark's template becomes the patch of its latest accepted match
     /// (else it stays the patch of the feature's first view).
     pub refresh_templates: bool,
+    /// Following features seen in the previous image by Lucas–Kanade from their last
+    /// pixel, before (and instead of) the corner search ([`LkFollow`]); `None` (the
+    /// default): every feature is found among the detected corners.
+    pub lk: Option<LkFollow>,
 }
 
 impl Default for FrontEndOptions {
@@ -65,6 +75,7 @@ impl Default for FrontEndOptions {
             missed_frames: 3,
             dormant_growth_px: 1.0,
             refresh_templates: true,
+            lk: None,
         }
     }
 }
@@ -88,6 +99,9 @@ impl FrontEndOptions {
         if let Some(l) = &self.lost {
             l.validate()?;
         }
+        if let Some(f) = &self.lk {
+            f.validate()?;
+        }
         if self.patch_radius == 0 || self.patch_radius > 32 {
             return Err(VisionError::InvalidOption {
                 name: "patch_radius",
@@ -99,121 +113,11 @@ impl FrontEndOptions {
     }
 }
 
-/// When most searched landmarks are not found inside their ellipses, the odometry has
-/// probably failed (a slip, a lift) and the predictions are off: the ones not found are
-/// then looked for by appearance alone in a wide disc, and the pipeline's gate and fault
-/// recovery judge the matches (they fail the gate, the recovery inflates the pose, the
-/// association accepts those that agree).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LostSearch {
-    /// At least this many landmarks must have been searched.
-    pub min_searched: usize,
-    /// Lost when fewer than this fraction of them were found, in (0, 1].
-    pub found_fraction: f64,
-    /// Radius of the wide search \[px\].
-    pub radius_px: f64,
-    /// Minimum NCC of a wide-search match (above the ellipse search's: appearance alone
-    /// decides here).
-    pub min_score: f32,
-}
-
-impl Default for LostSearch {
-    fn default() -> Self {
-        Self {
-            min_searched: 4,
-            found_fraction: 0.34,
-            radius_px: 150.0,
-            min_score: 0.95,
-        }
-    }
-}
-
-impl LostSearch {
-    /// Checks the values; errors name the field.
-    ///
-    /// # Errors
-    /// [`VisionError::InvalidOption`] naming the field.
-    pub fn validate(&self) -> Result<(), VisionError> {
-        let bad = |name, value: f64, reason| VisionError::InvalidOption {
-            name,
-            value,
-            reason,
-        };
-        if !(self.found_fraction > 0.0 && self.found_fraction <= 1.0) {
-            return Err(bad(
-                "lost.found_fraction",
-                self.found_fraction,
-                "must be in (0, 1]",
-            ));
-        }
-        if !(self.radius_px > 0.0 && self.radius_px <= 10_000.0) {
-            return Err(bad(
-                "lost.radius_px",
-                self.radius_px,
-                "must be in (0, 10000]",
-            ));
-        }
-        if !(self.min_score > -1.0 && self.min_score <= 1.0) {
-            return Err(bad(
-                "lost.min_score",
-                f64::from(self.min_score),
-                "must be in (-1, 1]",
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// The wide search of [`LostSearch`] for the predictions `matches` did not find, over the
-/// corners it did not take; indices as `matches`'.
-fn wide_search(
-    searched: &[Prediction],
-    templates: &[&Patch],
-    corners: &[Corner],
-    patches: &[Option<Patch>],
-    matches: &[Match],
-    options: &MatchOptions,
-    lost: &LostSearch,
-) -> Result<Vec<Match>, VisionError> {
-    let found: HashSet<usize> = matches.iter().map(|m| m.prediction).collect();
-    let taken: HashSet<usize> = matches.iter().map(|m| m.corner).collect();
-    let missing: Vec<usize> = (0..searched.len()).filter(|i| !found.contains(i)).collect();
-    let free: Vec<usize> = (0..corners.len()).filter(|i| !taken.contains(i)).collect();
-    // A disc of the radius as the χ² ellipse of an isotropic S.
-    let wide = MatchOptions {
-        min_score: lost.min_score,
-        max_search_px: lost.radius_px,
-        ..*options
-    };
-    let s = nalgebra::Matrix2::identity() * (lost.radius_px.powi(2) / wide.chi2_gate);
-    let predictions: Vec<Prediction> = missing
-        .iter()
-        .map(|&i| Prediction { s, ..searched[i] })
-        .collect();
-    let their_templates: Vec<&Patch> = missing.iter().map(|&i| templates[i]).collect();
-    let free_corners: Vec<Corner> = free.iter().map(|&i| corners[i]).collect();
-    let free_patches: Vec<Option<Patch>> = free.iter().map(|&i| patches[i].clone()).collect();
-    let wide_matches = match_predictions(
-        &predictions,
-        &their_templates,
-        &free_corners,
-        &free_patches,
-        &wide,
-    )?;
-    Ok(wide_matches
-        .into_iter()
-        .map(|m| Match {
-            prediction: missing[m.prediction],
-            corner: free[m.corner],
-            ..m
-        })
-        .collect())
-}
-
 /// How a feature was found in a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Found {
-    /// A mapped landmark, by active search inside its predicted ellipse.
+    /// A mapped landmark, by active search inside its predicted ellipse (among the
+    /// corners, or followed by Lucas–Kanade and gated by the ellipse).
     Matched,
     /// A feature not yet mapped, by its track (`length` frames so far, 1 when new).
     Tracked {
@@ -229,8 +133,9 @@ pub struct FeatureObservation {
     pub feature: u64,
     /// Where it is \[px\] (pixel centres at integers).
     pub z: Vector2<f64>,
-    /// Its corner's index in [`Frame::corners`].
-    pub corner: usize,
+    /// Its corner's index in [`Frame::corners`]; `None` for a feature followed by
+    /// Lucas–Kanade ([`FrontEndOptions::lk`]), which is at no detected corner.
+    pub corner: Option<usize>,
     /// How it was found.
     pub found: Found,
 }
@@ -242,7 +147,9 @@ pub struct Frame {
     pub corners: Vec<Corner>,
     /// The predictions that were searched for (in the image, with a template).
     pub searched: Vec<Prediction>,
-    /// The active-search matches (indices into `searched` and `corners`).
+    /// The active-search matches among the corners (indices into `searched` and
+    /// `corners`; the landmarks followed by Lucas–Kanade are among the observations
+    /// only).
     pub matches: Vec<Match>,
     /// Every feature observed: the matches, then the tracked features.
     pub observations: Vec<FeatureObservation>,
@@ -263,6 +170,28 @@ pub struct FrontEnd {
     /// Tracks that left the image: where the camera's motion has taken them since, and
     /// for how many frames.
     dormant: Vec<Dormant>,
+    /// With [`FrontEndOptions::lk`]: the previous image's pyramid, and every feature
+    /// seen in it with its pixel, its image motion from the image before (zero if it was
+    /// not seen there) and its patch there.
+    previous: Option<Previous>,
+    /// With [`FrontEndOptions::lk`]: the first patch of every mapped feature (its
+    /// track's), which a followed landmark may be compared with.
+    first_patches: HashMap<u64, Patch>,
+}
+
+/// What Lucas–Kanade follows features from.
+#[derive(Debug, Clone)]
+struct Previous {
+    pyramid: Pyramid,
+    seen: HashMap<u64, Seen>,
+}
+
+/// A feature in the previous image.
+#[derive(Debug, Clone)]
+struct Seen {
+    pixel: Vector2<f64>,
+    motion: Vector2<f64>,
+    patch: Option<Patch>,
 }
 
 /// A track out of the image, waiting to come back.
@@ -306,6 +235,8 @@ impl FrontEnd {
             templates: HashMap::new(),
             mapped: HashSet::new(),
             dormant: Vec::new(),
+            previous: None,
+            first_patches: HashMap::new(),
         })
     }
 
@@ -336,6 +267,7 @@ impl FrontEnd {
     ) -> Result<Frame, VisionError> {
         let corners = detect_corners(image, &self.options.harris)?;
         let patches = describe(image, &corners, self.options.patch_radius);
+        let pyramid = self.options.lk.map(|f| Pyramid::new(image, f.lk.levels));
         let (w, h) = (f64::from(image.width()), f64::from(image.height()));
         let margin = f64::from(self.options.patch_radius);
         let searched: Vec<Prediction> = predictions
@@ -353,53 +285,52 @@ impl FrontEnd {
             .iter()
             .filter_map(|p| self.templates.get(&p.id))
             .collect();
-        let mut matches = match_predictions(
-            &searched,
-            &templates,
-            &corners,
-            &patches,
-            &self.options.matching,
-        )?;
-        if let Some(lost) = self.options.lost
-            && searched.len() >= lost.min_searched
-            && (matches.len() as f64) < lost.found_fraction * searched.len() as f64
-        {
-            matches.extend(wide_search(
-                &searched,
-                &templates,
-                &corners,
-                &patches,
-                &matches,
-                &self.options.matching,
-                &lost,
-            )?);
-        }
+        // Landmarks seen in the previous image, followed by LK (with that option).
+        let followed = self.follow_landmarks(image, pyramid.as_ref(), &searched, &templates)?;
+        let matches = self.search_corners(&searched, &templates, &corners, &patches, &followed)?;
         let mut taken = vec![false; corners.len()];
         let mut observations = Vec::with_capacity(corners.len());
+        let mut refreshed = Vec::new();
         for m in &matches {
             taken[m.corner] = true;
-            // The landmark's appearance follows its latest accepted match (its view
-            // changes with the distance and the angle it is seen from).
-            if self.options.refresh_templates
-                && let Some(Some(p)) = patches.get(m.corner)
-            {
-                self.templates.insert(searched[m.prediction].id, p.clone());
+            if let Some(Some(p)) = patches.get(m.corner) {
+                refreshed.push((searched[m.prediction].id, p.clone()));
             }
             observations.push(FeatureObservation {
                 feature: searched[m.prediction].id,
                 z: corner_z(&corners[m.corner]),
-                corner: m.corner,
+                corner: Some(m.corner),
                 found: Found::Matched,
             });
+        }
+        for (i, z, patch) in &followed {
+            self.suppress(&corners, z, &mut taken);
+            refreshed.push((searched[*i].id, patch.clone()));
+            observations.push(FeatureObservation {
+                feature: searched[*i].id,
+                z: *z,
+                corner: None,
+                found: Found::Matched,
+            });
+        }
+        // The landmark's appearance follows its latest accepted match (its view changes
+        // with the distance and the angle it is seen from).
+        if self.options.refresh_templates {
+            self.templates.extend(refreshed);
         }
         // A corner inside the ellipse of a landmark that was searched for but not found is
         // not a new feature: it is most likely that landmark, seen too differently to
         // match, and tracking it would map it twice.
-        let found: HashSet<usize> = matches.iter().map(|m| m.prediction).collect();
-        for (i, p) in searched
+        let found: HashSet<usize> = matches
+            .iter()
+            .map(|m| m.prediction)
+            .chain(followed.iter().map(|f| f.0))
+            .collect();
+        for p in searched
             .iter()
             .enumerate()
             .filter(|(i, _)| !found.contains(i))
+            .map(|(_, p)| p)
         {
             let Some(s_inv) = p.s.try_inverse() else {
                 continue;
@@ -411,11 +342,14 @@ impl FrontEnd {
                     *t = true;
                 }
             }
-            let _ = i;
         }
         // A mapped feature is looked for by active search alone.
         for p in predictions {
-            self.tracker.remove(p.id);
+            if let Some(track) = self.tracker.remove(p.id)
+                && self.options.lk.is_some()
+            {
+                self.first_patches.insert(p.id, track.patch);
+            }
             self.mapped.insert(p.id);
         }
         // Nor is it revived as a track: that would observe it twice in one image.
@@ -433,13 +367,26 @@ impl FrontEnd {
             track_motion,
             &mut observations,
         )?;
-        let predict = |t: &Track| {
-            track_motion(&LastSeen {
-                pixel: t.last,
-                frames_ago: 1,
-            })
+        let tracked = match &pyramid {
+            Some(next) if self.previous.is_some() => self.follow_tracks(
+                image,
+                next,
+                &corners,
+                &patches,
+                &mut taken,
+                track_motion,
+                &mut observations,
+            )?,
+            _ => {
+                let predict = |t: &Track| {
+                    track_motion(&LastSeen {
+                        pixel: t.last,
+                        frames_ago: 1,
+                    })
+                };
+                self.tracker.update(&corners, &patches, &taken, &predict)?
+            }
         };
-        let tracked = self.tracker.update(&corners, &patches, &taken, &predict)?;
         // The tracks found again join the tracker after its update, which predicts from
         // the previous image.
         for (track, z) in revived {
@@ -465,7 +412,7 @@ impl FrontEnd {
             observations.push(FeatureObservation {
                 feature: t.track,
                 z: corner_z(&corners[t.corner]),
-                corner: t.corner,
+                corner: Some(t.corner),
                 found: Found::Tracked { length: t.length },
             });
         }
@@ -484,6 +431,9 @@ impl FrontEnd {
         let mapped = &self.mapped;
         self.templates
             .retain(|id, _| keep.contains(id) || mapped.contains(id));
+        if let Some(pyramid) = pyramid {
+            self.remember(image, pyramid, &observations);
+        }
         Ok(Frame {
             corners,
             searched,
@@ -491,6 +441,48 @@ impl FrontEnd {
             observations,
             ended,
         })
+    }
+
+    /// The active search among the corners for the `searched` landmarks not `followed`
+    /// (with the wide search when most are not found); indices into `searched`.
+    fn search_corners(
+        &self,
+        searched: &[Prediction],
+        templates: &[&Patch],
+        corners: &[Corner],
+        patches: &[Option<Patch>],
+        followed: &[(usize, Vector2<f64>, Patch)],
+    ) -> Result<Vec<Match>, VisionError> {
+        let done: HashSet<usize> = followed.iter().map(|f| f.0).collect();
+        let rest: Vec<usize> = (0..searched.len()).filter(|i| !done.contains(i)).collect();
+        let (searched_rest, templates_rest): (Vec<Prediction>, Vec<&Patch>) =
+            rest.iter().map(|&i| (searched[i], templates[i])).unzip();
+        let mut matches = match_predictions(
+            &searched_rest,
+            &templates_rest,
+            corners,
+            patches,
+            &self.options.matching,
+        )?;
+        if let Some(lost) = self.options.lost
+            && searched.len() >= lost.min_searched
+            && ((matches.len() + followed.len()) as f64)
+                < lost.found_fraction * searched.len() as f64
+        {
+            matches.extend(wide_search(
+                &searched_rest,
+                &templates_rest,
+                corners,
+                patches,
+                &matches,
+                &self.options.matching,
+                &lost,
+            )?);
+        }
+        for m in &mut matches {
+            m.prediction = rest[m.prediction];
+        }
+        Ok(matches)
     }
 }
 
@@ -605,7 +597,7 @@ impl FrontEnd {
                     observations.push(FeatureObservation {
                         feature: track.id,
                         z,
-                        corner: c,
+                        corner: Some(c),
                         found: Found::Tracked {
                             length: track.length.saturating_add(1),
                         },

@@ -10,6 +10,8 @@
 //! - [`match_predictions`]: active search — each landmark's predicted pixel and
 //!   innovation covariance bound a χ² ellipse, the corners inside it are compared with
 //!   the landmark's stored patch, with a ratio test and a one-to-one assignment.
+//! - [`lk`]: pyramidal Lucas–Kanade ([`Pyramid`], [`lk::track`]), which the front end
+//!   may use to follow features from their last pixel ([`FrontEndOptions::lk`]).
 //! - [`Tracker`]: frame-to-frame tracks of the corners not matched to landmarks, the
 //!   candidates for new landmarks.
 //! - [`FrontEnd`]: all of it for one camera, frame by frame (a feature's id is its
@@ -62,6 +64,7 @@ mod filter;
 pub mod frontend;
 pub mod harris;
 pub mod io;
+pub mod lk;
 pub mod matching;
 pub mod overlay;
 pub mod patch;
@@ -69,9 +72,13 @@ pub mod subpixel;
 pub mod tracker;
 
 pub use error::{ImageSize, VisionError};
-pub use frontend::{FeatureObservation, Found, Frame, FrontEnd, FrontEndOptions, LastSeen};
+pub use frontend::{
+    FeatureObservation, Found, Frame, FrontEnd, FrontEndOptions, LandmarkGuess, LastSeen, LkFollow,
+    LkReference,
+};
 pub use harris::{Corner, HarrisOptions, ResponseMap, detect_corners, harris_response};
 pub use io::{check_size, load_gray};
+pub use lk::{LkLoss, LkOptions, LkOutcome, LkPoint, Pyramid};
 pub use matching::{Match, MatchOptions, Prediction, match_predictions};
 pub use overlay::{TrackPath, draw_frame, draw_tracks};
 pub use patch::{Patch, describe, ncc};

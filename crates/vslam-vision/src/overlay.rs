@@ -46,8 +46,16 @@ pub fn draw_frame(image: &GrayImage, frame: &Frame, gate: f64) -> RgbImage {
         draw_hollow_circle_mut(&mut out, (at(c.x), at(c.y)), 5, MATCH);
     }
     for o in &frame.observations {
-        if matches!(o.found, Found::Tracked { .. }) {
-            draw_filled_circle_mut(&mut out, (at(o.z.x), at(o.z.y)), 2, TRACK);
+        match (o.found, o.corner) {
+            (Found::Tracked { .. }, _) => {
+                draw_filled_circle_mut(&mut out, (at(o.z.x), at(o.z.y)), 2, TRACK);
+            }
+            // A landmark followed by Lucas–Kanade (at no corner; the corner matches are
+            // drawn above).
+            (Found::Matched, None) => {
+                draw_hollow_circle_mut(&mut out, (at(o.z.x), at(o.z.y)), 5, MATCH);
+            }
+            (Found::Matched, Some(_)) => {}
         }
     }
     out

@@ -316,6 +316,44 @@ impl Tracker {
         Ok(length)
     }
 
+    /// Moves the live track `id` to `at`, found there in this frame by other means than
+    /// its corners (e.g. followed by Lucas–Kanade); returns its length with this frame,
+    /// `None` if there is no such live track (nothing changes then).
+    pub fn advance(&mut self, id: u64, at: Vector2<f64>) -> Option<u32> {
+        let at_index = self.tracks.binary_search_by_key(&id, |t| t.id).ok()?;
+        let track = &mut self.tracks[at_index];
+        track.last = at;
+        track.length = track.length.saturating_add(1);
+        Some(track.length)
+    }
+
+    /// Starts tracks on the free corners only (strongest first, up to `max_tracks` in
+    /// all), leaving the live tracks as they are: for a caller that continued them by
+    /// other means ([`Tracker::advance`]). Returns the new tracks.
+    ///
+    /// Errors: `patches` or `taken` of the wrong length, or patches of another radius
+    /// than the tracks'; the tracker is then unchanged.
+    pub fn start(
+        &mut self,
+        corners: &[Corner],
+        patches: &[Option<Patch>],
+        taken: &[bool],
+    ) -> Result<Vec<TrackedCorner>, VisionError> {
+        check_len("patches", patches.len(), corners.len(), "corner")?;
+        check_len("taken", taken.len(), corners.len(), "corner")?;
+        let radius = self
+            .tracks
+            .first()
+            .map(|t| t.patch.radius())
+            .or_else(|| patches.iter().flatten().next().map(Patch::radius));
+        if let Some(radius) = radius {
+            check_radii(patches, radius)?;
+        }
+        let mut out = Vec::new();
+        self.start_tracks(corners, patches, taken, &mut out);
+        Ok(out)
+    }
+
     /// Tracks the new frame's corners (see the module documentation). `patches[j]` is
     /// corner `j`'s patch; `taken[j]` says that the corner is already matched to a
     /// landmark, so no track may use it; `predicted(track)` says where the caller

@@ -67,6 +67,9 @@ fn tracks_that_leave_and_come_back_keep_their_ids_and_go_on() {
     }
 }
 
+/// The features observed in one image, with their pixels.
+type Seen = HashMap<u64, Vector2<f64>>;
+
 /// Runs the front end over `views`: the scene shifted right by each offset, or a blank
 /// image at that offset (every corner hidden) where `visible` is false; the features
 /// observed in each image and those ended in it.
@@ -74,7 +77,7 @@ fn run_pan(
     options: FrontEndOptions,
     rects: &[Rect],
     views: &[(f64, bool)],
-) -> (Vec<HashMap<u64, Vector2<f64>>>, Vec<Vec<u64>>) {
+) -> (Vec<Seen>, Vec<Vec<u64>>) {
     let mut front = FrontEnd::new(options).unwrap();
     let (mut seen, mut ended) = (Vec::new(), Vec::new());
     for (k, &(o, visible)) in views.iter().enumerate() {
@@ -153,7 +156,10 @@ fn a_track_not_found_within_its_limit_is_ended() {
     assert!(left.len() >= 5, "{} features left the image", left.len());
     let ended: HashSet<u64> = ended.iter().flatten().copied().collect();
     for id in &left {
-        assert!(!seen[6].contains_key(id), "feature {id} found after its limit");
+        assert!(
+            !seen[6].contains_key(id),
+            "feature {id} found after its limit"
+        );
         assert!(ended.contains(id), "feature {id} never reported ended");
     }
 }
