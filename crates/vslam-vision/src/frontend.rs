@@ -58,7 +58,12 @@ pub struct FrontEndOptions {
     pub refresh_templates: bool,
     /// Following features seen in the previous image by Lucas–Kanade from their last
     /// pixel, before (and instead of) the corner search ([`LkFollow`]); `None` (the
-    /// default): every feature is found among the detected corners.
+    /// default): every feature is found among the detected corners. Off by default
+    /// because it did not hold up where measured: on the rendered default scenario
+    /// (seeds 0–4, `LkFollow::default()`) 8–15 % of the mapped landmarks are duplicates
+    /// (allowed: 5 %; without LK 1–4 %) and seed 3 has 88 % of its landmarks within
+    /// 0.1 m (needed: 90 %); with `suppress_px` 10 the duplicates are 6–16 %; on the
+    /// KITTI excerpt see `vslam::images::kitti_lk_front_end`.
     pub lk: Option<LkFollow>,
 }
 
