@@ -327,6 +327,27 @@ impl Tracker {
         Some(track.length)
     }
 
+    /// Checks a frame's inputs: one patch and one `taken` flag per corner, and every patch
+    /// of the tracks' radius (or of the first patch's).
+    fn check_inputs(
+        &self,
+        corners: &[Corner],
+        patches: &[Option<Patch>],
+        taken: &[bool],
+    ) -> Result<(), VisionError> {
+        check_len("patches", patches.len(), corners.len(), "corner")?;
+        check_len("taken", taken.len(), corners.len(), "corner")?;
+        let radius = self
+            .tracks
+            .first()
+            .map(|t| t.patch.radius())
+            .or_else(|| patches.iter().flatten().next().map(Patch::radius));
+        if let Some(radius) = radius {
+            check_radii(patches, radius)?;
+        }
+        Ok(())
+    }
+
     /// Starts tracks on the free corners only (strongest first, up to `max_tracks` in
     /// all), leaving the live tracks as they are: for a caller that continued them by
     /// other means ([`Tracker::advance`]). Returns the new tracks.
@@ -339,16 +360,7 @@ impl Tracker {
         patches: &[Option<Patch>],
         taken: &[bool],
     ) -> Result<Vec<TrackedCorner>, VisionError> {
-        check_len("patches", patches.len(), corners.len(), "corner")?;
-        check_len("taken", taken.len(), corners.len(), "corner")?;
-        let radius = self
-            .tracks
-            .first()
-            .map(|t| t.patch.radius())
-            .or_else(|| patches.iter().flatten().next().map(Patch::radius));
-        if let Some(radius) = radius {
-            check_radii(patches, radius)?;
-        }
+        self.check_inputs(corners, patches, taken)?;
         let mut out = Vec::new();
         self.start_tracks(corners, patches, taken, &mut out);
         Ok(out)
@@ -370,16 +382,7 @@ impl Tracker {
         taken: &[bool],
         predicted: &dyn Fn(&Track) -> Option<SearchSegment>,
     ) -> Result<Vec<TrackedCorner>, VisionError> {
-        check_len("patches", patches.len(), corners.len(), "corner")?;
-        check_len("taken", taken.len(), corners.len(), "corner")?;
-        let radius = self
-            .tracks
-            .first()
-            .map(|t| t.patch.radius())
-            .or_else(|| patches.iter().flatten().next().map(Patch::radius));
-        if let Some(radius) = radius {
-            check_radii(patches, radius)?;
-        }
+        self.check_inputs(corners, patches, taken)?;
         let expected: Vec<Option<SearchSegment>> = self
             .tracks
             .iter()
