@@ -28,6 +28,10 @@ pub enum Error {
         /// The valid range.
         reason: &'static str,
     },
+    /// A scenario asks for what this entry point cannot do (the message says which
+    /// one can).
+    #[error("{0}")]
+    Unsupported(&'static str),
     /// An options file could not be read as options.
     #[error("{path}{}: {message}", line.map(|l| format!(":{l}")).unwrap_or_default())]
     OptionsFile {

@@ -183,11 +183,20 @@ pub fn run_images(scenario: &Scenario, progress: impl FnMut(u64)) -> Result<Imag
 
 /// The pipeline and the source of a scenario: the simulator's camera and odometry model
 /// (as the estimator should use them), the scenario's `[slam]` configuration, and the
-/// estimate starting at the true start pose, known exactly.
+/// estimate starting at the true start pose, known exactly. The pipeline's robot state
+/// is the pose alone.
 ///
 /// # Errors
-/// The scenario's and the pipeline's validation errors.
+/// The scenario's and the pipeline's validation errors; [`Error::Unsupported`] for a
+/// scenario with a `[calibration]` table (its robot state is larger: [`run_calibrated`]
+/// runs it).
 pub fn setup(scenario: &Scenario) -> Result<(PtzSlam, SimSource<vslam_sim::PtzSensing, 2>), Error> {
+    if scenario.calibration.is_some() {
+        return Err(Error::Unsupported(
+            "simulation::setup builds the pose-only pipeline; a scenario with [calibration] \
+             runs through simulation::run or run_calibrated",
+        ));
+    }
     let source = SimSource::new(Simulator::ptz(scenario)?);
     let sim = source.simulator();
     let slam = Slam::new(

@@ -6,7 +6,7 @@
 //! prior (10 %) and the walk (1e-4 /√s) are the defaults.
 
 use vslam::sim::Scenario;
-use vslam::simulation::run_calibrated;
+use vslam::simulation::{run_calibrated, setup};
 
 /// The default scenario without its faults, with encoder-like noise and scale errors;
 /// `calibrated` adds the `[calibration]` table.
@@ -32,6 +32,9 @@ fn the_filter_learns_the_odometry_scales_and_beats_its_uncalibrated_self() {
         let with = run_calibrated(&scenario(seed, true), |_| {}).unwrap();
         let without = run_calibrated(&scenario(seed, false), |_| {}).unwrap();
         assert!(without.calibration.is_none());
+        // The pose-only pipeline refuses a calibrated scenario rather than ignore it.
+        let e = setup(&scenario(seed, true)).err().unwrap();
+        assert!(e.to_string().contains("[calibration]"), "{e}");
         let c = with.calibration.unwrap();
         assert_eq!((c.scale_v.truth, c.scale_omega.truth), (1.05, 1.03));
         // Most of each error is learned: what is left is under 30 % of it.
