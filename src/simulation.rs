@@ -39,15 +39,6 @@ pub struct LearnedValue {
     pub truth: f64,
 }
 
-impl LearnedValue {
-    /// |estimate − truth| in σ's (infinite for a wrong value known exactly, 0 for a
-    /// right one).
-    pub fn sigmas_off(&self) -> f64 {
-        let e = (self.estimate - self.truth).abs();
-        if e == 0.0 { 0.0 } else { e / self.sigma }
-    }
-}
-
 /// The odometry calibration the filter ended with ([`vslam_sensors::CalibratedUnicycle`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct LearnedCalibration {

@@ -21,9 +21,9 @@
 //! scales' regressor (errors in variables). When the robot stands still or drives
 //! straight, a reading above a constant floor is pure noise, and the filter regresses the
 //! camera's "no turn" on it, driving s_ω towards 0: the default room (floor 0.03 rad/s,
-//! true s_ω 1.03) ended at s_ω 0.24 ± 0.015 with the plain model, at −0.07 with the
-//! softer step u³ / (u² + σ₀²), and at 1.021 ± 0.006 with this gate (a hard cut at 2, 3
-//! or 5 σ₀ gave the same to 0.007).
+//! true s_ω 1.03, the slip and the lift) ended at s_ω 0.24 ± 0.015 with the plain model
+//! and at 1.021 ± 0.006 with this gate (a hard cut at 2, 3 or 5 σ₀ gave 1.017–1.024);
+//! without the faults, the softer step u³ / (u² + σ₀²) ended at −0.07.
 //!
 //! ```
 //! use nalgebra::Vector2;
@@ -159,25 +159,54 @@ impl CalibratedUnicycle {
         Ok(())
     }
 
-    /// The true velocities (s_v·v, s_ω·ω + b_ω) the state implies for the readings u.
+    /// The true velocities the state implies for the readings u over a step of `dt`:
+    /// (v + (s_v − 1)·g(v), ω + (s_ω − 1)·g(ω) + b_ω), see the module documentation.
     pub fn true_velocities(&self, x: &SVector<f64, 6>, u: &Vector2<f64>, dt: f64) -> (f64, f64) {
-        let [(gv, _), (gw, _)] = self.signals(u, dt);
+        Self::velocities(x, u, &self.signals(u, dt))
+    }
+
+    fn velocities(x: &SVector<f64, 6>, u: &Vector2<f64>, g: &Signals) -> (f64, f64) {
         (
-            u[0] + (x[SCALE_V] - 1.0) * gv,
-            u[1] + (x[SCALE_OMEGA] - 1.0) * gw + x[BIAS_OMEGA],
+            u[0] + (x[SCALE_V] - 1.0) * g[0].0,
+            u[1] + (x[SCALE_OMEGA] - 1.0) * g[1].0 + x[BIAS_OMEGA],
         )
     }
 
     /// The readings' signal parts (g(v), g(ω)) with their derivatives, over a step of
     /// `dt` (the noise floor is the control noise at rest for that step).
-    fn signals(&self, u: &Vector2<f64>, dt: f64) -> [(f64, f64); 2] {
+    fn signals(&self, u: &Vector2<f64>, dt: f64) -> Signals {
         let floor = self.odometry.control_noise_for(&Vector2::zeros(), dt);
         [
             signal(u[0], floor[(0, 0)].sqrt()),
             signal(u[1], floor[(1, 1)].sqrt()),
         ]
     }
+
+    /// The checked step: the propagated state, the true forward velocity, the signals.
+    fn step(
+        &self,
+        x: &SVector<f64, 6>,
+        u: &Vector2<f64>,
+        dt: f64,
+    ) -> Result<(SVector<f64, 6>, f64, Signals), SensorError> {
+        Self::check(x, u, dt)?;
+        let g = self.signals(u, dt);
+        let (v, w) = Self::velocities(x, u, &g);
+        let (s, c) = x[2].sin_cos();
+        let next = SVector::from([
+            x[0] + v * c * dt,
+            x[1] + v * s * dt,
+            wrap_angle(x[2] + w * dt),
+            x[SCALE_V],
+            x[SCALE_OMEGA],
+            x[BIAS_OMEGA],
+        ]);
+        Ok((next, v, g))
+    }
 }
+
+/// The signal parts (g, g′) of the two readings (v, ω).
+type Signals = [(f64, f64); 2];
 
 /// Readings within this many σ of the noise floor are taken as noise by the scales.
 pub const SIGNAL_GATE_SIGMAS: f64 = 3.0;
@@ -196,8 +225,6 @@ fn signal(u: f64, floor_sigma: f64) -> (f64, f64) {
     (u * l, l + u.abs() * l * (1.0 - l) / w)
 }
 
-impl CalibratedUnicycle {}
-
 impl MotionModel<6, 2> for CalibratedUnicycle {
     fn propagate(
         &self,
@@ -205,17 +232,7 @@ impl MotionModel<6, 2> for CalibratedUnicycle {
         u: &Vector2<f64>,
         dt: f64,
     ) -> Result<SVector<f64, 6>, SensorError> {
-        Self::check(x, u, dt)?;
-        let (s, c) = x[2].sin_cos();
-        let (v, w) = self.true_velocities(x, u, dt);
-        Ok(SVector::from([
-            x[0] + v * c * dt,
-            x[1] + v * s * dt,
-            wrap_angle(x[2] + w * dt),
-            x[SCALE_V],
-            x[SCALE_OMEGA],
-            x[BIAS_OMEGA],
-        ]))
+        Ok(self.step(x, u, dt)?.0)
     }
 
     fn linearize(
@@ -224,10 +241,8 @@ impl MotionModel<6, 2> for CalibratedUnicycle {
         u: &Vector2<f64>,
         dt: f64,
     ) -> Result<MotionLinearization<6, 2>, SensorError> {
-        let next = self.propagate(x, u, dt)?;
+        let (next, v, [(gv, dgv), (gw, dgw)]) = self.step(x, u, dt)?;
         let (s, c) = x[2].sin_cos();
-        let (v, _) = self.true_velocities(x, u, dt);
-        let [(gv, dgv), (gw, dgw)] = self.signals(u, dt);
         let mut d_state = SMatrix::<f64, 6, 6>::identity();
         d_state[(0, 2)] = -v * s * dt;
         d_state[(1, 2)] = v * c * dt;
