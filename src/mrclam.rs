@@ -231,6 +231,7 @@ impl MrclamOptions {
                         max_entries: 64,
                     },
                 },
+                threads: 1,
             },
         }
     }

@@ -279,7 +279,7 @@ fuzz_target!(|data: &[u8]| {
             }
             1 => {
                 let joseph = b.u8() & 1 == 1;
-                ekf.set_options(UpdateOptions { joseph });
+                ekf.set_options(UpdateOptions { joseph, ..Default::default() });
                 let mut obs = Observations::new();
                 for _ in 0..1 + b.u8() % 3 {
                     let m = 1 + usize::from(b.u8() % 3);

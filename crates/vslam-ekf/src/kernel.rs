@@ -15,8 +15,10 @@
 //!   in the upper triangle while it is still in cache. This does half the flops of the streaming kernel with faer's best
 //!   (AVX-512 where present) micro-kernels.
 
+use core::ops::Range;
 use faer::linalg::matmul::matmul;
 use faer::linalg::matmul::triangular::{self, BlockStructure};
+
 use faer::{Accum, MatMut, MatRef, Par};
 
 /// Rank at and below which the streaming kernel is used (measured crossover: at n ≈ 3000
@@ -24,6 +26,9 @@ use faer::{Accum, MatMut, MatRef, Par};
 pub(crate) const STREAM_MAX_RANK: usize = 16;
 /// Below this dimension the streaming kernel is used for any rank (one tile, call overheads).
 const STREAM_MAX_DIM: usize = 64;
+/// Below this dimension the kernels run on the calling thread whatever the thread count:
+/// the matrix (≤ 2 MiB) is in cache and a rayon hand-off costs about as much as the work.
+pub(crate) const PAR_MIN_DIM: usize = 512;
 /// Rows per register tile of the streaming kernel.
 const R: usize = 16;
 /// Tile size of the tiled kernel.
@@ -38,13 +43,16 @@ pub(crate) struct KernelWorkspace {
 }
 
 /// P ← P − U diag(signs) Uᵀ on the active n×n part of `p` (column-major, leading
-/// dimension `ld`). `u` is n×k; `signs` has k entries, each +1 or −1.
+/// dimension `ld`). `u` is n×k; `signs` has k entries, each +1 or −1. With `threads` > 1
+/// and n ≥ [`PAR_MIN_DIM`] the work is split into `threads` pieces run by rayon's global
+/// pool; the result is bit-for-bit the same for any thread count.
 pub(crate) fn sym_rank_update(
     p: &mut [f64],
     ld: usize,
     n: usize,
     u: MatRef<'_, f64>,
     signs: &[f64],
+    threads: usize,
     ws: &mut KernelWorkspace,
 ) {
     let k = u.ncols();
@@ -52,10 +60,11 @@ pub(crate) fn sym_rank_update(
     if n == 0 || k == 0 {
         return;
     }
+    let pieces = if n >= PAR_MIN_DIM { threads.max(1) } else { 1 };
     if k <= STREAM_MAX_RANK || n < STREAM_MAX_DIM {
-        stream_update(p, ld, n, u, signs, ws);
+        stream_update(p, ld, n, u, signs, pieces, ws);
     } else {
-        tiled_update(p, ld, n, u, signs, ws);
+        tiled_update(p, ld, n, u, signs, pieces, ws);
     }
 }
 
@@ -66,6 +75,7 @@ pub(crate) fn stream_update(
     n: usize,
     u: MatRef<'_, f64>,
     signs: &[f64],
+    pieces: usize,
     ws: &mut KernelWorkspace,
 ) {
     let k = u.ncols();
@@ -91,7 +101,7 @@ pub(crate) fn stream_update(
     }
     // Rows per pass so that the packed slice in use stays in L2 (≈ 256 KiB).
     let rb = ((32_768 / k) / R * R).max(R);
-    pulp::Arch::new().dispatch(Stream {
+    let stream = Stream {
         p,
         ld,
         n,
@@ -99,9 +109,12 @@ pub(crate) fn stream_update(
         packed: &ws.packed,
         coef: &ws.coef,
         rb,
-    });
+        cols: 0..n,
+    };
+    stream.run(pieces.max(1));
 }
 
+/// The streaming kernel on columns `cols` of P; `p` starts at column `cols.start`.
 struct Stream<'a> {
     p: &'a mut [f64],
     ld: usize,
@@ -110,6 +123,44 @@ struct Stream<'a> {
     packed: &'a [f64],
     coef: &'a [f64],
     rb: usize,
+    cols: Range<usize>,
+}
+
+impl Stream<'_> {
+    /// Runs on `pieces` pieces of work: the columns split in contiguous ranges (each entry
+    /// is computed by the same operations whichever piece owns its column).
+    fn run(self, pieces: usize) {
+        let ncols = self.cols.len();
+        if pieces <= 1 || ncols < 2 {
+            pulp::Arch::new().dispatch(self);
+            return;
+        }
+        let Stream {
+            p,
+            ld,
+            n,
+            k,
+            packed,
+            coef,
+            rb,
+            cols,
+        } = self;
+        let first = pieces / 2;
+        let mid = cols.start + ncols * first / pieces;
+        let (left, right) = p.split_at_mut((mid - cols.start) * ld);
+        let part = |p, cols| Stream {
+            p,
+            ld,
+            n,
+            k,
+            packed,
+            coef,
+            rb,
+            cols,
+        };
+        let (a, b) = (part(left, cols.start..mid), part(right, mid..cols.end));
+        rayon::join(|| a.run(first), || b.run(pieces - first));
+    }
 }
 
 impl pulp::WithSimd for Stream<'_> {
@@ -124,6 +175,7 @@ impl pulp::WithSimd for Stream<'_> {
             self.packed,
             self.coef,
             self.rb,
+            self.cols,
         );
     }
 }
@@ -156,14 +208,16 @@ fn stream_kernel(
     packed: &[f64],
     coef: &[f64],
     rb: usize,
+    cols: Range<usize>,
 ) {
+    let c0 = cols.start;
     let mut r0 = 0;
     while r0 < n {
         let r1 = (r0 + rb).min(n);
         let block = &packed[(r0 / R) * k * R..r1.div_ceil(R) * k * R];
-        let mut j = 0;
-        while j + 2 <= n {
-            let (first, rest) = p[j * ld..].split_at_mut(ld);
+        let mut j = c0;
+        while j + 2 <= cols.end {
+            let (first, rest) = p[(j - c0) * ld..].split_at_mut(ld);
             let s0 = &mut first[r0..r1];
             let s1 = &mut rest[r0..r1];
             let a0 = &coef[j * k..j * k + k];
@@ -193,8 +247,8 @@ fn stream_kernel(
             }
             j += 2;
         }
-        if j < n {
-            let s0 = &mut p[j * ld + r0..j * ld + r1];
+        if j < cols.end {
+            let s0 = &mut p[(j - c0) * ld + r0..(j - c0) * ld + r1];
             let a0 = &coef[j * k..j * k + k];
             for (x0, pc) in s0.chunks_mut(R).zip(block.chunks_exact(k * R)) {
                 let l = x0.len();
@@ -208,13 +262,19 @@ fn stream_kernel(
     }
 }
 
-/// The tiled kernel: faer on the lower triangle, tile by tile, each tile mirrored while hot.
+/// The tiled kernel: faer on the lower triangle, tile by tile, each tile mirrored while hot,
+/// the tiles shared among `pieces` pieces of work run by rayon (1: on the calling thread).
+///
+/// The tile grid is fixed (origins at multiples of [`TILE`] from 0) whatever `pieces` is,
+/// and each tile is the same faer call on the same data, so the result is bit-for-bit the
+/// same for any number of pieces.
 pub(crate) fn tiled_update(
     p: &mut [f64],
     ld: usize,
     n: usize,
     u: MatRef<'_, f64>,
     signs: &[f64],
+    pieces: usize,
     ws: &mut KernelWorkspace,
 ) {
     let k = u.ncols();
@@ -228,59 +288,105 @@ pub(crate) fn tiled_update(
         }
     }
     let v = MatRef::from_column_major_slice(&ws.scaled, n, k);
+    let pm = MatMut::from_column_major_slice_with_stride_mut(p, n, n, ld);
+    tiled_block(pm, u, v, pieces.max(1));
+}
+
+/// The tiles of one diagonal block (its origin on the tile grid): split in two halves
+/// along the grid, the two diagonal halves and the two halves of the off-diagonal part
+/// (with their mirrors) go to two pieces of work.
+fn tiled_block(p: MatMut<'_, f64>, u: MatRef<'_, f64>, v: MatRef<'_, f64>, pieces: usize) {
+    let sz = p.nrows();
+    let tiles = sz.div_ceil(TILE);
+    if pieces <= 1 || tiles < 2 {
+        diagonal_block(p, u, v);
+        return;
+    }
+    let h = (tiles / 2) * TILE;
+    // a = [..h, ..h], b = [..h, h..] (the mirror of c), c = [h.., ..h], d = [h.., h..].
+    let (a, b, c, d) = p.split_at_mut(h, h);
+    let hc = (h / TILE / 2) * TILE;
+    let (b1, b2) = b.split_at_row_mut(hc);
+    let (c1, c2) = c.split_at_col_mut(hc);
+    let (u_top, u_bottom) = u.split_at_row(h);
+    let (v_top, v_bottom) = v.split_at_row(h);
+    let (v_left, v_right) = v_top.split_at_row(hc);
+    let first = pieces / 2;
+    rayon::join(
+        || {
+            tiled_block(a, u_top, v_top, first);
+            off_diagonal(c1, b1, u_bottom, v_left);
+        },
+        || {
+            tiled_block(d, u_bottom, v_bottom, pieces - first);
+            off_diagonal(c2, b2, u_bottom, v_right);
+        },
+    );
+}
+
+/// One diagonal block on one thread, column of tiles by column of tiles.
+fn diagonal_block(mut p: MatMut<'_, f64>, u: MatRef<'_, f64>, v: MatRef<'_, f64>) {
+    let n = p.nrows();
     let mut j0 = 0;
     while j0 < n {
         let bj = TILE.min(n - j0);
-        {
-            let d =
-                MatMut::from_column_major_slice_with_stride_mut(&mut p[j0 * ld + j0..], bj, bj, ld);
-            triangular::matmul(
-                d,
-                BlockStructure::TriangularLower,
+        let (_, _, _, rest) = p.as_mut().split_at_mut(j0, j0);
+        let (mut d, mirror, below, _) = rest.split_at_mut(bj, bj);
+        triangular::matmul(
+            d.as_mut(),
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            u.subrows(j0, bj),
+            BlockStructure::Rectangular,
+            v.subrows(j0, bj).transpose(),
+            BlockStructure::Rectangular,
+            -1.0,
+            Par::Seq,
+        );
+        for c in 0..bj {
+            for r in c + 1..bj {
+                d[(c, r)] = d[(r, c)];
+            }
+        }
+        off_diagonal(
+            below,
+            mirror,
+            u.subrows(j0 + bj, n - j0 - bj),
+            v.subrows(j0, bj),
+        );
+        j0 += bj;
+    }
+}
+
+/// An off-diagonal part c (rows × cols, below the diagonal) −= u vᵀ, tile by tile on the
+/// grid, each tile copied to its mirror in b (cols × rows) while it is still in cache.
+fn off_diagonal(
+    mut c: MatMut<'_, f64>,
+    mut b: MatMut<'_, f64>,
+    u: MatRef<'_, f64>,
+    v: MatRef<'_, f64>,
+) {
+    let (rows, cols) = (c.nrows(), c.ncols());
+    let mut j0 = 0;
+    while j0 < cols {
+        let bj = TILE.min(cols - j0);
+        let mut i0 = 0;
+        while i0 < rows {
+            let bi = TILE.min(rows - i0);
+            let mut tile = c.as_mut().submatrix_mut(i0, j0, bi, bj);
+            matmul(
+                tile.as_mut(),
                 Accum::Add,
-                u.subrows(j0, bj),
-                BlockStructure::Rectangular,
+                u.subrows(i0, bi),
                 v.subrows(j0, bj).transpose(),
-                BlockStructure::Rectangular,
                 -1.0,
                 Par::Seq,
             );
-            for c in 0..bj {
-                for r in c + 1..bj {
-                    p[(j0 + r) * ld + j0 + c] = p[(j0 + c) * ld + j0 + r];
-                }
-            }
-        }
-        let mut i0 = j0 + bj;
-        while i0 < n {
-            let bi = TILE.min(n - i0);
-            let (left, right) = p.split_at_mut(i0 * ld);
-            {
-                let d = MatMut::from_column_major_slice_with_stride_mut(
-                    &mut left[j0 * ld + i0..],
-                    bi,
-                    bj,
-                    ld,
-                );
-                matmul(
-                    d,
-                    Accum::Add,
-                    u.subrows(i0, bi),
-                    v.subrows(j0, bj).transpose(),
-                    -1.0,
-                    Par::Seq,
-                );
-            }
-            // Mirror the tile (rows i0.., cols j0..), still in cache, to rows j0.., cols i0..:
-            // each destination column segment is contiguous. (A copy through a contiguous
+            // Each destination column segment is contiguous. (A copy through a contiguous
             // scratch tile measured slower: its power-of-two stride aliases in the cache.)
-            let src = &left[j0 * ld + i0..];
-            for c in 0..bi {
-                let dst = &mut right[c * ld + j0..c * ld + j0 + bj];
-                for (d, s) in dst.iter_mut().zip(src[c..].iter().step_by(ld)) {
-                    *d = *s;
-                }
-            }
+            b.as_mut()
+                .submatrix_mut(j0, i0, bj, bi)
+                .copy_from(tile.as_ref().transpose());
             i0 += bi;
         }
         j0 += bj;
@@ -321,9 +427,9 @@ mod tests {
         let p0 = p.clone();
         let mut ws = KernelWorkspace::default();
         if tiled {
-            tiled_update(&mut p, ld, n, u.as_ref(), &signs, &mut ws);
+            tiled_update(&mut p, ld, n, u.as_ref(), &signs, 1, &mut ws);
         } else {
-            stream_update(&mut p, ld, n, u.as_ref(), &signs, &mut ws);
+            stream_update(&mut p, ld, n, u.as_ref(), &signs, 1, &mut ws);
         }
         for j in 0..n {
             for i in 0..n {
@@ -360,6 +466,44 @@ mod tests {
     fn tiled_kernel_matches_definition_and_is_exactly_symmetric() {
         for &(n, k) in &[(1, 13), (20, 16), (300, 14), (530, 40)] {
             check(n, k, true);
+        }
+    }
+
+    /// Any number of pieces gives the same bits as one (both kernels, sizes that split
+    /// the tile grid and the columns unevenly, including a last partial tile).
+    #[test]
+    fn parallel_kernels_equal_the_sequential_ones_bit_for_bit() {
+        for &(n, k, tiled) in &[
+            (1, 3, false),
+            (37, 5, false),
+            (1031, 6, false),
+            (1031, 40, true),
+            (1300, 17, true),
+            (520, 20, true),
+            (2 * TILE + 1, 18, true),
+        ] {
+            let ld = n + 5;
+            let (p0, u, signs) = sample(n, k, ld);
+            let mut ws = KernelWorkspace::default();
+            let mut want = p0.clone();
+            if tiled {
+                tiled_update(&mut want, ld, n, u.as_ref(), &signs, 1, &mut ws);
+            } else {
+                stream_update(&mut want, ld, n, u.as_ref(), &signs, 1, &mut ws);
+            }
+            for pieces in [2, 3, 4, 7] {
+                let mut got = p0.clone();
+                if tiled {
+                    tiled_update(&mut got, ld, n, u.as_ref(), &signs, pieces, &mut ws);
+                } else {
+                    stream_update(&mut got, ld, n, u.as_ref(), &signs, pieces, &mut ws);
+                }
+                let same = got
+                    .iter()
+                    .zip(&want)
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "n = {n}, k = {k}, tiled = {tiled}, pieces = {pieces}");
+            }
         }
     }
 }

@@ -50,7 +50,13 @@ pub enum BlockKind {
 }
 
 /// How an update writes the covariance.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+///
+/// ```
+/// use vslam_ekf::UpdateOptions;
+/// let options = UpdateOptions { threads: 2, ..UpdateOptions::default() };
+/// assert!(!options.joseph);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct UpdateOptions {
     /// Use the Joseph form P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ instead of P⁺ = P − K S Kᵀ.
     ///
@@ -59,6 +65,22 @@ pub struct UpdateOptions {
     /// any gain K and, like it, insensitive to first-order errors in the computed K.
     /// It costs about twice the standard form's flops (same memory traffic).
     pub joseph: bool,
+    /// Pieces of work the O(n²) covariance kernel of an update is split into, run by
+    /// rayon's global pool (its size is rayon's: the machine's cores unless
+    /// `RAYON_NUM_THREADS` or the application sets it). 0 and 1 both mean the calling
+    /// thread alone. Below a state dimension of 512 the kernel always runs on the
+    /// calling thread. The result is bit-for-bit the same for any value.
+    pub threads: usize,
+}
+
+impl Default for UpdateOptions {
+    /// The standard form, on the calling thread.
+    fn default() -> Self {
+        Self {
+            joseph: false,
+            threads: 1,
+        }
+    }
 }
 
 /// What an update measured, computed before the state changed.

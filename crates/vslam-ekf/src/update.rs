@@ -158,7 +158,7 @@ impl Ekf {
         }
         self.check_batch(obs)?;
         let (n, k) = (self.dim(), obs.dim());
-        let joseph = self.options.joseph;
+        let (joseph, threads) = (self.options.joseph, self.options.threads);
         let p = self.p.view();
         let Workspace {
             c: cbuf,
@@ -319,7 +319,7 @@ impl Ekf {
         check_posterior_variances(obs, ranges, p, u, signs, kg, gp, abuf, ksbuf, tol)?;
         // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
-        sym_rank_update(data, ld, np, u, signs, kernel);
+        sym_rank_update(data, ld, np, u, signs, threads, kernel);
         self.x.copy_from_slice(dx);
         self.wrap_angles();
         Ok(UpdateReport {

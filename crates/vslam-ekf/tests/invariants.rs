@@ -24,7 +24,7 @@ proptest! {
         let r = 3;
         let x = rng.vec(r, 1.0);
         let p = rng.spd(r, 0.3, 0.0);
-        let mut ekf = Ekf::new(&x, p.as_ref(), &[2]).unwrap().with_options(UpdateOptions { joseph });
+        let mut ekf = Ekf::new(&x, p.as_ref(), &[2]).unwrap().with_options(UpdateOptions { joseph, ..Default::default() });
         for (i, &op) in ops.iter().enumerate() {
             let ids: Vec<BlockId> = ekf.blocks().map(|b| b.0).collect();
             match op {
@@ -72,7 +72,10 @@ fn repeated_confident_updates_stay_psd() {
             let mut rng = Rng(5);
             let mut ekf = Ekf::new(&[0.0, 0.0, 0.0], Mat::<f64>::identity(3, 3).as_ref(), &[2])
                 .unwrap()
-                .with_options(UpdateOptions { joseph });
+                .with_options(UpdateOptions {
+                    joseph,
+                    ..Default::default()
+                });
             let mut ids = Vec::new();
             for _ in 0..10 {
                 let (mean, angles, sources, added) = random_insert(&mut rng, &ekf, 3);
@@ -122,7 +125,7 @@ proptest! {
         let r = 3;
         let x = rng.vec(r, 1.0);
         let p = rng.spd(r, 0.3, 0.0);
-        let mut ekf = Ekf::new(&x, p.as_ref(), &[2]).unwrap().with_options(UpdateOptions { joseph });
+        let mut ekf = Ekf::new(&x, p.as_ref(), &[2]).unwrap().with_options(UpdateOptions { joseph, ..Default::default() });
         for (i, &op) in ops.iter().enumerate() {
             let all: Vec<Block> = core::iter::once(Block::Robot)
                 .chain(ekf.blocks().map(|b| Block::Id(b.0)))

@@ -502,7 +502,10 @@ fn linear_problem(rng: &mut Rng, n_lm: usize, m: usize, clone: bool, joseph: boo
     let p = rng.spd(r, 0.5, 0.05);
     let mut ekf = Ekf::new(&x, p.as_ref(), &[])
         .unwrap()
-        .with_options(UpdateOptions { joseph });
+        .with_options(UpdateOptions {
+            joseph,
+            ..Default::default()
+        });
     let mut naive = NaiveEkf::new(&x, p.as_ref(), &[]);
     let mut blocks = vec![(Block::Robot, r)];
     for _ in 0..n_lm {

@@ -89,7 +89,10 @@ fn linear_pair(rng: &mut Rng, n_lm: usize, joseph: bool) -> (Ekf, reference::Nai
     let p = rng.spd(r, 0.5, 0.05);
     let mut fast = Ekf::new(&x, p.as_ref(), &[])
         .unwrap()
-        .with_options(UpdateOptions { joseph });
+        .with_options(UpdateOptions {
+            joseph,
+            ..Default::default()
+        });
     let mut naive = reference::NaiveEkf::new(&x, p.as_ref(), &[]);
     for _ in 0..n_lm {
         let d = 2 + rng.below(2);

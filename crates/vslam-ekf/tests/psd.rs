@@ -165,7 +165,10 @@ fn batch_of(lin: &[Linear], ekf: &Ekf) -> Observations {
 fn small_map(rng: &mut Rng, joseph: bool) -> (Ekf, Vec<BlockId>) {
     let mut ekf = Ekf::new(&[0.0; 3], Mat::<f64>::identity(3, 3).as_ref(), &[2])
         .unwrap()
-        .with_options(UpdateOptions { joseph });
+        .with_options(UpdateOptions {
+            joseph,
+            ..Default::default()
+        });
     let mut ids = Vec::new();
     for _ in 0..3 {
         let (mean, angles, sources, added) = random_insert(rng, &ekf, 3);

@@ -71,7 +71,15 @@ pub struct SlamConfig {
     pub retire: RetireConfig,
     /// How new landmarks enter the map.
     pub init: InitConfig,
+    /// Pieces of work each update's O(n²) covariance kernel is split into, run by rayon's
+    /// global pool (0 and 1: the calling thread; at most [`MAX_THREADS`]). It pays from
+    /// a few hundred landmarks on; the estimate is bit-for-bit the same for any value
+    /// (see [`vslam_ekf::UpdateOptions::threads`]).
+    pub threads: usize,
 }
+
+/// The largest [`SlamConfig::threads`] accepted.
+pub const MAX_THREADS: usize = 1024;
 
 impl Default for SlamConfig {
     fn default() -> Self {
@@ -83,6 +91,7 @@ impl Default for SlamConfig {
             update: UpdateConfig::default(),
             retire: RetireConfig::default(),
             init: InitConfig::default(),
+            threads: 1,
         }
     }
 }
@@ -555,6 +564,13 @@ impl SlamConfig {
     /// # Errors
     /// [`MapError::InvalidConfig`].
     pub fn validate(&self) -> Result<(), MapError> {
+        if self.threads > MAX_THREADS {
+            return invalid(
+                "threads",
+                self.threads as f64,
+                "must be at most 1024 (MAX_THREADS)",
+            );
+        }
         if !(self.gate_probability > 0.0 && self.gate_probability < 1.0) {
             return invalid(
                 "gate_probability",

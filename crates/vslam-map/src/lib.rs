@@ -33,8 +33,8 @@ mod state;
 
 pub use buffer::{BufferConfig, BufferedObservation, FeatureBuffer, LaterView};
 pub use config::{
-    Association, FaultRecovery, InitConfig, Jacobians, MapLimit, PastPose, Recovery, RemovalRule,
-    RetireConfig, SlamConfig, UpdateConfig,
+    Association, FaultRecovery, InitConfig, Jacobians, MAX_THREADS, MapLimit, PastPose, Recovery,
+    RemovalRule, RetireConfig, SlamConfig, UpdateConfig,
 };
 pub use error::MapError;
 pub use prediction::{PredictedObservation, Predictor, StepPredictor};

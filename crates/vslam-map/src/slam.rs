@@ -92,6 +92,7 @@ where
             config.jacobians == Jacobians::ObservabilityConstrained,
             UpdateOptions {
                 joseph: config.update.joseph(),
+                threads: config.threads,
             },
         )?;
         Ok(Self {

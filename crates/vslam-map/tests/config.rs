@@ -49,6 +49,7 @@ fn everything_changed() -> SlamConfig {
                 max_entries: 7,
             },
         },
+        threads: 2,
     }
 }
 
@@ -290,6 +291,7 @@ fn bad_values() -> Vec<Bad> {
     let beyond = |c: &mut SlamConfig, v| recovery_mut(c).linearize_beyond = v;
     let max_age = |c: &mut SlamConfig, v| c.init.buffer.max_age_s = v;
     let max_entries = |c: &mut SlamConfig, v: f64| c.init.buffer.max_entries = v as usize;
+    let threads = |c: &mut SlamConfig, v: f64| c.threads = v as usize;
     let bad = |key, value, toml_value, set| Bad {
         key,
         value,
@@ -298,6 +300,7 @@ fn bad_values() -> Vec<Bad> {
     };
     vec![
         bad("gate_probability", 0.0, "0.0", gate),
+        bad("threads", 1025.0, "1025", threads),
         bad("gate_probability", 1.0, "1.0", gate),
         bad("gate_probability", f64::NAN, "nan", gate),
         bad("init.min_parallax_deg", -1.0, "-1.0", parallax),
@@ -393,6 +396,10 @@ fn validate_accepts_the_edges_of_each_range() {
         }),
         ..SlamConfig::default()
     };
+    config.validate().unwrap();
+    config.threads = vslam_map::MAX_THREADS;
+    config.validate().unwrap();
+    config.threads = 0;
     config.validate().unwrap();
     config.init.min_parallax_deg = 179.9;
     config.gate_probability = 1.0 - 1e-9;

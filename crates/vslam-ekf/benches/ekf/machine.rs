@@ -1,5 +1,5 @@
-//! This machine's measured limits: memory bandwidth (a STREAM triad) and one core's matmul
-//! throughput, in the same run as the cases they bound.
+//! This machine's measured limits: memory bandwidth (a STREAM triad) and matmul throughput,
+//! on one core and on two (rayon's pool), in the same run as the cases they bound.
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -15,18 +15,48 @@ pub(crate) struct Machine {
     pub(crate) flops: f64,
 }
 
-pub(crate) fn triad_bandwidth() -> f64 {
+impl Machine {
+    /// One core's limits (`threads` = 1) or two cores' (2).
+    pub(crate) fn measure(threads: usize) -> Self {
+        Self {
+            bandwidth: triad_bandwidth(threads),
+            flops: matmul_throughput(1000, threads),
+        }
+    }
+
+    /// The larger of two measurements of each limit.
+    pub(crate) fn max(self, other: Self) -> Self {
+        Self {
+            bandwidth: self.bandwidth.max(other.bandwidth),
+            flops: self.flops.max(other.flops),
+        }
+    }
+}
+
+/// The triad on `threads` threads (each on its contiguous share of the three arrays).
+pub(crate) fn triad_bandwidth(threads: usize) -> f64 {
     let len = 1 << 25;
     let mut a = vec![0.0f64; len];
     let b = vec![1.0f64; len];
     let c = vec![2.0f64; len];
     let mut best = f64::INFINITY;
+    let chunk = len.div_ceil(threads.max(1));
     for rep in 0..6 {
         let s = 3.0 + rep as f64;
         let t = Instant::now();
-        for ((x, &y), &z) in a.iter_mut().zip(&b).zip(&c) {
-            *x = y + s * z;
-        }
+        std::thread::scope(|scope| {
+            for ((a, b), c) in a
+                .chunks_mut(chunk)
+                .zip(b.chunks(chunk))
+                .zip(c.chunks(chunk))
+            {
+                scope.spawn(move || {
+                    for ((x, &y), &z) in a.iter_mut().zip(b).zip(c) {
+                        *x = y + s * z;
+                    }
+                });
+            }
+        });
         black_box(&mut a);
         if rep > 0 {
             best = best.min(t.elapsed().as_secs_f64());
@@ -35,21 +65,20 @@ pub(crate) fn triad_bandwidth() -> f64 {
     24.0 * len as f64 / best
 }
 
-pub(crate) fn matmul_throughput(size: usize) -> f64 {
+/// faer's matmul of two size×size matrices on `threads` threads (`Par::Seq` for 1).
+pub(crate) fn matmul_throughput(size: usize, threads: usize) -> f64 {
+    let par = if threads > 1 {
+        Par::rayon(threads)
+    } else {
+        Par::Seq
+    };
     let a = Mat::<f64>::from_fn(size, size, |i, j| ((i * 31 + j * 17) % 100) as f64 * 1e-2);
     let b = Mat::<f64>::from_fn(size, size, |i, j| ((i * 7 + j * 13) % 100) as f64 * 1e-2);
     let mut c = Mat::<f64>::zeros(size, size);
     let mut best = f64::INFINITY;
     for rep in 0..4 {
         let t = Instant::now();
-        faer::linalg::matmul::matmul(
-            c.as_mut(),
-            Accum::Replace,
-            a.as_ref(),
-            b.as_ref(),
-            1.0,
-            Par::Seq,
-        );
+        faer::linalg::matmul::matmul(c.as_mut(), Accum::Replace, a.as_ref(), b.as_ref(), 1.0, par);
         black_box(&mut c);
         if rep > 0 {
             best = best.min(t.elapsed().as_secs_f64());

@@ -8,8 +8,13 @@
 //! observations of dimension 2, each over the robot block and one landmark block;
 //! N = 10, 100, 1000, 3000 and m = 1, 20 observations (of distinct landmarks) per step,
 //! plus one N = 10,000 step (predict + block update of m = 20) timed with three samples,
-//! reporting its memory. All filter kernels run on one core (`Par::Seq`); the naive
-//! reference is also run with faer's global parallelism set to `Par::Seq`.
+//! reporting its memory. The filter kernels run on one core (`Par::Seq`) except in the
+//! `-2threads` cases (`UpdateOptions::threads = 2`, rayon's pool); the naive reference is
+//! run with faer's global parallelism set to `Par::Seq`.
+//!
+//! Whole steps (`step`, `step-2threads`, [`Stepper`]): predict, a block update of m = 20,
+//! a clone of the robot's pose, a landmark inserted from the robot, the previous step's
+//! clone marginalized — at every N, and three samples of each at N = 10,000.
 //!
 //! Each timed update is what a pipeline does each step: it refills one reused
 //! [`Observations`] batch (`clear`, then one `push` per observation) and calls
@@ -40,6 +45,10 @@
 //!   rank-k product, 2 flops each, n(n+1)/2·k·2 ≈ n²k) → bound = max(bytes / B, flops / F);
 //!   the batch refill (O(m), no n) is not in the bound;
 //! - m sequential updates: m times the bound of one (k = 2) update;
+//! - a whole step: predict's bound + the update's (the clone, the insertion and the
+//!   marginalization of a clone at the end of the state move O(n) bytes, not counted);
+//! - on two threads: the same models with the two-thread triad (each thread on its half of
+//!   the three arrays) and faer's matmul on `Par::rayon(2)`;
 //! - the naive dense update is given the bound of the task it performs (the same as the
 //!   fast update with the same m), so its ratio says how far it is from the machine's limit.
 //!
@@ -68,7 +77,7 @@ use reference::RefObs;
 mod machine;
 mod report;
 
-use machine::{Machine, matmul_throughput, triad_bandwidth};
+use machine::{Machine, matmul_throughput};
 use report::report;
 
 /// Counts every heap allocation of the bench (for the allocations per update).
@@ -95,11 +104,13 @@ impl Lcg {
     }
 }
 
-/// A map of `n_lm` 3-D landmarks, each inserted from the robot pose (so all correlated).
-fn build(n_lm: usize, rng: &mut Lcg) -> (Ekf, Vec<BlockId>) {
+/// A map of `n_lm` 3-D landmarks, each inserted from the robot pose (so all correlated),
+/// with room for `spare` more state components.
+fn build(n_lm: usize, spare: usize, rng: &mut Lcg) -> (Ekf, Vec<BlockId>) {
     let n = R + D * n_lm;
     let p0 = Mat::<f64>::from_fn(R, R, |i, j| if i == j { 0.1 } else { 0.0 });
-    let mut ekf = Ekf::with_capacity(&[0.0, 0.0, 0.0], p0.as_ref(), &[2], n).expect("filter");
+    let mut ekf =
+        Ekf::with_capacity(&[0.0, 0.0, 0.0], p0.as_ref(), &[2], n + spare).expect("filter");
     let added = Mat::<f64>::from_fn(D, D, |i, j| if i == j { 0.5 } else { 0.0 });
     let mut ids = Vec::with_capacity(n_lm);
     for i in 0..n_lm {
@@ -165,6 +176,103 @@ fn bound_update(n: usize, k: usize, nobs: usize, mc: Machine) -> f64 {
     let bytes = 16.0 * nf * nf + (nobs * 8 * n * (R + D)) as f64;
     let flops = nf * nf * k as f64;
     (bytes / mc.bandwidth).max(flops / mc.flops)
+}
+
+/// The bound of a whole step: its predict and its update (m = 20, k = 40); the clone,
+/// the insertion and the marginalization of a clone move O(n) bytes, not counted.
+fn bound_step(n: usize, mc: Machine) -> f64 {
+    bound_predict(n, mc) + bound_update(n, 20 * M, 20, mc)
+}
+
+fn two_threads() -> vslam_ekf::UpdateOptions {
+    vslam_ekf::UpdateOptions {
+        threads: 2,
+        ..Default::default()
+    }
+}
+
+/// A whole step as the pipeline makes one: predict; a block update of m = 20
+/// observations; a clone of the robot's pose; a new landmark inserted from the robot
+/// (cross-covariances with everything); the previous step's clone marginalized.
+///
+/// The map grows by one landmark per step; after [`Stepper::REGROW`] steps the filter is
+/// reset to its starting copy, outside the timed part (`step` returns the time of the
+/// step alone).
+struct Stepper<'a> {
+    /// The filter to reset to (none: never reset).
+    start: Option<&'a Ekf>,
+    ekf: Ekf,
+    threads: usize,
+    batch: Observations,
+    obs: &'a [RefObs],
+    last_clone: Option<BlockId>,
+    steps: usize,
+    source: Mat<f64>,
+    added: Mat<f64>,
+}
+
+impl<'a> Stepper<'a> {
+    const REGROW: usize = 32;
+
+    /// Steps on a copy of `start` (its capacity: reserve 2·d per step when building it).
+    fn new(start: &'a Ekf, threads: usize, obs: &'a [RefObs]) -> Self {
+        let mut s = Self::owning(start.clone(), obs);
+        s.start = Some(start);
+        s.set_threads(threads);
+        s
+    }
+
+    /// Steps on `ekf` itself, never reset.
+    fn owning(ekf: Ekf, obs: &'a [RefObs]) -> Self {
+        Self {
+            start: None,
+            ekf,
+            threads: 1,
+            batch: Observations::new(),
+            obs,
+            last_clone: None,
+            steps: 0,
+            source: Mat::from_fn(D, R, |i, j| if i == j { 1.0 } else { 0.1 }),
+            added: Mat::from_fn(D, D, |i, j| if i == j { 0.5 } else { 0.0 }),
+        }
+    }
+
+    fn set_threads(&mut self, threads: usize) {
+        self.threads = threads;
+        self.ekf.set_options(vslam_ekf::UpdateOptions {
+            threads,
+            ..Default::default()
+        });
+    }
+
+    fn step(&mut self, g: &Mat<f64>, q: &Mat<f64>) -> Duration {
+        if let Some(start) = self.start.filter(|_| self.steps == Self::REGROW) {
+            self.ekf.clone_from(start);
+            self.set_threads(self.threads);
+            self.last_clone = None;
+            self.steps = 0;
+        }
+        self.steps += 1;
+        let t = Instant::now();
+        let ekf = &mut self.ekf;
+        let mean = ekf.robot_mean().to_vec();
+        ekf.predict(&mean, g.as_ref(), q.as_ref()).expect("predict");
+        refill(&mut self.batch, self.obs);
+        black_box(ekf.update(&self.batch).expect("update"));
+        let clone = ekf.clone_block(Block::Robot, 0..R).expect("clone");
+        let mean = [self.steps as f64, -1.0, 0.5];
+        ekf.insert_landmark(
+            &mean,
+            &[],
+            &[(Block::Robot, self.source.as_ref())],
+            self.added.as_ref(),
+        )
+        .expect("insert");
+        if let Some(old) = self.last_clone.replace(clone) {
+            ekf.marginalize(old).expect("marginalize");
+        }
+        t.elapsed()
+    }
 }
 
 struct Record {
@@ -288,6 +396,28 @@ fn run_case(
     Some((median(samples), samples.len()))
 }
 
+/// As [`run_case`], for a call that returns its own timed part.
+fn run_timed_case(
+    group: &mut BenchmarkGroup<'_, WallTime>,
+    name: &str,
+    mut f: impl FnMut() -> Duration,
+) -> Option<(f64, usize)> {
+    let mut per_call = Vec::new();
+    group.bench_function(name, |b| {
+        b.iter_custom(|iters| {
+            let e: Duration = (0..iters).map(|_| f()).sum();
+            per_call.push(e.as_secs_f64() / iters as f64);
+            e
+        })
+    });
+    if per_call.is_empty() {
+        return None;
+    }
+    let start = per_call.len().saturating_sub(SAMPLES);
+    let samples = &mut per_call[start..];
+    Some((median(samples), samples.len()))
+}
+
 fn vm_status(key: &str) -> Option<f64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = s.lines().find(|l| l.starts_with(key))?;
@@ -307,13 +437,15 @@ struct BigCase {
     peak_rss_bytes: Option<f64>,
 }
 
-/// The N = 10,000 step: three samples of predict + block update (m = 20).
-fn big_case(mc: Machine) -> BigCase {
+/// The N = 10,000 case: three samples of predict + block update (m = 20), then three of
+/// the block update on two threads and three whole steps ([`Stepper`]) on one and on
+/// two threads (records of their own, returned beside the case).
+fn big_case(mc: Machine, mc2: Machine) -> (BigCase, Vec<Record>) {
     let n_lm = 10_000;
     let mut rng = Lcg(99);
     let rss0 = vm_status("VmRSS:");
     let t = Instant::now();
-    let (mut ekf, ids) = build(n_lm, &mut rng);
+    let (mut ekf, ids) = build(n_lm, 8 * 2 * D, &mut rng);
     eprintln!(
         "ekf bench: built N = {n_lm} (n = {}) in {:.1} s",
         ekf.dim(),
@@ -344,7 +476,38 @@ fn big_case(mc: Machine) -> BigCase {
         tu.push(t.elapsed().as_secs_f64());
     }
     let n = ekf.dim();
-    BigCase {
+    let mut tu2 = Vec::new();
+    ekf.set_options(two_threads());
+    for _ in 0..3 {
+        let t = Instant::now();
+        refill(&mut batch, &obs);
+        ekf.update(&batch).expect("update");
+        tu2.push(t.elapsed().as_secs_f64());
+    }
+    let record = |method, median_s, bound_s| Record {
+        n_landmarks: n_lm,
+        m_obs: 20,
+        method,
+        median_s,
+        bound_s,
+        samples: 3,
+        allocations: None,
+    };
+    let mut extra = vec![record(
+        "block-2threads",
+        median(&mut tu2),
+        bound_update(n, 40, 20, mc2),
+    )];
+    // The steps run on the filter itself (no second n×n matrix: the memory figures stay
+    // those of one), in the capacity reserved when it was built.
+    let mut stepper = Stepper::owning(ekf, &obs);
+    for (threads, method, machine) in [(1, "step", mc), (2, "step-2threads", mc2)] {
+        stepper.set_threads(threads);
+        let mut ts: Vec<f64> = (0..3).map(|_| stepper.step(&g, &q).as_secs_f64()).collect();
+        extra.push(record(method, median(&mut ts), bound_step(n, machine)));
+    }
+    let ekf = stepper.ekf;
+    let case = BigCase {
         n_landmarks: n_lm,
         n,
         predict_s: median(&mut tp),
@@ -354,7 +517,8 @@ fn big_case(mc: Machine) -> BigCase {
         allocated_bytes: ekf.allocated_bytes() as f64,
         rss_delta_bytes: rss0.zip(rss1).map(|(a, b)| b - a),
         peak_rss_bytes: vm_status("VmHWM:"),
-    }
+    };
+    (case, extra)
 }
 
 fn main() {
@@ -368,22 +532,22 @@ fn main() {
         .unwrap_or(true);
 
     // The big case first, so that the peak RSS it reports is its own.
-    let mc0 = Machine {
-        bandwidth: triad_bandwidth(),
-        flops: matmul_throughput(1000),
+    let (mc0, mc20) = (Machine::measure(1), Machine::measure(2));
+    let (big, big_records) = match run_big.then(|| big_case(mc0, mc20)) {
+        Some((case, records)) => (Some(case), records),
+        None => (None, Vec::new()),
     };
-    let big = run_big.then(|| big_case(mc0));
     // Measure the machine again (the maximum of both), now that the big matrix is freed.
-    let mc = Machine {
-        bandwidth: mc0.bandwidth.max(triad_bandwidth()),
-        flops: mc0.flops.max(matmul_throughput(1000)),
-    };
-    let flops_500 = matmul_throughput(500);
+    let mc = mc0.max(Machine::measure(1));
+    let mc2 = mc20.max(Machine::measure(2));
+    let flops_500 = matmul_throughput(500, 1);
     eprintln!(
-        "ekf bench: triad bandwidth {:.2} GB/s, matmul {:.1} GFlop/s (1000²; {:.1} at 500²)",
+        "ekf bench: triad bandwidth {:.2} GB/s, matmul {:.1} GFlop/s (1000²; {:.1} at 500²); two threads: {:.2} GB/s, {:.1} GFlop/s",
         mc.bandwidth / 1e9,
         mc.flops / 1e9,
-        flops_500 / 1e9
+        flops_500 / 1e9,
+        mc2.bandwidth / 1e9,
+        mc2.flops / 1e9
     );
 
     let mut c = Criterion::default()
@@ -394,7 +558,7 @@ fn main() {
     let mut records = Vec::new();
     for &n_lm in &sizes {
         let mut rng = Lcg(n_lm as u64 + 1);
-        let (ekf0, ids) = build(n_lm, &mut rng);
+        let (ekf0, ids) = build(n_lm, (Stepper::REGROW + 2) * 2 * D, &mut rng);
         let n = ekf0.dim();
         let obs20 = observations(&ids, 20, &mut rng);
         let obs1 = observations(&ids, 1, &mut rng);
@@ -471,14 +635,28 @@ fn main() {
             record(20, "block", r, bound_update(n, 20 * M, 20, mc));
         }
         {
-            let mut ekf = ekf0
-                .clone()
-                .with_options(vslam_ekf::UpdateOptions { joseph: true });
+            let mut ekf = ekf0.clone().with_options(vslam_ekf::UpdateOptions {
+                joseph: true,
+                ..Default::default()
+            });
             let r = run_case(&mut group, "block-joseph/m=20", || {
                 refill(&mut batch, &obs20);
                 black_box(ekf.update(&batch).expect("update"));
             });
             record(20, "block-joseph", r, bound_update(n, 20 * M, 20, mc));
+        }
+        {
+            let mut ekf = ekf0.clone().with_options(two_threads());
+            let r = run_case(&mut group, "block-2threads/m=20", || {
+                refill(&mut batch, &obs20);
+                black_box(ekf.update(&batch).expect("update"));
+            });
+            record(20, "block-2threads", r, bound_update(n, 20 * M, 20, mc2));
+        }
+        for (threads, method, machine) in [(1, "step", mc), (2, "step-2threads", mc2)] {
+            let mut stepper = Stepper::new(&ekf0, threads, &obs20);
+            let r = run_timed_case(&mut group, method, || stepper.step(&g, &q));
+            record(20, method, r, bound_step(n, machine));
         }
         if n_lm <= 1000 {
             let mut naive = reference::NaiveEkf::from_filter(&ekf0);
@@ -503,6 +681,7 @@ fn main() {
         }
     }
     c.final_summary();
+    records.extend(big_records);
 
-    report(&records, big.as_ref(), mc, flops_500);
+    report(&records, big.as_ref(), mc, mc2, flops_500);
 }

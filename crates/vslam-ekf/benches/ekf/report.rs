@@ -19,7 +19,13 @@ fn count(x: f64) -> serde_json::Value {
     }
 }
 
-pub(crate) fn report(records: &[Record], big: Option<&BigCase>, mc: Machine, flops_500: f64) {
+pub(crate) fn report(
+    records: &[Record],
+    big: Option<&BigCase>,
+    mc: Machine,
+    mc2: Machine,
+    flops_500: f64,
+) {
     println!();
     println!(
         "machine: STREAM triad {:.2} GB/s, faer matmul (Par::Seq) {:.1} GFlop/s at 1000² ({:.1} at 500²)",
@@ -153,6 +159,27 @@ pub(crate) fn report(records: &[Record], big: Option<&BigCase>, mc: Machine, flo
             );
         }
     }
+    for n_lm in [1000, 3000, 10_000] {
+        for (one, two) in [("block", "block-2threads"), ("step", "step-2threads")] {
+            if let (Some(a), Some(b)) = (find(records, n_lm, 20, one), find(records, n_lm, 20, two))
+            {
+                println!(
+                    "  N={n_lm}: {one} 1 → 2 threads: {:.2}× faster (machine: bandwidth {:.2}×, matmul {:.2}×); {two} / bound = {:.2}",
+                    a.median_s / b.median_s,
+                    mc2.bandwidth / mc.bandwidth,
+                    mc2.flops / mc.flops,
+                    b.median_s / b.bound_s
+                );
+            }
+        }
+        if let Some(s) = find(records, n_lm, 20, "step") {
+            println!(
+                "  N={n_lm}: whole step / one-pass bound = {:.2} (target ≤ {})",
+                s.median_s / s.bound_s,
+                if n_lm >= 10_000 { "2" } else { "1.5" }
+            );
+        }
+    }
     if let Ok(path) = std::env::var("EKF_BENCH_JSON") {
         let cases: Vec<serde_json::Value> = records
             .iter()
@@ -195,6 +222,8 @@ pub(crate) fn report(records: &[Record], big: Option<&BigCase>, mc: Machine, flo
                 "triad_bandwidth_bytes_per_s": mc.bandwidth,
                 "matmul_flops_per_s": mc.flops,
                 "matmul_500_flops_per_s": flops_500,
+                "triad_bandwidth_2threads_bytes_per_s": mc2.bandwidth,
+                "matmul_2threads_flops_per_s": mc2.flops,
             },
             "cases": cases,
         });

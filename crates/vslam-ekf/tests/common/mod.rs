@@ -81,7 +81,10 @@ pub fn pair(rng: &mut Rng, r: usize, joseph: bool) -> (Ekf, NaiveEkf) {
     let angles = [r - 1];
     let fast = Ekf::new(&x, p.as_ref(), &angles)
         .unwrap()
-        .with_options(vslam_ekf::UpdateOptions { joseph });
+        .with_options(vslam_ekf::UpdateOptions {
+            joseph,
+            ..Default::default()
+        });
     let naive = NaiveEkf::new(&x, p.as_ref(), &angles);
     (fast, naive)
 }
