@@ -167,16 +167,7 @@ impl pulp::WithSimd for Stream<'_> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: pulp::Simd>(self, _simd: S) {
-        stream_kernel(
-            self.p,
-            self.ld,
-            self.n,
-            self.k,
-            self.packed,
-            self.coef,
-            self.rb,
-            self.cols,
-        );
+        stream_kernel(self);
     }
 }
 
@@ -200,16 +191,17 @@ fn tile2(c0: &mut [f64; R], c1: &mut [f64; R], packed_chunk: &[f64], a0: &[f64],
 }
 
 #[inline(always)]
-fn stream_kernel(
-    p: &mut [f64],
-    ld: usize,
-    n: usize,
-    k: usize,
-    packed: &[f64],
-    coef: &[f64],
-    rb: usize,
-    cols: Range<usize>,
-) {
+fn stream_kernel(s: Stream<'_>) {
+    let Stream {
+        p,
+        ld,
+        n,
+        k,
+        packed,
+        coef,
+        rb,
+        cols,
+    } = s;
     let c0 = cols.start;
     let mut r0 = 0;
     while r0 < n {
