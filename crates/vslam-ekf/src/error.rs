@@ -22,6 +22,13 @@ pub enum EkfError {
     /// The block id is not (or no longer) in the state.
     #[error("unknown block {0}")]
     UnknownBlock(BlockId),
+    /// The same block given twice where each block may appear once.
+    #[error("block {0} given twice")]
+    DuplicateBlock(BlockId),
+    /// A local area applied to a filter that changed since the area (re)started, or to
+    /// another filter: its Φ, ψ, η describe a state the filter no longer has.
+    #[error("the local area is stale: the filter changed since it was opened or last applied")]
+    StaleArea,
     /// An input (or a result computed from it) is NaN or infinite.
     #[error("{what}: non-finite value {value} at index {index}")]
     NonFinite {

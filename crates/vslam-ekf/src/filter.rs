@@ -84,7 +84,7 @@ pub struct Ekf {
     pub(crate) x: Vec<f64>,
     pub(crate) p: SymStorage,
     pub(crate) r: usize,
-    robot_angles: Vec<usize>,
+    pub(crate) robot_angles: Vec<usize>,
     pub(crate) slots: Vec<Slot>,
     /// Absolute indices of every angle component of the state (robot and added blocks).
     angle_idx: Vec<usize>,
@@ -93,6 +93,9 @@ pub struct Ekf {
     /// The precision guard's tolerance (`precision.rs`).
     pub(crate) variance_accuracy: f64,
     pub(crate) ws: Workspace,
+    /// A number unique to this filter's current contents (see `compressed.rs`): every
+    /// change takes a fresh one.
+    pub(crate) revision: u64,
 }
 
 impl core::fmt::Debug for Ekf {
@@ -168,6 +171,7 @@ impl Ekf {
             options: UpdateOptions::default(),
             variance_accuracy: crate::precision::DEFAULT_VARIANCE_ACCURACY,
             ws: Workspace::default(),
+            revision: crate::compressed::next_revision(),
         };
         ekf.wrap_angles();
         Ok(ekf)
@@ -387,6 +391,7 @@ impl Ekf {
         check_finite_slice("block mean", mean)?;
         self.x[range].copy_from_slice(mean);
         self.wrap_angles();
+        self.touch();
         Ok(())
     }
 
@@ -491,6 +496,7 @@ impl Ekf {
             .copy_from(t.transpose());
         self.x[..r].copy_from_slice(new_robot_mean);
         self.wrap_angles();
+        self.touch();
         Ok(())
     }
 
@@ -518,6 +524,7 @@ impl Ekf {
             .view_mut()
             .submatrix_mut(range.start, range.start, d, d)
             .copy_from(&new);
+        self.touch();
         Ok(())
     }
 
@@ -655,7 +662,60 @@ impl Ekf {
         });
         self.next_id += 1;
         self.wrap_angles();
+        self.touch();
         id
+    }
+
+    /// Marks the filter changed (a fresh revision: see `compressed.rs`).
+    pub(crate) fn touch(&mut self) {
+        self.revision = crate::compressed::next_revision();
+    }
+
+    /// The id the next added block gets.
+    pub(crate) fn next_id(&self) -> u64 {
+        self.next_id
+    }
+
+    /// Sets the id the next added block gets (a local area continues its filter's ids).
+    pub(crate) fn set_next_id(&mut self, next: u64) {
+        self.next_id = next;
+    }
+
+    /// The options and the precision tolerance of `other`.
+    pub(crate) fn copy_settings_from(&mut self, other: &Ekf) {
+        self.options = other.options;
+        self.variance_accuracy = other.variance_accuracy;
+    }
+
+    /// Appends a block with a given id, mean, covariance (`corner`) and cross-covariances
+    /// with every present component (`cross`, dim × d), as a local area moves blocks
+    /// between filters; `id` must be above every present id (the slots stay sorted).
+    pub(crate) fn push_raw_block(
+        &mut self,
+        id: BlockId,
+        kind: BlockKind,
+        mean: &[f64],
+        angles: &[usize],
+        cross: MatRef<'_, f64>,
+        corner: MatRef<'_, f64>,
+    ) -> Result<()> {
+        debug_assert!(self.slots.last().is_none_or(|s| s.id < id));
+        let (n, d) = (self.dim(), mean.len());
+        self.p.reserve(n + d, false)?;
+        self.p.push_block(cross, corner);
+        self.x.extend_from_slice(mean);
+        self.angle_idx.extend(angles.iter().map(|a| n + a));
+        self.slots.push(Slot {
+            id,
+            kind,
+            offset: n,
+            dim: d,
+            angles: angles.to_vec(),
+        });
+        self.next_id = self.next_id.max(id.0 + 1);
+        self.wrap_angles();
+        self.touch();
+        Ok(())
     }
 
     /// Removes an added block (a landmark or a clone) by exact marginalization: its rows
@@ -673,6 +733,7 @@ impl Ekf {
             s.offset -= dim;
         }
         self.rebuild_angles();
+        self.touch();
         Ok(())
     }
 }

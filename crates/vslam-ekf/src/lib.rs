@@ -157,6 +157,7 @@
 //! # }
 //! ```
 
+mod compressed;
 mod error;
 mod filter;
 mod gating;
@@ -170,6 +171,7 @@ mod types;
 mod update;
 mod validate;
 
+pub use compressed::LocalArea;
 pub use error::{EkfError, Result};
 pub use filter::Ekf;
 pub use gating::{Gate, chi2_cdf, chi2_quantile};

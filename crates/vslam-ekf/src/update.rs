@@ -322,6 +322,7 @@ impl Ekf {
         sym_rank_update(data, ld, np, u, signs, threads, kernel);
         self.x.copy_from_slice(dx);
         self.wrap_angles();
+        self.touch();
         Ok(UpdateReport {
             step_nis,
             step_dof: k,

@@ -16,6 +16,13 @@
 //! a clone of the robot's pose, a landmark inserted from the robot, the previous step's
 //! clone marginalized — at every N, and three samples of each at N = 10,000.
 //!
+//! The compressed EKF ([`Local`], `compressed-local` and `compressed-global`): a local
+//! area of the robot and the 20 observed landmarks; a local step is predict, the block
+//! update and an insertion in the area; a global update ([`Ekf::apply_local`]) follows
+//! ten local steps. At N = 1000 and 3000 the bench also runs the same ten steps on a copy
+//! of the full filter and prints (and writes as `compressed_vs_full`) the largest
+//! relative differences of the mean and covariance after the global update.
+//!
 //! Each timed update is what a pipeline does each step: it refills one reused
 //! [`Observations`] batch (`clear`, then one `push` per observation) and calls
 //! [`Ekf::update`] on it. The block update pushes the m observations into one batch; the
@@ -47,6 +54,10 @@
 //! - m sequential updates: m times the bound of one (k = 2) update;
 //! - a whole step: predict's bound + the update's (the clone, the insertion and the
 //!   marginalization of a clone at the end of the state move O(n) bytes, not counted);
+//! - a global update of the compressed EKF: bytes 16·n², flops n²·n_a0 (the rank of its
+//!   P_BB correction, the area's starting dimension 63) → max of the two; a local step is
+//!   given the bound of a whole step at the area's dimension (it is O(n_a²), not O(n²):
+//!   its target is absolute, ≤ 2 ms);
 //! - on two threads: the same models with the two-thread triad (each thread on its half of
 //!   the three arrays) and faer's matmul on `Par::rayon(2)`;
 //! - the naive dense update is given the bound of the task it performs (the same as the
@@ -275,6 +286,166 @@ impl<'a> Stepper<'a> {
     }
 }
 
+/// The compressed EKF ([`LocalArea`]): an area of the robot and the m = 20 observed
+/// landmarks. A local step is predict + the block update (m = 20) + one landmark
+/// inserted from the robot, in the area; every [`Local::CYCLE`] steps the area is
+/// reopened from the (unchanged) full filter, untimed, so that it does not grow. A
+/// global update is [`Local::CYCLE`] local steps (untimed) and then
+/// [`Ekf::apply_local`] (timed); every [`Local::RESET`] global updates the full filter is
+/// reset to its starting copy (untimed), so that the map does not grow either.
+struct Local<'a> {
+    /// The filter to reset to (none: never reset).
+    start: Option<&'a Ekf>,
+    ekf: Ekf,
+    area: vslam_ekf::LocalArea,
+    blocks: Vec<BlockId>,
+    batch: Observations,
+    obs: &'a [RefObs],
+    steps: usize,
+    globals: usize,
+    source: Mat<f64>,
+    added: Mat<f64>,
+}
+
+impl<'a> Local<'a> {
+    const CYCLE: usize = 10;
+    const RESET: usize = 8;
+
+    fn new(start: Option<&'a Ekf>, ekf: Ekf, threads: usize, obs: &'a [RefObs]) -> Self {
+        let mut ekf = ekf;
+        ekf.set_options(vslam_ekf::UpdateOptions {
+            threads,
+            ..Default::default()
+        });
+        let mut blocks: Vec<BlockId> = obs
+            .iter()
+            .filter_map(|o| match o.jacobians[1].0 {
+                Block::Id(id) => Some(id),
+                Block::Robot => None,
+            })
+            .collect();
+        blocks.sort_unstable();
+        blocks.dedup();
+        let area = ekf.local_area(&blocks).expect("area");
+        Self {
+            start,
+            ekf,
+            area,
+            blocks,
+            batch: Observations::new(),
+            obs,
+            steps: 0,
+            globals: 0,
+            source: Mat::from_fn(D, R, |i, j| if i == j { 1.0 } else { 0.1 }),
+            added: Mat::from_fn(D, D, |i, j| if i == j { 0.5 } else { 0.0 }),
+        }
+    }
+
+    fn reopen(&mut self) {
+        self.area = self.ekf.local_area(&self.blocks).expect("area");
+        self.steps = 0;
+    }
+
+    fn local_step(&mut self, g: &Mat<f64>, q: &Mat<f64>) -> Duration {
+        if self.steps == Self::CYCLE {
+            self.reopen();
+        }
+        self.steps += 1;
+        let t = Instant::now();
+        let mean = self.area.filter().robot_mean().to_vec();
+        self.area
+            .predict(&mean, g.as_ref(), q.as_ref())
+            .expect("predict");
+        refill(&mut self.batch, self.obs);
+        black_box(self.area.update(&self.batch).expect("update"));
+        let mean = [self.steps as f64, -1.0, 0.5];
+        self.area
+            .insert_landmark(
+                &mean,
+                &[],
+                &[(Block::Robot, self.source.as_ref())],
+                self.added.as_ref(),
+            )
+            .expect("insert");
+        t.elapsed()
+    }
+
+    fn global_update(&mut self, g: &Mat<f64>, q: &Mat<f64>) -> Duration {
+        if let Some(start) = self.start.filter(|_| self.globals == Self::RESET) {
+            let threads = self.ekf.options().threads;
+            self.ekf.clone_from(start);
+            self.ekf.set_options(vslam_ekf::UpdateOptions {
+                threads,
+                ..Default::default()
+            });
+            self.globals = 0;
+        }
+        self.globals += 1;
+        self.reopen();
+        for _ in 0..Self::CYCLE {
+            self.local_step(g, q);
+        }
+        let t = Instant::now();
+        self.ekf.apply_local(&mut self.area).expect("global update");
+        t.elapsed()
+    }
+
+    /// The rank of the global update's P_BB correction: the area's starting dimension.
+    fn rank(&self) -> usize {
+        R + D * self.blocks.len()
+    }
+}
+
+/// The compressed EKF against the full one: [`Local::CYCLE`] local steps (predict, block
+/// update, insertion) in an area and on a copy of the full filter, then the global update;
+/// the largest relative differences of the mean and of the covariance.
+fn compressed_difference(start: &Ekf, obs: &[RefObs], g: &Mat<f64>, q: &Mat<f64>) -> (f64, f64) {
+    let mut full = start.clone();
+    let mut local = Local::new(None, start.clone(), 1, obs);
+    let mut batch = Observations::new();
+    for step in 1..=Local::CYCLE {
+        let mean = full.robot_mean().to_vec();
+        full.predict(&mean, g.as_ref(), q.as_ref())
+            .expect("predict");
+        refill(&mut batch, obs);
+        full.update(&batch).expect("update");
+        let m = [step as f64, -1.0, 0.5];
+        full.insert_landmark(
+            &m,
+            &[],
+            &[(Block::Robot, local.source.as_ref())],
+            local.added.as_ref(),
+        )
+        .expect("insert");
+        local.local_step(g, q);
+    }
+    local
+        .ekf
+        .apply_local(&mut local.area)
+        .expect("global update");
+    let (a, b) = (local.ekf.covariance(), full.covariance());
+    let n = full.dim();
+    assert_eq!(local.ekf.dim(), n);
+    let dx = (0..n)
+        .map(|i| (local.ekf.mean()[i] - full.mean()[i]).abs() / (1.0 + full.mean()[i].abs()))
+        .fold(0.0, f64::max);
+    let mut dp = 0.0f64;
+    for j in 0..n {
+        for i in 0..n {
+            let s = (b[(i, i)] * b[(j, j)]).sqrt();
+            dp = dp.max((a[(i, j)] - b[(i, j)]).abs() / s);
+        }
+    }
+    (dx, dp)
+}
+
+/// The bound of a global update: one pass over P (read and written) and the flops of
+/// the rank-n_a0 update of one triangle; the O(n · n_a²) gathers are not counted.
+fn bound_global(n: usize, rank: usize, mc: Machine) -> f64 {
+    let nf = n as f64;
+    (16.0 * nf * nf / mc.bandwidth).max(nf * nf * rank as f64 / mc.flops)
+}
+
 struct Record {
     n_landmarks: usize,
     m_obs: usize,
@@ -445,7 +616,8 @@ fn big_case(mc: Machine, mc2: Machine) -> (BigCase, Vec<Record>) {
     let mut rng = Lcg(99);
     let rss0 = vm_status("VmRSS:");
     let t = Instant::now();
-    let (mut ekf, ids) = build(n_lm, 8 * 2 * D, &mut rng);
+    // Room for the steps' landmarks and clones and the global updates' landmarks.
+    let (mut ekf, ids) = build(n_lm, 48 * D, &mut rng);
     eprintln!(
         "ekf bench: built N = {n_lm} (n = {}) in {:.1} s",
         ekf.dim(),
@@ -506,7 +678,26 @@ fn big_case(mc: Machine, mc2: Machine) -> (BigCase, Vec<Record>) {
         let mut ts: Vec<f64> = (0..3).map(|_| stepper.step(&g, &q).as_secs_f64()).collect();
         extra.push(record(method, median(&mut ts), bound_step(n, machine)));
     }
-    let ekf = stepper.ekf;
+    // The compressed EKF on the same filter (no copy: never reset).
+    let mut local = Local::new(None, stepper.ekf, 1, &obs);
+    let mut tl: Vec<f64> = (0..3)
+        .map(|_| local.local_step(&g, &q).as_secs_f64())
+        .collect();
+    extra.push(record(
+        "compressed-local",
+        median(&mut tl),
+        bound_step(R + D * 20, mc),
+    ));
+    local.steps = Local::CYCLE; // reopen before the cycle
+    let mut tg: Vec<f64> = (0..3)
+        .map(|_| local.global_update(&g, &q).as_secs_f64())
+        .collect();
+    extra.push(record(
+        "compressed-global",
+        median(&mut tg),
+        bound_global(n, local.rank(), mc),
+    ));
+    let ekf = local.ekf;
     let case = BigCase {
         n_landmarks: n_lm,
         n,
@@ -556,6 +747,7 @@ fn main() {
         .measurement_time(Duration::from_secs(1))
         .configure_from_args();
     let mut records = Vec::new();
+    let mut compressed_diffs = Vec::new();
     for &n_lm in &sizes {
         let mut rng = Lcg(n_lm as u64 + 1);
         let (ekf0, ids) = build(n_lm, (Stepper::REGROW + 2) * 2 * D, &mut rng);
@@ -653,6 +845,24 @@ fn main() {
             });
             record(20, "block-2threads", r, bound_update(n, 20 * M, 20, mc2));
         }
+        if n_lm == 1000 || n_lm == 3000 {
+            let d = compressed_difference(&ekf0, &obs20, &g, &q);
+            eprintln!(
+                "ekf bench: N = {n_lm}: compressed vs full after a global update (10 local steps, 10 insertions): max |Δx|/(1+|x|) = {:.1e}, max |ΔP_ij|/√(P_ii P_jj) = {:.1e}",
+                d.0, d.1
+            );
+            compressed_diffs.push((n_lm, d));
+        }
+        {
+            let mut local = Local::new(Some(&ekf0), ekf0.clone(), 1, &obs20);
+            let r = run_timed_case(&mut group, "compressed-local", || local.local_step(&g, &q));
+            record(20, "compressed-local", r, bound_step(R + D * 20, mc));
+            let rank = local.rank();
+            let r = run_timed_case(&mut group, "compressed-global", || {
+                local.global_update(&g, &q)
+            });
+            record(20, "compressed-global", r, bound_global(n, rank, mc));
+        }
         for (threads, method, machine) in [(1, "step", mc), (2, "step-2threads", mc2)] {
             let mut stepper = Stepper::new(&ekf0, threads, &obs20);
             let r = run_timed_case(&mut group, method, || stepper.step(&g, &q));
@@ -683,5 +893,12 @@ fn main() {
     c.final_summary();
     records.extend(big_records);
 
-    report(&records, big.as_ref(), mc, mc2, flops_500);
+    report(
+        &records,
+        big.as_ref(),
+        mc,
+        mc2,
+        flops_500,
+        &compressed_diffs,
+    );
 }

@@ -25,6 +25,7 @@ pub(crate) fn report(
     mc: Machine,
     mc2: Machine,
     flops_500: f64,
+    compressed_diffs: &[(usize, (f64, f64))],
 ) {
     println!();
     println!(
@@ -172,6 +173,16 @@ pub(crate) fn report(
                 );
             }
         }
+        if let (Some(l), Some(g)) = (
+            find(records, n_lm, 20, "compressed-local"),
+            find(records, n_lm, 20, "compressed-global"),
+        ) {
+            println!(
+                "  N={n_lm}: compressed local step {:.3} ms (target ≤ 2 ms), global update / bound = {:.2} (target ≤ 1.5)",
+                l.median_s * 1e3,
+                g.median_s / g.bound_s
+            );
+        }
         if let Some(s) = find(records, n_lm, 20, "step") {
             println!(
                 "  N={n_lm}: whole step / one-pass bound = {:.2} (target ≤ {})",
@@ -217,7 +228,16 @@ pub(crate) fn report(
                 ]
             }))
             .collect();
+        let diffs: Vec<serde_json::Value> = compressed_diffs
+            .iter()
+            .map(|(n_lm, (dx, dp))| {
+                serde_json::json!({
+                    "n_landmarks": n_lm, "max_mean_rel_diff": dx, "max_cov_rel_diff": dp,
+                })
+            })
+            .collect();
         let doc = serde_json::json!({
+            "compressed_vs_full": diffs,
             "machine": {
                 "triad_bandwidth_bytes_per_s": mc.bandwidth,
                 "matmul_flops_per_s": mc.flops,
