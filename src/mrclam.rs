@@ -67,9 +67,10 @@ use vslam_map::{
     UpdateConfig,
 };
 use vslam_sensors::{
-    BearingOnly, InverseDepthBearing, InverseModel, RangeBearing, TwoViewInverseDepth, Unicycle,
-    UnicycleNoise,
+    BIAS_OMEGA, BearingOnly, CalibratedUnicycle, InverseDepthBearing, InverseModel, RangeBearing,
+    SCALE_OMEGA, SCALE_V, TwoViewInverseDepth, Unicycle, UnicycleNoise,
 };
+use vslam_sim::scenario::CalibrationConfig;
 
 use crate::Error;
 
@@ -152,6 +153,13 @@ pub struct MrclamOptions {
     pub record_every_s: f64,
     /// The pipeline's configuration.
     pub slam: SlamConfig,
+    /// Odometry calibration in the state (absent: none): the robot state carries the
+    /// scales s_v, s_ω and the turn-rate bias b_ω of the odometry the pipeline sees
+    /// (after `odometry`'s corrections), from this prior and random walk
+    /// (`vslam_sensors::CalibratedUnicycle`). With it, `odometry`'s scales can be 1: the
+    /// filter learns them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<CalibrationConfig>,
 }
 
 impl Default for MrclamOptions {
@@ -233,6 +241,7 @@ impl MrclamOptions {
                 },
                 threads: 1,
             },
+            calibration: None,
         }
     }
 
@@ -391,6 +400,45 @@ pub struct MrclamInfo {
     pub dropped: DropCounts,
     /// Every option of the run.
     pub options: MrclamOptions,
+    /// What the filter learned of the odometry (runs with `calibration`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub calibration: Option<LearnedOdometry>,
+}
+
+/// The odometry calibration a run ended with: each state's estimate and σ (of the
+/// odometry after `MrclamOptions::odometry`'s corrections; there is no truth to compare
+/// with, only the offline fit of [`OdometryCorrection::MRCLAM_DATASET6`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LearnedOdometry {
+    /// s_v: true forward velocity over reported.
+    pub scale_v: Estimate,
+    /// s_ω: true turn rate over reported.
+    pub scale_omega: Estimate,
+    /// b_ω \[rad/s\].
+    pub bias_omega: Estimate,
+}
+
+/// An estimate and its σ.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Estimate {
+    /// The filter's final mean.
+    pub estimate: f64,
+    /// Its final σ.
+    pub sigma: f64,
+}
+
+impl LearnedOdometry {
+    fn of(x: &SVector<f64, 6>, p: &nalgebra::SMatrix<f64, 6, 6>) -> Self {
+        let value = |i: usize| Estimate {
+            estimate: x[i],
+            sigma: p[(i, i)].max(0.0).sqrt(),
+        };
+        Self {
+            scale_v: value(SCALE_V),
+            scale_omega: value(SCALE_OMEGA),
+            bias_omega: value(BIAS_OMEGA),
+        }
+    }
 }
 
 /// What a MRCLAM run produced.
@@ -421,7 +469,7 @@ pub fn association_name(a: &Association) -> &'static str {
 pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Error> {
     options.validate()?;
     let o = options;
-    let result = match o.model {
+    let (result, calibration) = match o.model {
         PlanarModel::RangeBearing => {
             let sensor = RangeBearing {
                 range_fraction: o.range_fraction,
@@ -451,6 +499,7 @@ pub fn run(robot: &MrclamRobot, options: &MrclamOptions) -> Result<MrclamRun, Er
             association: association_name(&o.slam.association),
             dropped: robot.dropped,
             options: o.clone(),
+            calibration,
         },
     })
 }
@@ -460,33 +509,42 @@ fn bearing_of(m: &MeasurementRow) -> Vector1<f64> {
     Vector1::new(m.bearing)
 }
 
-/// Runs the pipeline with `sensor` over the robot's source, and evaluates it.
+/// Runs the pipeline with `sensor` over the robot's source, and evaluates it; with
+/// `calibration`, over the calibrated unicycle, and returns what it learned.
 fn drive<O, const Z: usize, const L: usize>(
     robot: &MrclamRobot,
     options: &MrclamOptions,
     sensor: O,
     measure: fn(&MeasurementRow) -> SVector<f64, Z>,
-) -> Result<RunResult, Error>
+) -> Result<(RunResult, Option<LearnedOdometry>), Error>
 where
     O: InverseModel<Z, L, Setting = ()>,
 {
     let mut source = MrclamSource::new(robot, &options.odometry, options.duration_s, measure)?;
     let motion = Unicycle::new(options.odometry_noise)?;
     let start = vslam_map::StepSource::start(&source);
-    let mut slam = Slam::new(
-        motion,
-        sensor,
-        options.slam.clone(),
-        start,
-        Matrix3::zeros(),
-    )?;
     let run_options = RunOptions {
         record_every_s: options.record_every_s,
     };
-    Ok(vslam_eval::run(
-        &mut slam,
-        &mut source,
-        &run_options,
-        |_| {},
-    )?)
+    match &options.calibration {
+        None => {
+            let mut slam = Slam::new(
+                motion,
+                sensor,
+                options.slam.clone(),
+                start,
+                Matrix3::zeros(),
+            )?;
+            let result = vslam_eval::run(&mut slam, &mut source, &run_options, |_| {})?;
+            Ok((result, None))
+        }
+        Some(c) => {
+            let model = CalibratedUnicycle::new(motion, c.walk)?;
+            let (x0, p0) = c.prior.start(&start)?;
+            let mut slam = Slam::new(model, sensor, options.slam.clone(), x0, p0)?;
+            let result = vslam_eval::run(&mut slam, &mut source, &run_options, |_| {})?;
+            let learned = LearnedOdometry::of(&slam.robot_state(), &slam.robot_covariance());
+            Ok((result, Some(learned)))
+        }
+    }
 }

@@ -86,6 +86,12 @@ pub struct MrclamArgs {
     /// bearing-only models).
     #[arg(long, value_name = "N")]
     pub replay_views: Option<usize>,
+    /// Learn the odometry's scales and turn-rate bias in the filter (the robot state
+    /// carries s_v, s_ω, b_ω with the default prior and random walk, unless the options
+    /// file has a `[calibration]` table); pair it with `--scale-v 1 --scale-omega 1` so
+    /// that no fitted scale is applied.
+    #[arg(long)]
+    pub calibrate: bool,
     /// Output directory.
     #[arg(long, default_value = "out/mrclam")]
     pub out: PathBuf,
@@ -149,6 +155,9 @@ pub fn options(args: &MrclamArgs) -> Result<MrclamOptions> {
     set(&mut o.slam.init.min_parallax_deg, args.parallax);
     if args.duration.is_some() {
         o.duration_s = args.duration;
+    }
+    if args.calibrate && o.calibration.is_none() {
+        o.calibration = Some(Default::default());
     }
     if let Some(a) = args.association {
         o.slam.association = match a {
@@ -219,5 +228,16 @@ pub fn run_cli(args: &MrclamArgs) -> Result<()> {
         per_step(s.ms_per_step, s.cpu_ms_per_step),
         reasons("", &s.undefined),
     );
+    if let Some(c) = &run.info.calibration {
+        let show = |name: &str, v: &vslam::mrclam::Estimate| {
+            format!("{name} {:.4} ± {:.4}", v.estimate, v.sigma)
+        };
+        println!(
+            "  odometry calibration learned (of the corrected odometry): {}, {}, {}",
+            show("s_v", &c.scale_v),
+            show("s_ω", &c.scale_omega),
+            show("b_ω [rad/s]", &c.bias_omega)
+        );
+    }
     Ok(())
 }

@@ -172,10 +172,14 @@ impl CalibratedUnicycle {
         )
     }
 
-    /// The readings' signal parts (g(v), g(ω)) with their derivatives, over a step of
-    /// `dt` (the noise floor is the control noise at rest for that step).
-    fn signals(&self, u: &Vector2<f64>, dt: f64) -> Signals {
-        let floor = self.odometry.control_noise_for(&Vector2::zeros(), dt);
+    /// The readings' signal parts (g(v), g(ω)) with their derivatives. The noise floor is
+    /// the control noise at rest as the noise model states it: per step for a per-step
+    /// model, and over its `reference_dt` for a density — not over the step `dt`, whose
+    /// σ grows as 1/√dt: at MRCLAM's ~70 Hz odometry that floor (3σ₀ ≈ 0.12 m/s) took most
+    /// of the robots' driving for noise, so that s_v, acting on the faster part alone,
+    /// ended at 0.42–0.89 where the offline fit says 0.93.
+    fn signals(&self, u: &Vector2<f64>, _dt: f64) -> Signals {
+        let floor = self.odometry.control_noise(&Vector2::zeros());
         [
             signal(u[0], floor[(0, 0)].sqrt()),
             signal(u[1], floor[(1, 1)].sqrt()),
