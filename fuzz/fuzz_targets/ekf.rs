@@ -157,7 +157,7 @@ impl Snapshot {
     }
 }
 
-fn bits(p: MatRef<'_, f64>, i: usize, j: usize) -> u64 {
+fn bits(p: vslam_ekf::Covariance<'_>, i: usize, j: usize) -> u64 {
     p[(i, j)].to_bits()
 }
 

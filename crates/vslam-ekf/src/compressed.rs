@@ -33,7 +33,7 @@ use crate::kernel::sym_rank_update;
 use crate::observations::Observations;
 use crate::precision::{check_bound, gamma};
 use crate::small::cholesky_into;
-use crate::types::{Block, BlockId, UpdateReport};
+use crate::types::{Block, BlockId, BlockKind, UpdateReport};
 use crate::validate::check_finite_slice;
 
 /// Source of filter revisions: every change of a filter takes a fresh number, unique
@@ -144,7 +144,13 @@ impl LocalArea {
         // HΦ (k × n_a0) and C = P_AA Hᵀ (n_a × k), from each observation's blocks.
         let mut hphi = Mat::<f64>::zeros(k, na0);
         let mut c = Mat::<f64>::zeros(na, k);
-        let p = self.inner.covariance();
+        for i in 0..obs.len() {
+            for (block, _) in obs.jacobians(i) {
+                let range = self.inner.block_range(block)?;
+                self.inner.p.sync_columns(range.start, range.len());
+            }
+        }
+        let p = self.inner.p.lower();
         for i in 0..obs.len() {
             let rows = obs.rows(i);
             for (block, h) in obs.jacobians(i) {
@@ -309,8 +315,8 @@ impl Ekf {
             a0.extend(s.offset..s.offset + s.dim);
         }
         let na0 = a0.len();
-        let p = self.p.view();
-        let prr = p.submatrix(0, 0, r, r).to_owned();
+        let p = self.p.sym();
+        let prr = p.submatrix(0, 0, r, r);
         let mut inner = Ekf::with_capacity(&self.x[..r], prr.as_ref(), &self.robot_angles, na0)?;
         inner.copy_settings_from(self);
         for s in &slots {
@@ -323,7 +329,7 @@ impl Ekf {
                 &self.x[s.offset..s.offset + s.dim],
                 &s.angles,
                 cross.as_ref(),
-                corner,
+                corner.as_ref(),
             )?;
         }
         inner.set_next_id(self.next_id());
@@ -364,7 +370,7 @@ impl Ekf {
             in_area[i] = true;
         }
 
-        let p = self.p.view();
+        let p = self.p.sym();
         // M = P[:, A0] (n × n_a0), read before anything is written.
         let m = Mat::from_fn(n, na0, |i, j| p[(i, a0[j])]);
         // X = M Φᵀ: rows B are P_B,A(t) (the A rows are replaced by the area's).
@@ -493,7 +499,14 @@ impl Ekf {
             });
             let corner = q.submatrix(s.offset, s.offset, s.dim, s.dim);
             let mean = &area.inner.x[s.offset..s.offset + s.dim];
-            self.push_raw_block(s.id, s.kind, mean, &s.angles, cross.as_ref(), corner)?;
+            self.push_raw_block(
+                s.id,
+                s.kind,
+                mean,
+                &s.angles,
+                cross.as_ref(),
+                corner.as_ref(),
+            )?;
         }
         self.set_next_id(area.inner.next_id());
         self.wrap_angles();
@@ -506,6 +519,56 @@ impl Ekf {
         area.psi = Mat::zeros(na, na);
         area.eta = vec![0.0; na];
         area.revision = self.revision;
+        Ok(())
+    }
+}
+
+/// The layout operations a local area needs from its filters.
+impl Ekf {
+    /// The id the next added block gets.
+    pub(crate) fn next_id(&self) -> u64 {
+        self.next_id
+    }
+
+    /// Sets the id the next added block gets (a local area continues its filter's ids).
+    pub(crate) fn set_next_id(&mut self, next: u64) {
+        self.next_id = next;
+    }
+
+    /// The options and the precision tolerance of `other`.
+    pub(crate) fn copy_settings_from(&mut self, other: &Ekf) {
+        self.options = other.options;
+        self.variance_accuracy = other.variance_accuracy;
+    }
+
+    /// Appends a block with a given id, mean, covariance (`corner`) and cross-covariances
+    /// with every present component (`cross`, dim × d), as a local area moves blocks
+    /// between filters; `id` must be above every present id (the slots stay sorted).
+    pub(crate) fn push_raw_block(
+        &mut self,
+        id: BlockId,
+        kind: BlockKind,
+        mean: &[f64],
+        angles: &[usize],
+        cross: MatRef<'_, f64>,
+        corner: MatRef<'_, f64>,
+    ) -> Result<()> {
+        debug_assert!(self.slots.last().is_none_or(|s| s.id < id));
+        let (n, d) = (self.dim(), mean.len());
+        self.p.reserve(n + d, false)?;
+        self.p.push_block(cross, corner);
+        self.x.extend_from_slice(mean);
+        self.angle_idx.extend(angles.iter().map(|a| n + a));
+        self.slots.push(Slot {
+            id,
+            kind,
+            offset: n,
+            dim: d,
+            angles: angles.to_vec(),
+        });
+        self.next_id = self.next_id.max(id.0 + 1);
+        self.wrap_angles();
+        self.touch();
         Ok(())
     }
 }

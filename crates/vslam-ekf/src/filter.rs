@@ -87,8 +87,8 @@ pub struct Ekf {
     pub(crate) robot_angles: Vec<usize>,
     pub(crate) slots: Vec<Slot>,
     /// Absolute indices of every angle component of the state (robot and added blocks).
-    angle_idx: Vec<usize>,
-    next_id: u64,
+    pub(crate) angle_idx: Vec<usize>,
+    pub(crate) next_id: u64,
     pub(crate) options: UpdateOptions,
     /// The precision guard's tolerance (`precision.rs`).
     pub(crate) variance_accuracy: f64,
@@ -339,40 +339,6 @@ impl Ekf {
         self.angle_idx.contains(&index)
     }
 
-    /// The covariance P (n×n view of the active part; exactly symmetric).
-    pub fn covariance(&self) -> MatRef<'_, f64> {
-        self.p.view()
-    }
-
-    /// A copy of the covariance block P_ab.
-    ///
-    /// # Errors
-    /// [`EkfError::UnknownBlock`].
-    pub fn cov_block(&self, a: impl Into<Block>, b: impl Into<Block>) -> Result<Mat<f64>> {
-        let (ra, rb) = (self.block_range(a)?, self.block_range(b)?);
-        Ok(self
-            .p
-            .view()
-            .submatrix(ra.start, rb.start, ra.len(), rb.len())
-            .to_owned())
-    }
-
-    /// The marginal covariance of several blocks together: the rows and columns of P at
-    /// `blocks`, in the order given (Σ dims square, symmetric). O(1) in n.
-    ///
-    /// # Errors
-    /// [`EkfError::UnknownBlock`].
-    pub fn marginal_covariance(&self, blocks: &[Block]) -> Result<Mat<f64>> {
-        let mut idx = Vec::new();
-        for &b in blocks {
-            idx.extend(self.block_range(b)?);
-        }
-        let p = self.p.view();
-        Ok(Mat::from_fn(idx.len(), idx.len(), |i, j| {
-            p[(idx[i], idx[j])]
-        }))
-    }
-
     /// Replaces the robot mean (for example after an external reset); angles are wrapped.
     ///
     /// # Errors
@@ -436,7 +402,9 @@ impl Ekf {
         check_finite_slice("predicted robot mean", new_robot_mean)?;
         check_matrix("motion jacobian", jacobian, r, r)?;
         check_covariance("motion noise", noise, r, false)?;
-        let p = self.p.view();
+        // The robot's columns whole (P unchanged), then read as stored.
+        self.p.sync_columns(0, r);
+        let p = self.p.lower();
         // P_RR' = G P_RR Gᵀ + Q, in the workspace (r×r buffers laid out as faer's own
         // matrices, leading dimension rounded up to 8, so the products take the same
         // kernels and give the same bits as owned matrices did).
@@ -514,7 +482,8 @@ impl Ekf {
         let d = range.len();
         check_covariance("inflation", added, d, false)?;
         check_psd("inflation", added)?;
-        let p = self.p.view();
+        self.p.sync_columns(range.start, d);
+        let p = self.p.lower();
         let sub = p.submatrix(range.start, range.start, d, d);
         let new = Mat::from_fn(d, d, |i, j| {
             symmetric_mean(sub[(i, j)] + added[(i, j)], sub[(j, i)] + added[(j, i)])
@@ -566,7 +535,10 @@ impl Ekf {
             src_ranges.push(range);
         }
         let n = self.dim();
-        let p = self.p.view();
+        for range in &src_ranges {
+            self.p.sync_columns(range.start, range.len());
+        }
+        let p = self.p.lower();
         // B = P_x,L = Σ_i P[:, block_i] J_iᵀ (n×d).
         let mut b = panel(&mut self.ws.c, n, d);
         for ((_, jac), range) in sources.iter().zip(&src_ranges) {
@@ -669,53 +641,6 @@ impl Ekf {
     /// Marks the filter changed (a fresh revision: see `compressed.rs`).
     pub(crate) fn touch(&mut self) {
         self.revision = crate::compressed::next_revision();
-    }
-
-    /// The id the next added block gets.
-    pub(crate) fn next_id(&self) -> u64 {
-        self.next_id
-    }
-
-    /// Sets the id the next added block gets (a local area continues its filter's ids).
-    pub(crate) fn set_next_id(&mut self, next: u64) {
-        self.next_id = next;
-    }
-
-    /// The options and the precision tolerance of `other`.
-    pub(crate) fn copy_settings_from(&mut self, other: &Ekf) {
-        self.options = other.options;
-        self.variance_accuracy = other.variance_accuracy;
-    }
-
-    /// Appends a block with a given id, mean, covariance (`corner`) and cross-covariances
-    /// with every present component (`cross`, dim × d), as a local area moves blocks
-    /// between filters; `id` must be above every present id (the slots stay sorted).
-    pub(crate) fn push_raw_block(
-        &mut self,
-        id: BlockId,
-        kind: BlockKind,
-        mean: &[f64],
-        angles: &[usize],
-        cross: MatRef<'_, f64>,
-        corner: MatRef<'_, f64>,
-    ) -> Result<()> {
-        debug_assert!(self.slots.last().is_none_or(|s| s.id < id));
-        let (n, d) = (self.dim(), mean.len());
-        self.p.reserve(n + d, false)?;
-        self.p.push_block(cross, corner);
-        self.x.extend_from_slice(mean);
-        self.angle_idx.extend(angles.iter().map(|a| n + a));
-        self.slots.push(Slot {
-            id,
-            kind,
-            offset: n,
-            dim: d,
-            angles: angles.to_vec(),
-        });
-        self.next_id = self.next_id.max(id.0 + 1);
-        self.wrap_angles();
-        self.touch();
-        Ok(())
     }
 
     /// Removes an added block (a landmark or a clone) by exact marginalization: its rows

@@ -19,7 +19,7 @@ impl Ekf {
     /// The innovation covariance S = H P Hᵀ + R of observations `which` of `obs`, stacked
     /// in that order, from the covariance blocks they touch: O(1) in n.
     fn small_innovation_covariance(&self, obs: &Observations, which: &[usize]) -> Result<Mat<f64>> {
-        let p = self.p.view();
+        let p = self.p.sym();
         let mut ranges = Vec::new();
         for &i in which {
             let mut rs = Vec::new();
@@ -135,7 +135,7 @@ impl Ekf {
             }
             d += hb.ncols();
         }
-        let p = self.p.view();
+        let p = self.p.sym();
         // T = H P (m × d), then S = T Hᵀ + R, symmetrized.
         let mut t = [0.0; SMALL_ROWS * SMALL_STATE];
         for row in 0..m {

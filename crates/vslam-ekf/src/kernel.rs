@@ -1,19 +1,20 @@
 //! The O(n²) part of an update: the symmetric rank-k update P ← P − Σₖ sₖ uₖ uₖᵀ
-//! (sₖ = ±1) of the whole covariance, without any n×n temporary.
+//! (sₖ = ±1) of the lower triangle of the covariance (the triangle the filter keeps, see
+//! `storage.rs`), without any n×n temporary.
 //!
-//! Two kernels, both exactly symmetric by construction (entry (i, j) and entry (j, i) end
-//! bit-for-bit equal):
+//! Two kernels:
 //!
-//! - **streaming** (small k, memory-bound): one pass over every column of P. Entry (i, j)
-//!   is computed as `c ← fma(−sₖ u_jk, u_ik, c)` for k = 0, 1, … in order; entry (j, i)
-//!   computes the same exact products in the same order, so no mirroring pass is needed.
-//!   The loop is written over fixed-size register tiles (16 rows × 2 columns), with `u`
-//!   repacked row-chunk-major so every inner access is contiguous, and runs inside a
-//!   `pulp` dispatch so that it is compiled with AVX2+FMA where the CPU has them.
+//! - **streaming** (small k, memory-bound): one pass over the lower part of every column
+//!   of P. Entry (i, j) is computed as `c ← fma(−sₖ u_jk, u_ik, c)` for k = 0, 1, … in
+//!   order. The loop is written over fixed-size register tiles (16 rows × 2 columns), with
+//!   `u` repacked row-chunk-major so every inner access is contiguous, and runs inside a
+//!   `pulp` dispatch so that it is compiled with AVX2+FMA where the CPU has them. Rows
+//!   of a diagonal row block above the diagonal are computed too (and ignored).
 //! - **tiled** (larger k, compute-bound): the lower triangle is updated tile by tile with
-//!   faer's matrix multiply (`Par::Seq`), and each finished tile is copied to its mirror
-//!   in the upper triangle while it is still in cache. This does half the flops of the streaming kernel with faer's best
-//!   (AVX-512 where present) micro-kernels.
+//!   faer's matrix multiply (`Par::Seq`): one triangle's flops with faer's best (AVX-512
+//!   where present) micro-kernels. (Mirroring each tile into the upper triangle, as this
+//!   kernel did until 2026-12-17, cost as much time as the flops: strided writes that
+//!   do not overlap with the multiply.)
 
 use core::ops::Range;
 use faer::linalg::matmul::matmul;
@@ -146,7 +147,17 @@ impl Stream<'_> {
             cols,
         } = self;
         let first = pieces / 2;
-        let mid = cols.start + ncols * first / pieces;
+        // Column j carries n − j entries of the lower triangle: split the work, not the
+        // columns, in the ratio first : pieces − first.
+        let work = |j: usize| (n - j) as f64;
+        let total: f64 = cols.clone().map(work).sum();
+        let target = total * first as f64 / pieces as f64;
+        let (mut mid, mut acc) = (cols.start, 0.0);
+        while mid + 1 < cols.end && acc + work(mid) <= target {
+            acc += work(mid);
+            mid += 1;
+        }
+        let mid = mid.max(cols.start + 1);
         let (left, right) = p.split_at_mut((mid - cols.start) * ld);
         let part = |p, cols| Stream {
             p,
@@ -207,8 +218,10 @@ fn stream_kernel(s: Stream<'_>) {
     while r0 < n {
         let r1 = (r0 + rb).min(n);
         let block = &packed[(r0 / R) * k * R..r1.div_ceil(R) * k * R];
+        // Columns with entries of the lower triangle in rows r0..r1.
+        let end = cols.end.min(r1);
         let mut j = c0;
-        while j + 2 <= cols.end {
+        while j + 2 <= end {
             let (first, rest) = p[(j - c0) * ld..].split_at_mut(ld);
             let s0 = &mut first[r0..r1];
             let s1 = &mut rest[r0..r1];
@@ -239,7 +252,7 @@ fn stream_kernel(s: Stream<'_>) {
             }
             j += 2;
         }
-        if j < cols.end {
+        if j < end {
             let s0 = &mut p[(j - c0) * ld + r0..(j - c0) * ld + r1];
             let a0 = &coef[j * k..j * k + k];
             for (x0, pc) in s0.chunks_mut(R).zip(block.chunks_exact(k * R)) {
@@ -254,8 +267,8 @@ fn stream_kernel(s: Stream<'_>) {
     }
 }
 
-/// The tiled kernel: faer on the lower triangle, tile by tile, each tile mirrored while hot,
-/// the tiles shared among `pieces` pieces of work run by rayon (1: on the calling thread).
+/// The tiled kernel: faer on the lower triangle, tile by tile, the tiles shared among
+/// `pieces` pieces of work run by rayon (1: on the calling thread).
 ///
 /// The tile grid is fixed (origins at multiples of [`TILE`] from 0) whatever `pieces` is,
 /// and each tile is the same faer call on the same data, so the result is bit-for-bit the
@@ -286,7 +299,7 @@ pub(crate) fn tiled_update(
 
 /// The tiles of one diagonal block (its origin on the tile grid): split in two halves
 /// along the grid, the two diagonal halves and the two halves of the off-diagonal part
-/// (with their mirrors) go to two pieces of work.
+/// below them go to two pieces of work.
 fn tiled_block(p: MatMut<'_, f64>, u: MatRef<'_, f64>, v: MatRef<'_, f64>, pieces: usize) {
     let sz = p.nrows();
     let tiles = sz.div_ceil(TILE);
@@ -295,10 +308,9 @@ fn tiled_block(p: MatMut<'_, f64>, u: MatRef<'_, f64>, v: MatRef<'_, f64>, piece
         return;
     }
     let h = (tiles / 2) * TILE;
-    // a = [..h, ..h], b = [..h, h..] (the mirror of c), c = [h.., ..h], d = [h.., h..].
-    let (a, b, c, d) = p.split_at_mut(h, h);
+    // a = [..h, ..h], c = [h.., ..h], d = [h.., h..] (the upper part is not kept).
+    let (a, _, c, d) = p.split_at_mut(h, h);
     let hc = (h / TILE / 2) * TILE;
-    let (b1, b2) = b.split_at_row_mut(hc);
     let (c1, c2) = c.split_at_col_mut(hc);
     let (u_top, u_bottom) = u.split_at_row(h);
     let (v_top, v_bottom) = v.split_at_row(h);
@@ -307,11 +319,11 @@ fn tiled_block(p: MatMut<'_, f64>, u: MatRef<'_, f64>, v: MatRef<'_, f64>, piece
     rayon::join(
         || {
             tiled_block(a, u_top, v_top, first);
-            off_diagonal(c1, b1, u_bottom, v_left);
+            off_diagonal(c1, u_bottom, v_left);
         },
         || {
             tiled_block(d, u_bottom, v_bottom, pieces - first);
-            off_diagonal(c2, b2, u_bottom, v_right);
+            off_diagonal(c2, u_bottom, v_right);
         },
     );
 }
@@ -323,9 +335,9 @@ fn diagonal_block(mut p: MatMut<'_, f64>, u: MatRef<'_, f64>, v: MatRef<'_, f64>
     while j0 < n {
         let bj = TILE.min(n - j0);
         let (_, _, _, rest) = p.as_mut().split_at_mut(j0, j0);
-        let (mut d, mirror, below, _) = rest.split_at_mut(bj, bj);
+        let (d, _, below, _) = rest.split_at_mut(bj, bj);
         triangular::matmul(
-            d.as_mut(),
+            d,
             BlockStructure::TriangularLower,
             Accum::Add,
             u.subrows(j0, bj),
@@ -335,29 +347,14 @@ fn diagonal_block(mut p: MatMut<'_, f64>, u: MatRef<'_, f64>, v: MatRef<'_, f64>
             -1.0,
             Par::Seq,
         );
-        for c in 0..bj {
-            for r in c + 1..bj {
-                d[(c, r)] = d[(r, c)];
-            }
-        }
-        off_diagonal(
-            below,
-            mirror,
-            u.subrows(j0 + bj, n - j0 - bj),
-            v.subrows(j0, bj),
-        );
+        off_diagonal(below, u.subrows(j0 + bj, n - j0 - bj), v.subrows(j0, bj));
         j0 += bj;
     }
 }
 
 /// An off-diagonal part c (rows × cols, below the diagonal) −= u vᵀ, tile by tile on the
-/// grid, each tile copied to its mirror in b (cols × rows) while it is still in cache.
-fn off_diagonal(
-    mut c: MatMut<'_, f64>,
-    mut b: MatMut<'_, f64>,
-    u: MatRef<'_, f64>,
-    v: MatRef<'_, f64>,
-) {
+/// grid.
+fn off_diagonal(mut c: MatMut<'_, f64>, u: MatRef<'_, f64>, v: MatRef<'_, f64>) {
     let (rows, cols) = (c.nrows(), c.ncols());
     let mut j0 = 0;
     while j0 < cols {
@@ -365,20 +362,14 @@ fn off_diagonal(
         let mut i0 = 0;
         while i0 < rows {
             let bi = TILE.min(rows - i0);
-            let mut tile = c.as_mut().submatrix_mut(i0, j0, bi, bj);
             matmul(
-                tile.as_mut(),
+                c.as_mut().submatrix_mut(i0, j0, bi, bj),
                 Accum::Add,
                 u.subrows(i0, bi),
                 v.subrows(j0, bj).transpose(),
                 -1.0,
                 Par::Seq,
             );
-            // Each destination column segment is contiguous. (A copy through a contiguous
-            // scratch tile measured slower: its power-of-two stride aliases in the cache.)
-            b.as_mut()
-                .submatrix_mut(j0, i0, bj, bi)
-                .copy_from(tile.as_ref().transpose());
             i0 += bi;
         }
         j0 += bj;
@@ -424,7 +415,7 @@ mod tests {
             stream_update(&mut p, ld, n, u.as_ref(), &signs, 1, &mut ws);
         }
         for j in 0..n {
-            for i in 0..n {
+            for i in j..n {
                 let mut want = p0[j * ld + i];
                 for kk in 0..k {
                     want -= signs[kk] * u[(i, kk)] * u[(j, kk)];
@@ -433,11 +424,6 @@ mod tests {
                 assert!(
                     (got - want).abs() <= 1e-12 * (1.0 + want.abs()),
                     "({i},{j}) {got} vs {want}"
-                );
-                assert_eq!(
-                    got.to_bits(),
-                    p[i * ld + j].to_bits(),
-                    "asymmetric at ({i},{j})"
                 );
             }
             // padding rows untouched
@@ -448,14 +434,14 @@ mod tests {
     }
 
     #[test]
-    fn stream_kernel_matches_definition_and_is_exactly_symmetric() {
+    fn stream_kernel_matches_definition() {
         for &(n, k) in &[(1, 1), (5, 2), (17, 3), (33, 2), (40, 7), (70, 12)] {
             check(n, k, false);
         }
     }
 
     #[test]
-    fn tiled_kernel_matches_definition_and_is_exactly_symmetric() {
+    fn tiled_kernel_matches_definition() {
         for &(n, k) in &[(1, 13), (20, 16), (300, 14), (530, 40)] {
             check(n, k, true);
         }

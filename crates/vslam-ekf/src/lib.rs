@@ -158,6 +158,7 @@
 //! ```
 
 mod compressed;
+mod covariance;
 mod error;
 mod filter;
 mod gating;
@@ -172,6 +173,7 @@ mod update;
 mod validate;
 
 pub use compressed::LocalArea;
+pub use covariance::Covariance;
 pub use error::{EkfError, Result};
 pub use filter::Ekf;
 pub use gating::{Gate, chi2_cdf, chi2_quantile};

@@ -70,7 +70,15 @@ impl Ekf {
     ) -> Result<()> {
         let parts = core::iter::once((g, 0..self.r));
         let tol = self.variance_accuracy;
-        check_congruence("predicted covariance", 0, prr, parts, self.p.view(), q, tol)
+        check_congruence(
+            "predicted covariance",
+            0,
+            prr,
+            parts,
+            self.p.lower(),
+            q,
+            tol,
+        )
     }
 
     /// The guard of an insertion: the new block's P_LL (`pll`), before it is stored.
@@ -88,7 +96,7 @@ impl Ekf {
             n,
             pll,
             parts,
-            self.p.view(),
+            self.p.lower(),
             added,
             tol,
         )

@@ -2,6 +2,13 @@
 //! leading dimension (`ld`) larger than the active size, so that landmarks can be appended
 //! without reallocation and removed by moving blocks in place.
 //!
+//! **The lower triangle is the covariance.** Entry (i, j) with i ≥ j is stored at row i of
+//! column j; the upper triangle is not kept up to date (the update's kernel writes the
+//! lower one only: mirroring every tile into the upper triangle cost as much as the
+//! update's flops). Readers go through [`SymStorage::sym`] (any entry, from the lower
+//! triangle) or first make whole columns valid with [`SymStorage::sync_columns`] and
+//! then read them through [`SymStorage::lower`].
+//!
 //! The buffer is allocated zeroed and lazily (an anonymous memory map for large buffers,
 //! `calloc` for small ones), so the operating system maps pages only when they are first
 //! written: the resident memory is that of the active n×n part, even when the capacity is
@@ -148,8 +155,29 @@ impl SymStorage {
         self.data.len() * core::mem::size_of::<f64>()
     }
 
-    pub(crate) fn view(&self) -> MatRef<'_, f64> {
+    /// The active n×n part as stored: only its lower triangle (i ≥ j) is the covariance,
+    /// and the columns made whole by [`sync_columns`](Self::sync_columns).
+    pub(crate) fn lower(&self) -> MatRef<'_, f64> {
         MatRef::from_column_major_slice_with_stride(&self.data, self.n, self.n, self.ld.max(1))
+    }
+
+    /// The covariance, read symmetrically from the lower triangle.
+    pub(crate) fn sym(&self) -> crate::covariance::Covariance<'_> {
+        crate::covariance::Covariance::new(self.lower())
+    }
+
+    /// Makes columns `start..start + len` whole: their rows above the diagonal are copied
+    /// from the lower triangle (row j of each earlier column). The covariance does not
+    /// change; afterwards [`lower`](Self::lower)`.subcols(start, len)` is exact. O(n·len).
+    pub(crate) fn sync_columns(&mut self, start: usize, len: usize) {
+        let (n, ld) = (self.n, self.ld);
+        debug_assert!(start + len <= n);
+        for c in 0..len {
+            let j = start + c;
+            for i in 0..j {
+                self.data[j * ld + i] = self.data[i * ld + j];
+            }
+        }
     }
 
     pub(crate) fn view_mut(&mut self) -> MatMut<'_, f64> {
@@ -232,6 +260,7 @@ impl SymStorage {
     pub(crate) fn push_copy_of(&mut self, start: usize, d: usize) {
         let (n, ld) = (self.n, self.ld);
         debug_assert!(start + d <= n && n + d <= ld);
+        self.sync_columns(start, d);
         for c in 0..d {
             let (src, dst) = ((start + c) * ld, (n + c) * ld);
             // Rows 0..n of the new column: the source column.
@@ -239,10 +268,13 @@ impl SymStorage {
             // The corner: rows n..n+d are the source block's rows of the same column.
             self.data.copy_within(dst + start..dst + start + d, dst + n);
         }
-        for j in 0..n {
-            let base = j * ld;
-            self.data
-                .copy_within(base + start..base + start + d, base + n);
+        // The new rows (lower triangle): row n + c of column j is P(start + c, j), row j
+        // of the (now whole) source column start + c.
+        for c in 0..d {
+            let src = (start + c) * ld;
+            for j in 0..n {
+                self.data[j * ld + n + c] = self.data[src + j];
+            }
         }
         self.n = n + d;
     }
@@ -280,7 +312,8 @@ mod tests {
     use faer::Mat;
 
     /// Push, copy, remove, grow and clone against a plain dense model, for a heap buffer and a
-    /// memory-mapped one (capacity 800: 5 MB ≥ the mapping threshold).
+    /// memory-mapped one (capacity 800: 5 MB ≥ the mapping threshold). After every step the
+    /// upper triangle is overwritten with NaN: no operation may read it.
     #[test]
     fn storage_matches_dense_model() {
         for cap in [0usize, 800] {
@@ -317,14 +350,28 @@ mod tests {
                         (false, false) => corner[(i - n, j - n)],
                     });
                 }
-                assert_eq!(st.view(), model.as_ref(), "cap {cap} step {step}");
+                assert_eq!(st.sym().to_mat(), model, "cap {cap} step {step}");
+                let n = model.nrows();
+                let mut v = st.view_mut();
+                for j in 0..n {
+                    for i in 0..j {
+                        v[(i, j)] = f64::NAN;
+                    }
+                }
             }
             let cl = st.clone();
-            assert_eq!(cl.view(), model.as_ref());
+            assert_eq!(cl.sym().to_mat(), model);
             assert_eq!(cl.capacity(), st.capacity());
             st.shrink_to_fit().unwrap();
             assert_eq!(st.capacity(), model.nrows());
-            assert_eq!(st.view(), model.as_ref());
+            assert_eq!(st.sym().to_mat(), model);
+            // Synced columns are whole.
+            let n = model.nrows();
+            st.sync_columns(n / 2, n - n / 2);
+            assert_eq!(
+                st.lower().subcols(n / 2, n - n / 2),
+                model.as_ref().subcols(n / 2, n - n / 2)
+            );
         }
     }
 
@@ -351,7 +398,7 @@ mod tests {
             Err(EkfError::AllocationFailed { .. })
         ));
         assert_eq!(st.capacity(), 4);
-        assert_eq!(st.view()[(1, 0)], 3.0);
+        assert_eq!(st.sym()[(1, 0)], 3.0);
         assert!(matches!(
             st.reserve(usize::MAX / 2, true),
             Err(EkfError::CapacityOverflow { .. })

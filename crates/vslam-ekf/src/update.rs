@@ -159,7 +159,11 @@ impl Ekf {
         self.check_batch(obs)?;
         let (n, k) = (self.dim(), obs.dim());
         let (joseph, threads) = (self.options.joseph, self.options.threads);
-        let p = self.p.view();
+        // The observed blocks' columns whole (P unchanged), then read as stored.
+        for &(start, len) in &self.ws.ranges {
+            self.p.sync_columns(start, len);
+        }
+        let p = self.p.lower();
         let Workspace {
             c: cbuf,
             w: wbuf,

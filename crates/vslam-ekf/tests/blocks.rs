@@ -101,7 +101,8 @@ fn shaped_obs(rng: &mut Rng, fast: &Ekf, s: &Setup, shape: usize) -> RefObs {
 /// same), and against the reference.
 fn check_reads(fast: &Ekf, naive: &NaiveEkf, obs: &[RefObs], ctx: &str) {
     let b = batch(obs);
-    let p = fast.covariance();
+    let p = fast.covariance().to_mat();
+    let p = p.as_ref();
     let (h, y, rr) = naive.stack(obs);
     let s_dense = &h * p * h.transpose() + &rr;
     let s = fast.innovation_covariance(&b).unwrap();
@@ -210,10 +211,11 @@ fn assert_exact_clone(fast: &Ekf, before: &Ekf, clone: BlockId, src: core::ops::
         bits(fast.block_mean(clone).unwrap()),
         bits(&fast.mean()[src.clone()])
     );
-    let p = fast.covariance();
+    let p = fast.covariance().to_mat();
+    let p = p.as_ref();
     assert_mat_bits(
         p.submatrix(0, 0, n, n),
-        before.covariance(),
+        before.covariance().to_mat().as_ref(),
         "old covariance",
     );
     let d = src.len();
@@ -339,7 +341,7 @@ proptest! {
             let mut again = before.clone();
             let c2 = again.clone_block(source, comps.clone()).unwrap();
             again.marginalize(c2).unwrap();
-            assert_mat_bits(again.covariance(), before.covariance(), &ctx);
+            assert_mat_bits(again.covariance().to_mat().as_ref(), before.covariance().to_mat().as_ref(), &ctx);
             prop_assert_eq!(again.mean(), before.mean());
             prop_assert_eq!(again.blocks().collect::<Vec<_>>(), before.blocks().collect::<Vec<_>>());
             clones.push((c, d));
@@ -411,7 +413,8 @@ proptest! {
             fast.inflate(block, added.as_ref()).unwrap();
             naive.inflate(block, added.as_ref());
             let rg = fast.block_range(block).unwrap();
-            let (p, p0) = (fast.covariance(), before.covariance());
+            let (p, p0) = (fast.covariance().to_mat(), before.covariance().to_mat());
+    let (p, p0) = (p.as_ref(), p0.as_ref());
             for j in 0..fast.dim() {
                 for i in 0..fast.dim() {
                     let want = if rg.contains(&i) && rg.contains(&j) {
@@ -452,7 +455,7 @@ proptest! {
             let blocks: Vec<Block> = (0..1 + rng.below(5)).map(|_| all[rng.below(all.len())]).collect();
             let m = fast.marginal_covariance(&blocks).unwrap();
             let e = selection(&naive.indices(&blocks), fast.dim());
-            let dense = &e * fast.covariance() * e.transpose();
+            let dense = &e * fast.covariance().to_mat().as_ref() * e.transpose();
             prop_assert_eq!(m.as_ref(), dense.as_ref(), "{:?}", blocks);
             assert_mat_bits(m.as_ref(), m.transpose(), "symmetric");
             assert_mat_close(m.as_ref(), naive.marginal_covariance(&blocks).as_ref(), TOL, "reference");

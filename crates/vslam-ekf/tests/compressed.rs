@@ -70,7 +70,8 @@ fn step(rng: &mut Lcg, robot: &[f64], seen: &[BlockId]) -> Step {
 
 fn assert_close(got: &Ekf, want: &Ekf, what: &str) {
     assert_eq!(got.dim(), want.dim(), "{what}: dimension");
-    let (pg, pw) = (got.covariance(), want.covariance());
+    let (pg, pw) = (got.covariance().to_mat(), want.covariance().to_mat());
+    let (pg, pw) = (pg.as_ref(), pw.as_ref());
     let n = want.dim();
     for i in 0..n {
         let (a, b) = (got.mean()[i], want.mean()[i]);

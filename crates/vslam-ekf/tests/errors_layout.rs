@@ -366,13 +366,14 @@ fn constructor_keeps_entries_near_the_top_of_the_range() {
     for big in [f64::MAX, 1e308, -1e308] {
         let p = mat![[f64::MAX, big], [big, f64::MAX]];
         let e = Ekf::new(&[0.0, 0.0], p.as_ref(), &[]).unwrap();
-        assert_eq!(e.covariance(), p.as_ref());
+        assert_eq!(e.covariance().to_mat(), p);
     }
     // Nearly symmetric huge entries are averaged without overflow.
     let (a, b) = (f64::MAX, f64::MAX * (1.0 - 1e-12));
     let p = mat![[f64::MAX, a], [b, f64::MAX]];
     let e = Ekf::new(&[0.0, 0.0], p.as_ref(), &[]).unwrap();
-    let c = e.covariance();
+    let c = e.covariance().to_mat();
+    let c = c.as_ref();
     assert!(c[(0, 1)].is_finite() && c[(0, 1)] == c[(1, 0)]);
     assert!(b <= c[(0, 1)] && c[(0, 1)] <= a);
 }
@@ -385,8 +386,8 @@ fn inflate_near_the_top_of_the_range_still_works() {
     e.inflate(Block::Robot, mat![[1e308, 0.0], [0.0, 1.0]].as_ref())
         .unwrap();
     assert_eq!(
-        e.covariance(),
-        mat![[1e308 + 1.0, 0.0], [0.0, 2.0]].as_ref()
+        e.covariance().to_mat(),
+        mat![[1e308 + 1.0, 0.0], [0.0, 2.0]]
     );
 }
 
@@ -417,7 +418,8 @@ fn update_near_the_top_of_the_range_still_works() {
     let b = normal.update(&obs).unwrap();
     assert_eq!(a, b);
     assert_eq!(near.mean(), normal.mean());
-    let (pn, pm) = (near.covariance(), normal.covariance());
+    let (pn, pm) = (near.covariance().to_mat(), normal.covariance().to_mat());
+    let (pn, pm) = (pn.as_ref(), pm.as_ref());
     assert_eq!(pn[(0, 0)], big);
     for j in 0..3 {
         for i in 0..3 {

@@ -54,7 +54,7 @@ proptest! {
                 }
                 _ => {}
             }
-            assert_sym_psd(ekf.covariance(), 1e-9, &format!("op {i} ({op})"));
+            assert_sym_psd(ekf.covariance().to_mat().as_ref(), 1e-9, &format!("op {i} ({op})"));
         }
     }
 }
@@ -94,12 +94,19 @@ fn repeated_confident_updates_stay_psd() {
                 match ekf.update(&batch(&[o])) {
                     Ok(_) => accepted += 1,
                     Err(EkfError::PrecisionLoss { .. }) => {
-                        assert_eq!(ekf.covariance(), before.covariance());
+                        assert_eq!(
+                            ekf.covariance().to_mat().as_ref(),
+                            before.covariance().to_mat().as_ref()
+                        );
                         assert_eq!(ekf.mean(), before.mean());
                     }
                     Err(e) => panic!("{e}"),
                 }
-                assert_sym_psd(ekf.covariance(), 1e-9, "confident updates");
+                assert_sym_psd(
+                    ekf.covariance().to_mat().as_ref(),
+                    1e-9,
+                    "confident updates",
+                );
             }
             assert_eq!(
                 accepted == 200,
@@ -181,7 +188,7 @@ proptest! {
                 }
                 _ => {}
             }
-            assert_sym_psd(ekf.covariance(), 1e-9, &format!("op {i} ({op})"));
+            assert_sym_psd(ekf.covariance().to_mat().as_ref(), 1e-9, &format!("op {i} ({op})"));
         }
     }
 }

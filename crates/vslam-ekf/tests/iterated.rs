@@ -59,7 +59,7 @@ impl Problem {
 
     /// The MAP cost J(x) = ‖x − x₀‖²_{P₀⁻¹} + Σ ‖z − h(x)‖²_{R⁻¹}, dense, with P₀⁻¹.
     fn cost(&self, x: &[f64]) -> f64 {
-        let p0inv = inverse(self.ekf.covariance());
+        let p0inv = inverse(self.ekf.covariance().to_mat().as_ref());
         let d = self.dx(x);
         let mut j = (d.transpose() * &p0inv * &d)[(0, 0)];
         for o in (self.lin)(x) {
@@ -71,7 +71,7 @@ impl Problem {
 
     /// ½ ∇J(x) = P₀⁻¹ (x − x₀) − Σ Hᵀ R⁻¹ (z − h(x)), dense.
     fn gradient(&self, x: &[f64]) -> Mat<f64> {
-        let mut g = inverse(self.ekf.covariance()) * self.dx(x);
+        let mut g = inverse(self.ekf.covariance().to_mat().as_ref()) * self.dx(x);
         for o in (self.lin)(x) {
             let h = self.naive.dense_h(&o);
             let e = Mat::from_fn(o.dim(), 1, |i, _| o.innovation[i]);
@@ -82,7 +82,7 @@ impl Problem {
 
     /// The information-form posterior covariance (P₀⁻¹ + Hᵀ R⁻¹ H)⁻¹ with H at x.
     fn posterior_at(&self, x: &[f64]) -> Mat<f64> {
-        let mut info = inverse(self.ekf.covariance());
+        let mut info = inverse(self.ekf.covariance().to_mat().as_ref());
         for o in (self.lin)(x) {
             let h = self.naive.dense_h(&o);
             info += h.transpose() * inverse(o.noise.as_ref()) * &h;
@@ -97,7 +97,7 @@ impl Problem {
         let (h, e, rr) = self.naive.stack(&obs);
         // −H (x₀ − x) = H (x − x₀).
         let y = Mat::from_fn(e.len(), 1, |i, _| e[i]) + &h * self.dx(x);
-        let s = &h * self.ekf.covariance() * h.transpose() + &rr;
+        let s = &h * self.ekf.covariance().to_mat().as_ref() * h.transpose() + &rr;
         (y.transpose() * inverse(s.as_ref()) * &y)[(0, 0)]
     }
 
@@ -140,7 +140,11 @@ fn assert_vec_close(a: &[f64], b: &[f64], tol: f64, ctx: &str) {
 fn assert_same_state(a: &Ekf, b: &Ekf, ctx: &str) {
     let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     assert_eq!(bits(a.mean()), bits(b.mean()), "{ctx}: mean");
-    assert_mat_bits(a.covariance(), b.covariance(), ctx);
+    assert_mat_bits(
+        a.covariance().to_mat().as_ref(),
+        b.covariance().to_mat().as_ref(),
+        ctx,
+    );
 }
 
 /// One range measurement ‖p − b‖ from the position p = x[at..at+2].
@@ -283,7 +287,7 @@ fn nonlinear_iterates_are_gauss_newton_on_the_map_cost() {
             // The state is Gauss–Newton's iterate 1 + kept, with H of the last linearization.
             assert_vec_close(e.mean(), &gn[1 + rep.kept], 1e-9, &ctx);
             assert_mat_close(
-                e.covariance(),
+                e.covariance().to_mat().as_ref(),
                 problem.posterior_at(&gn[rep.kept]).as_ref(),
                 1e-9,
                 &format!("{ctx}: covariance"),
@@ -590,8 +594,9 @@ proptest! {
             assert_same_state(&e, &plain, "nothing kept");
         } else {
             assert_vec_close(e.mean(), plain.mean(), 1e-12, "kept");
-            let scale = max_abs(plain.covariance()).max(1.0);
-            let (a, b) = (e.covariance(), plain.covariance());
+            let scale = max_abs(plain.covariance().to_mat().as_ref()).max(1.0);
+            let (a, b) = (e.covariance().to_mat(), plain.covariance().to_mat());
+    let (a, b) = (a.as_ref(), b.as_ref());
             for j in 0..a.ncols() {
                 for i in 0..a.nrows() {
                     prop_assert!((a[(i, j)] - b[(i, j)]).abs() <= 1e-12 * scale);

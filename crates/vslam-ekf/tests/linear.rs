@@ -157,7 +157,8 @@ proptest! {
         }
         // The stacked NIS equals the sum of the sequential (whitened) innovations' NIS.
         prop_assert!((rep.step_nis - seq_nis).abs() <= 1e-8 * seq_nis.max(1.0));
-        let (a, b) = (blk.covariance(), seq.covariance());
+        let (a, b) = (blk.covariance().to_mat(), seq.covariance().to_mat());
+    let (a, b) = (a.as_ref(), b.as_ref());
         let scale = max_abs(b).max(1.0);
         for j in 0..a.ncols() {
             for i in 0..a.nrows() {
@@ -205,7 +206,8 @@ proptest! {
         }
         assert_close(&seq, &naive, 1e-9, "sequential against the reference");
         prop_assert!((rep.step_nis - seq_nis).abs() <= 1e-8 * seq_nis.max(1.0));
-        let (a, b) = (blk.covariance(), seq.covariance());
+        let (a, b) = (blk.covariance().to_mat(), seq.covariance().to_mat());
+    let (a, b) = (a.as_ref(), b.as_ref());
         let scale = max_abs(b).max(1.0);
         for j in 0..a.ncols() {
             for i in 0..a.nrows() {
@@ -226,7 +228,7 @@ fn static_problem_equals_batch_posterior() {
     let (mut fast, _) = linear_pair(&mut rng, 6, false);
     let n = fast.dim();
     let x0 = Mat::from_fn(n, 1, |i, _| fast.mean()[i]);
-    let p0: Mat<f64> = fast.covariance().to_owned();
+    let p0: Mat<f64> = fast.covariance().to_mat();
     let inv = |m: MatRef<'_, f64>| m.llt(faer::Side::Lower).unwrap().inverse();
     let mut info = inv(p0.as_ref());
     let mut eta = &info * &x0;
@@ -255,7 +257,8 @@ fn static_problem_equals_batch_posterior() {
     }
     let p_batch = inv(info.as_ref());
     let x_batch = &p_batch * &eta;
-    let p = fast.covariance();
+    let p = fast.covariance().to_mat();
+    let p = p.as_ref();
     let scale = max_abs(p_batch.as_ref());
     for j in 0..n {
         for i in 0..n {
@@ -272,7 +275,8 @@ fn static_problem_equals_batch_posterior() {
     // And all 30 at once in one stacked update.
     let obs: Vec<RefObs> = all.iter().map(|me| me.at(&blk)).collect();
     blk.update(&batch(&obs)).unwrap();
-    let pb = blk.covariance();
+    let pb = blk.covariance().to_mat();
+    let pb = pb.as_ref();
     for j in 0..n {
         for i in 0..n {
             assert!(

@@ -28,7 +28,8 @@ const PSD_TOL: f64 = 1e-6;
 
 /// Mean and covariance bits.
 fn bits(e: &Ekf) -> (Vec<u64>, Vec<u64>) {
-    let p = e.covariance();
+    let p = e.covariance().to_mat();
+    let p = p.as_ref();
     let mut pb = Vec::with_capacity(p.nrows() * p.ncols());
     for j in 0..p.ncols() {
         for i in 0..p.nrows() {
@@ -215,7 +216,7 @@ fn fuzzer_case(rng: &mut Rng, ekf: &mut Ekf, lm: BlockId) -> Result<(), EkfError
     let res = ekf.update(&obs).map(|_| ());
     match &res {
         Ok(()) => {
-            assert_covariance(ekf.covariance(), "accepted 1e13 update");
+            assert_covariance(ekf.covariance().to_mat().as_ref(), "accepted 1e13 update");
         }
         Err(e) => assert_eq!(bits(ekf), before, "refused update changed the filter ({e})"),
     }
@@ -363,7 +364,11 @@ fn random_op(rng: &mut Rng, ekf: &mut Ekf, op: usize) -> Result<(), EkfError> {
             let d = ekf.block_dim(lm).unwrap();
             lin.blocks
                 .push((Block::Id(lm), rng.mat(lin.z.len(), d, 1.0)));
-            check_covariance(ekf.covariance(), None, "after the 1e13 predicts");
+            check_covariance(
+                ekf.covariance().to_mat().as_ref(),
+                None,
+                "after the 1e13 predicts",
+            );
             let snap = bits(ekf);
             let res = ekf.update(&batch_of(&[lin], ekf)).map(|_| ());
             if let Err(e) = &res {
@@ -402,7 +407,7 @@ fn run(seed: u64, ops: usize, joseph: bool, strict: bool) -> Tally {
             Ok(()) => {
                 tally.accepted[op] += 1;
                 let ratio = check_covariance(
-                    ekf.covariance(),
+                    ekf.covariance().to_mat().as_ref(),
                     tol,
                     &format!("step {step} ({}) accepted", OPS[op]),
                 );
@@ -435,7 +440,11 @@ fn run(seed: u64, ops: usize, joseph: bool, strict: bool) -> Tally {
                 .insert_landmark(&mean, &angles, &srcs, added.as_ref())
                 .is_ok()
             {
-                check_covariance(ekf.covariance(), tol, "re-inserted landmark");
+                check_covariance(
+                    ekf.covariance().to_mat().as_ref(),
+                    tol,
+                    "re-inserted landmark",
+                );
             }
         }
     }

@@ -57,7 +57,8 @@ fn batch(ids: &[vslam_ekf::BlockId], m: usize, rng: &mut Lcg) -> Observations {
 }
 
 fn bits(ekf: &Ekf) -> (Vec<u64>, Vec<u64>) {
-    let p = ekf.covariance();
+    let p = ekf.covariance().to_mat();
+    let p = p.as_ref();
     let cov = (0..p.ncols())
         .flat_map(|j| (0..p.nrows()).map(move |i| p[(i, j)].to_bits()))
         .collect();

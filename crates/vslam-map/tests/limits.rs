@@ -57,7 +57,8 @@ proptest! {
         // (That the map limit actually removes landmarks is shown in tests/pipeline.rs.)
         prop_assert!(initialized > 0, "no landmark initialized");
         prop_assert!(max_buffer > 0);
-        let c = slam.ekf().covariance();
+        let c = slam.ekf().covariance().to_mat();
+    let c = c.as_ref();
         let n = c.nrows();
         let m = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)]);
         prop_assert!((&m - m.transpose()).abs().max() < 1e-9);

@@ -86,7 +86,8 @@ where
     let n = prior.dim();
     assert_eq!(at.dim(), n);
     assert!(prior.blocks().eq(at.blocks()), "the same layout");
-    let c = prior.covariance();
+    let c = prior.covariance().to_mat();
+    let c = c.as_ref();
     let p_inv = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)])
         .try_inverse()
         .unwrap();
@@ -314,7 +315,11 @@ fn an_iterate_that_raises_the_cost_is_not_kept() {
     for (a, b) in iterated.ekf().mean().iter().zip(reference.ekf().mean()) {
         assert!((a - b).abs() < 1e-9, "{a} vs {b}");
     }
-    let (a, b) = (iterated.ekf().covariance(), reference.ekf().covariance());
+    let (a, b) = (
+        iterated.ekf().covariance().to_mat(),
+        reference.ekf().covariance().to_mat(),
+    );
+    let (a, b) = (a.as_ref(), b.as_ref());
     assert_eq!((a.nrows(), a.ncols()), (b.nrows(), b.ncols()));
     for i in 0..a.nrows() {
         for j in 0..a.ncols() {

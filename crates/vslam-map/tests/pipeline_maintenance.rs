@@ -48,7 +48,8 @@ fn bounded_map_keeps_its_limit() {
             assert_eq!(slam.ekf().num_clones(), 0, "range–bearing needs no clones");
         }
         assert!(removed > 10, "{rule:?}: the limit never acted ({removed})");
-        let c = slam.ekf().covariance();
+        let c = slam.ekf().covariance().to_mat();
+        let c = c.as_ref();
         let n = c.nrows();
         let m = nalgebra::DMatrix::from_fn(n, n, |i, j| c[(i, j)]);
         assert!((&m - m.transpose()).abs().max() < 1e-9);

@@ -55,7 +55,8 @@ fn predictions_equal_the_step_taken_without_observations() {
     assert_eq!(predicted.len(), 3);
     slam.step(&u, dt, &[]).unwrap();
     let pose = slam.pose();
-    let p = slam.ekf().covariance();
+    let p = slam.ekf().covariance().to_mat();
+    let p = p.as_ref();
     let n = slam.ekf().dim();
     let p = DMatrix::from_fn(n, n, |i, j| p[(i, j)]);
     for (k, pred) in predicted.iter().enumerate() {

@@ -169,7 +169,8 @@ pub fn assert_close(fast: &Ekf, naive: &NaiveEkf, tol: f64, ctx: &str) {
         angles.sort_unstable();
         assert_eq!(fast.block_angles(b).unwrap(), angles, "{ctx}: angles");
     }
-    let p = fast.covariance();
+    let p = fast.covariance().to_mat();
+    let p = p.as_ref();
     let scale = max_abs(naive.p.as_ref()).max(1.0);
     for j in 0..p.ncols() {
         for i in 0..p.nrows() {

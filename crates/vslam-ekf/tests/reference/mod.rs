@@ -121,7 +121,7 @@ impl NaiveEkf {
             .collect();
         Self {
             x: ekf.mean().to_vec(),
-            p: ekf.covariance().to_owned(),
+            p: ekf.covariance().to_mat(),
             r: ekf.robot_dim(),
             next_id: blocks.last().map_or(0, |b| b.id.0 + 1),
             blocks,

@@ -20,7 +20,8 @@ pub type Snapshot = (
 
 /// A snapshot of everything observable.
 pub fn snapshot(e: &Ekf) -> Snapshot {
-    let p = e.covariance();
+    let p = e.covariance().to_mat();
+    let p = p.as_ref();
     let mut pb = Vec::new();
     for j in 0..p.ncols() {
         for i in 0..p.nrows() {
