@@ -5,6 +5,8 @@
 //! - `cargo xtask bench-ekf`: runs the estimator benchmark and writes `target/bench/ekf.json`.
 //! - `cargo xtask bench-vision`: runs the image front end's benchmark (`benches/vision.rs`)
 //!   and writes `target/bench/vision.json`.
+//! - `cargo xtask bench-scaling`: the whole pipeline's step time as the map grows
+//!   (`benches/scaling.rs`); writes `target/bench/scaling.json` and `scaling.svg`.
 //! - `cargo xtask fuzz [--time SECONDS] [--runs N] [TARGET...]`: runs the fuzz targets of
 //!   `fuzz/` (nightly and cargo-fuzz) and reports their execution counts (see `fuzz.rs`).
 
@@ -21,8 +23,9 @@ fn main() -> Result<()> {
         Some("ci") => ci(),
         Some("bench-ekf") => bench_ekf::run(&args[1..]),
         Some("bench-vision") => cargo(&["bench", "--package", "vslam", "--bench", "vision"]),
+        Some("bench-scaling") => cargo(&["bench", "--package", "vslam", "--bench", "scaling"]),
         Some("fuzz") => fuzz::run(&args[1..]),
-        _ => bail!("usage: cargo xtask <ci|bench-ekf|bench-vision|fuzz>"),
+        _ => bail!("usage: cargo xtask <ci|bench-ekf|bench-vision|bench-scaling|fuzz>"),
     }
 }
 

@@ -456,12 +456,11 @@ impl Ekf {
         check_finite_mat("predicted cross-covariance", t.as_ref())?;
         let t = MatRef::from_column_major_slice(&self.ws.c, n - r, r);
         self.guard_predict(prr, jacobian, noise)?;
+        // The robot's columns (P_RR and, below it, P_BR: the lower triangle); the robot's
+        // rows to the right are the upper triangle, not kept.
         let mut v = self.p.view_mut();
         v.as_mut().submatrix_mut(0, 0, r, r).copy_from(prr);
         v.as_mut().submatrix_mut(r, 0, n - r, r).copy_from(t);
-        v.as_mut()
-            .submatrix_mut(0, r, r, n - r)
-            .copy_from(t.transpose());
         self.x[..r].copy_from_slice(new_robot_mean);
         self.wrap_angles();
         self.touch();

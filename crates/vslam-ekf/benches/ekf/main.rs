@@ -43,8 +43,8 @@
 //! and prints each case's median beside its lower bound and their ratio. The models:
 //! - predict (run back to back, so its rows and columns stay in cache up to N = 3000; the
 //!   N = 10,000 step measures it cold, after an update): bytes = 2·(8·r·n) (the r
-//!   contiguous columns P_:,R read and written) + 2·(64·n) (the r rows P_R,: : their r
-//!   entries of each column share a cache line, read and written) → bound = bytes / B;
+//!   contiguous columns P_:,R read and written; the robot's rows are in the upper
+//!   triangle, which the filter does not keep) → bound = bytes / B;
 //! - one update with k = Σ mᵢ stacked measurement rows (k = 2 for one observation, 40 for
 //!   m = 20): bytes = 8·n² (every entry of one triangle of P read and written once — the
 //!   least any update must move; the filter keeps the lower triangle) + 8·n·(r + d) per
@@ -180,7 +180,7 @@ fn refill(batch: &mut Observations, obs: &[RefObs]) {
 }
 
 fn bound_predict(n: usize, mc: Machine) -> f64 {
-    let bytes = 2.0 * (8 * R * n) as f64 + 2.0 * (64 * n) as f64;
+    let bytes = 2.0 * (8 * R * n) as f64;
     bytes / mc.bandwidth
 }
 

@@ -1,0 +1,264 @@
+//! The whole pipeline's step time as its map grows (`cargo xtask bench-scaling`, or
+//! `cargo bench -p vslam --bench scaling`), release.
+//!
+//! Question asked: what does one step of `vslam sim` (predict, association, update,
+//! retire, initialization, on simulated pan–tilt camera pixels) cost as the number of
+//! mapped landmarks grows, against the machine's limit for that map size?
+//!
+//! Setting: the default scenario with its room replaced by a random field of
+//! `SCALING_COUNT` (default 3 000) landmarks in the box x ∈ [−3, 9], y ∈ [−3, 7],
+//! z ∈ [0, 3] around the path, run for `SCALING_DURATION` (default 240) simulated
+//! seconds, three ways: the full EKF on one thread, on two (`slam.threads = 2`), and the
+//! bounded map (`slam.retire.map_limit`, 200 landmarks, least recently seen removed). Each
+//! step's wall time comes from the runner's records (the machine should be otherwise
+//! idle; the summary's CPU time per step is reported beside it). Steps are grouped by the
+//! number of landmarks mapped (bins of 100: 0–99, 100–199, …; steps without an update,
+//! such as the first ones, left out); per bin the median step time and the bound
+//! of that step: predict plus one pass over one triangle of P and the flops of its
+//! stacked update (the step's `nis_dof` rows), from the triad bandwidth and faer's matmul
+//! rate measured in the same run (the estimator bench's `machine.rs`), on one or two
+//! cores as the run uses.
+//!
+//! Writes `target/bench/scaling.json` and `target/bench/scaling.svg` (time per step
+//! against landmarks mapped, with the bounds), and prints the table.
+
+#![allow(clippy::print_stdout, clippy::print_stderr, missing_docs)]
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use plotters::prelude::*;
+use vslam::sim::Scenario;
+
+#[path = "../crates/vslam-ekf/benches/ekf/machine.rs"]
+mod machine;
+
+use machine::Machine;
+
+/// Landmarks per bin of the table.
+const BIN: usize = 100;
+/// The bounded map's limit.
+const LIMIT: usize = 200;
+
+/// One configuration's run.
+struct Run {
+    name: &'static str,
+    threads: usize,
+    /// (landmarks mapped, seconds, stacked rows) per step.
+    steps: Vec<(usize, f64, usize)>,
+    ms_per_step: f64,
+    cpu_ms_per_step: Option<f64>,
+    mapped: usize,
+}
+
+fn scenario(count: usize, duration: f64, threads: usize, limit: Option<usize>) -> Scenario {
+    let mut t: toml::Table = toml::from_str(Scenario::default_toml()).expect("default scenario");
+    t.insert("duration".into(), toml::Value::Float(duration));
+    let world: toml::Table = toml::from_str(&format!(
+        "kind = \"random\"\ncount = {count}\nx = [-3.0, 9.0]\ny = [-3.0, 7.0]\nz = [0.0, 3.0]\n"
+    ))
+    .expect("world");
+    t.insert("world".into(), toml::Value::Table(world));
+    let traj = t
+        .get_mut("trajectory")
+        .and_then(|v| v.as_table_mut())
+        .expect("trajectory");
+    // Enough laps for the duration (the default has 2).
+    traj.insert("laps".into(), toml::Value::Integer(100));
+    let slam = t
+        .get_mut("slam")
+        .and_then(|v| v.as_table_mut())
+        .expect("slam");
+    slam.insert("threads".into(), toml::Value::Integer(threads as i64));
+    if let Some(n) = limit {
+        let retire: toml::Table = toml::from_str(&format!(
+            "map_limit = {{ max_landmarks = {n}, rule = \"least_recently_seen\" }}\n"
+        ))
+        .expect("retire");
+        slam.insert("retire".into(), toml::Value::Table(retire));
+    }
+    // The default's faults are at 30 s and 75 s: inside any duration ≥ 80 s.
+    Scenario::from_toml_str(&toml::to_string(&t).expect("toml")).expect("scenario")
+}
+
+fn run(name: &'static str, s: &Scenario, threads: usize) -> Run {
+    let t = std::time::Instant::now();
+    let r = vslam::simulation::run(s, |_| {}).expect("run");
+    eprintln!("scaling bench: {name}: {:.0} s", t.elapsed().as_secs_f64());
+    Run {
+        name,
+        threads,
+        steps: r
+            .records
+            .iter()
+            .map(|x| (x.landmarks_mapped, x.step_seconds, x.nis_dof))
+            .collect(),
+        ms_per_step: r.summary.ms_per_step,
+        cpu_ms_per_step: r.summary.cpu_ms_per_step,
+        mapped: r.summary.landmarks_mapped,
+    }
+}
+
+/// Predict plus the update of one step: one pass over one triangle of P (8 n² bytes) or
+/// the triangle's rank-k flops (n² k), whichever is longer.
+fn bound(mapped: usize, k: usize, mc: Machine) -> f64 {
+    let n = (3 + 3 * mapped) as f64;
+    let predict = 2.0 * 8.0 * 3.0 * n / mc.bandwidth;
+    predict + (8.0 * n * n / mc.bandwidth).max(n * n * k as f64 / mc.flops)
+}
+
+/// Per bin of landmarks mapped, over the steps with an update (k > 0): (first count of
+/// the bin, median step seconds, median bound, steps).
+fn bins(run: &Run, mc: Machine) -> Vec<(usize, f64, f64, usize)> {
+    let mut by: BTreeMap<usize, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    for &(mapped, secs, k) in run.steps.iter().filter(|s| s.2 > 0) {
+        let e = by.entry(mapped / BIN).or_default();
+        e.0.push(secs);
+        e.1.push(bound(mapped, k, mc));
+    }
+    by.into_iter()
+        .map(|(b, (mut t, mut bd))| {
+            let c = t.len();
+            (b * BIN, median(&mut t), median(&mut bd), c)
+        })
+        .collect()
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn plot(path: &PathBuf, series: &[(&str, Vec<(usize, f64, f64, usize)>)]) {
+    let xmax = series
+        .iter()
+        .flat_map(|(_, b)| b.iter().map(|x| x.0))
+        .max()
+        .unwrap_or(100) as f64;
+    let ymax = series
+        .iter()
+        .flat_map(|(_, b)| b.iter().map(|x| x.1.max(x.2) * 1e3))
+        .fold(1.0, f64::max);
+    let root = SVGBackend::new(path, (760, 460)).into_drawing_area();
+    root.fill(&WHITE).expect("svg");
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Pipeline step time against landmarks mapped",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0.0..xmax * 1.05, 0.0..ymax * 1.1)
+        .expect("chart");
+    chart
+        .configure_mesh()
+        .x_desc("landmarks mapped")
+        .y_desc("ms per step (median per 100 landmarks)")
+        .draw()
+        .expect("mesh");
+    let colours = [BLUE, RED, GREEN];
+    for ((name, b), colour) in series.iter().zip(colours) {
+        let pts: Vec<(f64, f64)> = b.iter().map(|x| (x.0 as f64, x.1 * 1e3)).collect();
+        chart
+            .draw_series(LineSeries::new(pts, colour.stroke_width(2)))
+            .expect("series")
+            .label(name.to_string())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
+        let bd: Vec<(f64, f64)> = b.iter().map(|x| (x.0 as f64, x.2 * 1e3)).collect();
+        chart
+            .draw_series(LineSeries::new(bd, colour.mix(0.5).stroke_width(1)))
+            .expect("bound")
+            .label(format!("{name}: bound"))
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour.mix(0.5)));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .draw()
+        .expect("legend");
+    root.present().expect("svg");
+}
+
+fn main() {
+    let env = |k: &str, d: f64| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let count = env("SCALING_COUNT", 3000.0) as usize;
+    let duration = env("SCALING_DURATION", 240.0);
+    let (mc1, mc2) = (Machine::measure(1), Machine::measure(2));
+    let runs = [
+        run("full EKF, 1 thread", &scenario(count, duration, 1, None), 1),
+        run(
+            "full EKF, 2 threads",
+            &scenario(count, duration, 2, None),
+            2,
+        ),
+        run(
+            "bounded map (200), 1 thread",
+            &scenario(count, duration, 1, Some(LIMIT)),
+            1,
+        ),
+    ];
+    let (mc1, mc2) = (mc1.max(Machine::measure(1)), mc2.max(Machine::measure(2)));
+    println!(
+        "machine: triad {:.1} GB/s, matmul {:.1} GFlop/s; two threads {:.1} GB/s, {:.1} GFlop/s",
+        mc1.bandwidth / 1e9,
+        mc1.flops / 1e9,
+        mc2.bandwidth / 1e9,
+        mc2.flops / 1e9
+    );
+    let mut series = Vec::new();
+    let mut json = Vec::new();
+    for r in &runs {
+        let mc = if r.threads > 1 { mc2 } else { mc1 };
+        let b = bins(r, mc);
+        println!(
+            "{}: {} landmarks mapped at the end, {:.1} ms/step ({} ms CPU)",
+            r.name,
+            r.mapped,
+            r.ms_per_step,
+            r.cpu_ms_per_step
+                .map_or("n/a".into(), |c| format!("{c:.1}"))
+        );
+        println!("  mapped ≥   steps   median ms   bound ms   ratio");
+        for &(c, t, bd, k) in &b {
+            println!(
+                "  {c:>8} {k:>7} {:>11.2} {:>10.2} {:>7.2}",
+                t * 1e3,
+                bd * 1e3,
+                t / bd
+            );
+            json.push(serde_json::json!({
+                "run": r.name, "threads": r.threads, "landmarks_mapped": c, "steps": k,
+                "median_s": t, "bound_s": bd,
+            }));
+        }
+        series.push((r.name, b));
+    }
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench");
+    std::fs::create_dir_all(&dir).expect("target/bench");
+    let doc = serde_json::json!({
+        "machine": {
+            "triad_bandwidth_bytes_per_s": mc1.bandwidth, "matmul_flops_per_s": mc1.flops,
+            "triad_bandwidth_2threads_bytes_per_s": mc2.bandwidth,
+            "matmul_2threads_flops_per_s": mc2.flops,
+        },
+        "world_landmarks": count, "duration_s": duration, "bins": json,
+    });
+    std::fs::write(
+        dir.join("scaling.json"),
+        serde_json::to_string_pretty(&doc).expect("json"),
+    )
+    .expect("scaling.json");
+    plot(&dir.join("scaling.svg"), &series);
+    eprintln!(
+        "scaling bench: wrote {} and scaling.svg",
+        dir.join("scaling.json").display()
+    );
+}
