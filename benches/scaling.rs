@@ -107,9 +107,20 @@ fn bound(mapped: usize, k: usize, mc: Machine) -> f64 {
     predict + (8.0 * n * n / mc.bandwidth).max(n * n * k as f64 / mc.flops)
 }
 
-/// Per bin of landmarks mapped, over the steps with an update (k > 0): (first count of
-/// the bin, median step seconds, median bound, steps).
-fn bins(run: &Run, mc: Machine) -> Vec<(usize, f64, f64, usize)> {
+/// One bin of landmarks mapped.
+struct Bin {
+    /// Its first count (the bin holds `from..from + BIN`).
+    from: usize,
+    /// Median step time \[s\].
+    median_s: f64,
+    /// Median bound of those steps \[s\].
+    bound_s: f64,
+    /// Steps in the bin.
+    steps: usize,
+}
+
+/// Per bin of landmarks mapped, over the steps with an update (k > 0).
+fn bins(run: &Run, mc: Machine) -> Vec<Bin> {
     let mut by: BTreeMap<usize, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
     for &(mapped, secs, k) in run.steps.iter().filter(|s| s.2 > 0) {
         let e = by.entry(mapped / BIN).or_default();
@@ -119,7 +130,12 @@ fn bins(run: &Run, mc: Machine) -> Vec<(usize, f64, f64, usize)> {
     by.into_iter()
         .map(|(b, (mut t, mut bd))| {
             let c = t.len();
-            (b * BIN, median(&mut t), median(&mut bd), c)
+            Bin {
+                from: b * BIN,
+                median_s: median(&mut t),
+                bound_s: median(&mut bd),
+                steps: c,
+            }
         })
         .collect()
 }
@@ -129,15 +145,15 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-fn plot(path: &PathBuf, series: &[(&str, Vec<(usize, f64, f64, usize)>)]) {
+fn plot(path: &PathBuf, series: &[(&str, Vec<Bin>)]) {
     let xmax = series
         .iter()
-        .flat_map(|(_, b)| b.iter().map(|x| x.0))
+        .flat_map(|(_, b)| b.iter().map(|x| x.from + BIN))
         .max()
         .unwrap_or(100) as f64;
     let ymax = series
         .iter()
-        .flat_map(|(_, b)| b.iter().map(|x| x.1.max(x.2) * 1e3))
+        .flat_map(|(_, b)| b.iter().map(|x| x.median_s.max(x.bound_s) * 1e3))
         .fold(1.0, f64::max);
     let root = SVGBackend::new(path, (760, 460)).into_drawing_area();
     root.fill(&WHITE).expect("svg");
@@ -159,13 +175,14 @@ fn plot(path: &PathBuf, series: &[(&str, Vec<(usize, f64, f64, usize)>)]) {
         .expect("mesh");
     let colours = [BLUE, RED, GREEN];
     for ((name, b), colour) in series.iter().zip(colours) {
-        let pts: Vec<(f64, f64)> = b.iter().map(|x| (x.0 as f64, x.1 * 1e3)).collect();
+        let mid = |x: &Bin| (x.from + BIN / 2) as f64;
+        let pts: Vec<(f64, f64)> = b.iter().map(|x| (mid(x), x.median_s * 1e3)).collect();
         chart
             .draw_series(LineSeries::new(pts, colour.stroke_width(2)))
             .expect("series")
             .label(name.to_string())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
-        let bd: Vec<(f64, f64)> = b.iter().map(|x| (x.0 as f64, x.2 * 1e3)).collect();
+        let bd: Vec<(f64, f64)> = b.iter().map(|x| (mid(x), x.bound_s * 1e3)).collect();
         chart
             .draw_series(LineSeries::new(bd, colour.mix(0.5).stroke_width(1)))
             .expect("bound")
@@ -227,7 +244,13 @@ fn main() {
                 .map_or("n/a".into(), |c| format!("{c:.1}"))
         );
         println!("  mapped ≥   steps   median ms   bound ms   ratio");
-        for &(c, t, bd, k) in &b {
+        for &Bin {
+            from: c,
+            median_s: t,
+            bound_s: bd,
+            steps: k,
+        } in &b
+        {
             println!(
                 "  {c:>8} {k:>7} {:>11.2} {:>10.2} {:>7.2}",
                 t * 1e3,
