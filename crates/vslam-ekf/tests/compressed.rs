@@ -4,41 +4,15 @@
 //! the area included — over two local phases (the second with a landmark inserted in the
 //! first). Errors leave the area and the filter unchanged.
 
+mod common;
+mod reference;
+
+use common::{Rng, correlated_map};
 use faer::Mat;
 use vslam_ekf::{Block, BlockId, Ekf, EkfError, LocalArea, Observations};
 
-struct Lcg(u64);
-impl Lcg {
-    fn next(&mut self) -> f64 {
-        self.0 = self
-            .0
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (self.0 >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    }
-    fn mat(&mut self, r: usize, c: usize, scale: f64) -> Mat<f64> {
-        Mat::from_fn(r, c, |_, _| scale * self.next())
-    }
-}
-
-/// A robot (x, y, θ) and 40 correlated 3-D landmarks.
-fn world(rng: &mut Lcg) -> (Ekf, Vec<BlockId>) {
-    let p0 = Mat::<f64>::from_fn(3, 3, |i, j| if i == j { 0.05 } else { 0.0 });
-    let mut ekf = Ekf::new(&[0.0, 0.0, 0.3], p0.as_ref(), &[2]).unwrap();
-    let ids = (0..40)
-        .map(|i| {
-            let j = Mat::from_fn(3, 3, |a, b| if a == b { 1.0 } else { 0.0 }) + rng.mat(3, 3, 0.4);
-            let added = Mat::<f64>::from_fn(3, 3, |a, b| if a == b { 0.2 } else { 0.0 });
-            ekf.insert_landmark(
-                &[i as f64, 1.0, 0.5],
-                &[],
-                &[(Block::Robot, j.as_ref())],
-                added.as_ref(),
-            )
-            .unwrap()
-        })
-        .collect();
-    (ekf, ids)
+fn world(rng: &mut Rng) -> (Ekf, Vec<BlockId>) {
+    correlated_map(rng, 40)
 }
 
 /// One step's operations, applied identically to the full filter and to the area.
@@ -49,15 +23,15 @@ struct Step {
     obs: Observations,
 }
 
-fn step(rng: &mut Lcg, robot: &[f64], seen: &[BlockId]) -> Step {
-    let f = Mat::from_fn(3, 3, |a, b| if a == b { 1.0 } else { 0.0 }) + rng.mat(3, 3, 0.05);
+fn step(rng: &mut Rng, robot: &[f64], seen: &[BlockId]) -> Step {
+    let f = Mat::<f64>::identity(3, 3) + rng.mat(3, 3, 0.05);
     let q = Mat::<f64>::from_fn(3, 3, |a, b| if a == b { 1e-3 } else { 0.0 });
-    let mean: Vec<f64> = robot.iter().map(|x| x + 0.1 * rng.next()).collect();
+    let mean: Vec<f64> = robot.iter().map(|x| x + rng.uniform(-0.05, 0.05)).collect();
     let mut obs = Observations::new();
     let noise = Mat::<f64>::from_fn(2, 2, |a, b| if a == b { 0.01 } else { 0.0 });
     for &id in seen {
         let (hr, hl) = (rng.mat(2, 3, 1.0), rng.mat(2, 3, 1.0));
-        let y = [0.1 * rng.next(), 0.1 * rng.next()];
+        let y = [rng.uniform(-0.05, 0.05), rng.uniform(-0.05, 0.05)];
         obs.push(
             &y,
             &[(Block::Robot, hr.as_ref()), (Block::Id(id), hl.as_ref())],
@@ -107,7 +81,7 @@ fn assert_area_matches(area: &LocalArea, full: &Ekf, ids: &[BlockId]) {
 
 #[test]
 fn global_updates_equal_the_full_filter() {
-    let mut rng = Lcg(3);
+    let mut rng = Rng(3);
     let (mut compressed, ids) = world(&mut rng);
     let mut full = compressed.clone();
     let mut local: Vec<BlockId> = ids[10..18].to_vec();
@@ -156,7 +130,7 @@ fn global_updates_equal_the_full_filter() {
 
 #[test]
 fn errors_leave_the_area_and_the_filter_unchanged() {
-    let mut rng = Lcg(5);
+    let mut rng = Rng(5);
     let (mut ekf, ids) = world(&mut rng);
     assert!(matches!(
         ekf.local_area(&[ids[1], ids[2], ids[1]]),

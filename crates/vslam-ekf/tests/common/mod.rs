@@ -51,6 +51,23 @@ impl Rng {
 /// A random observation over `blocks` (block, dimension), in that order: innovation,
 /// one Jacobian per block (the last one near the identity pattern, so that S is well
 /// conditioned), noise.
+/// A robot (x, y, θ) and `count` correlated 3-D landmarks, each inserted from the robot
+/// with a Jacobian near the identity (for tests that need a big, coupled state).
+pub fn correlated_map(rng: &mut Rng, count: usize) -> (Ekf, Vec<BlockId>) {
+    let p0 = Mat::<f64>::from_fn(3, 3, |i, j| if i == j { 0.05 } else { 0.0 });
+    let mut ekf = Ekf::new(&[0.0, 0.0, 0.3], p0.as_ref(), &[2]).unwrap();
+    let added = Mat::<f64>::from_fn(3, 3, |a, b| if a == b { 0.2 } else { 0.0 });
+    let ids = (0..count)
+        .map(|i| {
+            let j = Mat::<f64>::identity(3, 3) + rng.mat(3, 3, 0.4);
+            let mean = [i as f64, 1.0, 0.5];
+            ekf.insert_landmark(&mean, &[], &[(Block::Robot, j.as_ref())], added.as_ref())
+                .unwrap()
+        })
+        .collect();
+    (ekf, ids)
+}
+
 pub fn random_obs_over(rng: &mut Rng, blocks: &[(Block, usize)], m: usize) -> RefObs {
     let innovation = rng.vec(m, 0.3);
     let last = blocks.len() - 1;
