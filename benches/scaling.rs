@@ -7,7 +7,7 @@
 //!
 //! Setting: the default scenario with its room replaced by a random field of
 //! `SCALING_COUNT` (default 3 000) landmarks in the box x ∈ [−3, 9], y ∈ [−3, 7],
-//! z ∈ [0, 3] around the path, run for `SCALING_DURATION` (default 240) simulated
+//! z ∈ [0, 3] around the path, run for `SCALING_DURATION` (default 120) simulated
 //! seconds, three ways: the full EKF on one thread, on two (`slam.threads = 2`), and the
 //! bounded map (`slam.retire.map_limit`, 200 landmarks, least recently seen removed). Each
 //! step's wall time comes from the runner's records (the machine should be otherwise
@@ -207,7 +207,7 @@ fn main() {
             .unwrap_or(d)
     };
     let count = env("SCALING_COUNT", 3000.0) as usize;
-    let duration = env("SCALING_DURATION", 240.0);
+    let duration = env("SCALING_DURATION", 120.0);
     let (mc1, mc2) = (Machine::measure(1), Machine::measure(2));
     let runs = [
         run("full EKF, 1 thread", &scenario(count, duration, 1, None), 1),
