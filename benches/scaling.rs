@@ -100,11 +100,10 @@ fn run(name: &'static str, s: &Scenario, threads: usize) -> Run {
 }
 
 /// Predict plus the update of one step: one pass over one triangle of P (8 n² bytes) or
-/// the triangle's rank-k flops (n² k), whichever is longer.
+/// the triangle's rank-k flops (n² k), whichever is longer (the gathers not counted).
 fn bound(mapped: usize, k: usize, mc: Machine) -> f64 {
-    let n = (3 + 3 * mapped) as f64;
-    let predict = 2.0 * 8.0 * 3.0 * n / mc.bandwidth;
-    predict + (8.0 * n * n / mc.bandwidth).max(n * n * k as f64 / mc.flops)
+    let n = 3 + 3 * mapped;
+    mc.predict_bound(n, 3) + mc.update_bound(n, k, 0)
 }
 
 /// One bin of landmarks mapped.

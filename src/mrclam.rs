@@ -407,7 +407,8 @@ pub struct MrclamInfo {
 
 /// The odometry calibration a run ended with: each state's estimate and σ (of the
 /// odometry after `MrclamOptions::odometry`'s corrections; there is no truth to compare
-/// with, only the offline fit of [`OdometryCorrection::MRCLAM_DATASET6`]).
+/// with, only the offline fit of [`OdometryCorrection::MRCLAM_DATASET6`]). The
+/// simulation's `LearnedCalibration` adds the simulated truth to these.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct LearnedOdometry {
     /// s_v: true forward velocity over reported.
@@ -428,7 +429,8 @@ pub struct Estimate {
 }
 
 impl LearnedOdometry {
-    fn of(x: &SVector<f64, 6>, p: &nalgebra::SMatrix<f64, 6, 6>) -> Self {
+    /// The calibration states of a calibrated unicycle's robot state and covariance.
+    pub(crate) fn of(x: &SVector<f64, 6>, p: &nalgebra::SMatrix<f64, 6, 6>) -> Self {
         let value = |i: usize| Estimate {
             estimate: x[i],
             sigma: p[(i, i)].max(0.0).sqrt(),

@@ -7,7 +7,7 @@ use serde::Serialize;
 use vslam_eval::{MonteCarloResult, RunOptions, RunResult};
 use vslam_geometry::PanTilt;
 use vslam_map::{Slam, StepSource};
-use vslam_sensors::{BIAS_OMEGA, CalibratedUnicycle, PtzCamera, SCALE_OMEGA, SCALE_V, Unicycle};
+use vslam_sensors::{CalibratedUnicycle, PtzCamera, Unicycle};
 use vslam_sim::scenario::OdometryNoiseConfig;
 use vslam_sim::{FrontEndStats, ImageSource, Overlay, Scenario, SimSource, Simulator};
 use vslam_vision::FrontEndOptions;
@@ -52,15 +52,16 @@ pub struct LearnedCalibration {
 
 impl LearnedCalibration {
     fn of(x: &SVector<f64, 6>, p: &SMatrix<f64, 6, 6>, odometry: &OdometryNoiseConfig) -> Self {
-        let value = |i: usize, truth: f64| LearnedValue {
-            estimate: x[i],
-            sigma: p[(i, i)].max(0.0).sqrt(),
+        let learned = crate::mrclam::LearnedOdometry::of(x, p);
+        let value = |e: crate::mrclam::Estimate, truth: f64| LearnedValue {
+            estimate: e.estimate,
+            sigma: e.sigma,
             truth,
         };
         Self {
-            scale_v: value(SCALE_V, odometry.scale_v),
-            scale_omega: value(SCALE_OMEGA, odometry.scale_omega),
-            bias_omega: value(BIAS_OMEGA, odometry.bias_omega),
+            scale_v: value(learned.scale_v, odometry.scale_v),
+            scale_omega: value(learned.scale_omega, odometry.scale_omega),
+            bias_omega: value(learned.bias_omega, odometry.bias_omega),
         }
     }
 }

@@ -35,6 +35,9 @@ fn a_calibrated_run_reports_what_it_learned() {
     assert!(plain.info.calibration.is_none());
 }
 
+/// The tolerances (0.06 for s_v, 0.05 for s_ω) are the spread measured on 2026-12-17
+/// (s_v 0.930–0.983, s_ω 0.901–0.945), not a prediction: they pin that result. Before the
+/// calibrated unicycle's noise floor was fixed, s_v ended at 0.42–0.89 and this failed.
 #[test]
 fn learned_scales_agree_with_the_offline_fit_on_every_robot() {
     let Some(dir) = vslam_testdata::shared_data("mrclam/MRCLAM_Dataset6", "the calibration runs")

@@ -7,27 +7,14 @@
 
 use image::{GrayImage, Luma};
 use nalgebra::{Matrix2, Vector2};
-use std::time::Instant;
 use vslam_vision::{
     HarrisOptions, MatchOptions, Patch, Prediction, describe, detect_corners, harris_response,
     match_predictions, patch,
 };
 
-/// xorshift64*: a tiny deterministic generator, enough for a texture.
-struct Rng(u64);
+mod common;
 
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-
-    fn below(&mut self, n: u32) -> u32 {
-        (self.next() % u64::from(n)) as u32
-    }
-}
+use common::{Rng, time};
 
 fn texture(w: u32, h: u32, seed: u64) -> GrayImage {
     let mut rng = Rng(seed);
@@ -47,13 +34,6 @@ fn texture(w: u32, h: u32, seed: u64) -> GrayImage {
         p.0[0] = (i32::from(p.0[0]) + n).clamp(0, 255) as u8;
     }
     img
-}
-
-/// Milliseconds of one call of `f`.
-fn time<T>(f: impl FnOnce() -> T) -> f64 {
-    let t = Instant::now();
-    std::hint::black_box(f());
-    t.elapsed().as_secs_f64() * 1e3
 }
 
 fn main() -> Result<(), vslam_vision::VisionError> {

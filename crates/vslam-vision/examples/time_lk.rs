@@ -8,25 +8,12 @@
 
 use image::{GrayImage, Luma};
 use nalgebra::Vector2;
-use std::time::Instant;
 use vslam_vision::lk::{LkOptions, Pyramid, track};
 use vslam_vision::{HarrisOptions, detect_corners};
 
-/// xorshift64*: a tiny deterministic generator, enough for a texture.
-struct Rng(u64);
+mod common;
 
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-
-    fn below(&mut self, n: u32) -> u32 {
-        (self.next() % u64::from(n)) as u32
-    }
-}
+use common::{Rng, time};
 
 /// The texture, its rectangles moved by `(dx, dy)` (whole pixels and a blend for the
 /// fraction: enough for timing).
@@ -54,13 +41,6 @@ fn texture(w: u32, h: u32, dx: f64, dy: f64) -> GrayImage {
         }
         Luma([value as u8])
     })
-}
-
-/// Milliseconds of one call of `f`.
-fn time<T>(f: impl FnOnce() -> T) -> f64 {
-    let t = Instant::now();
-    std::hint::black_box(f());
-    t.elapsed().as_secs_f64() * 1e3
 }
 
 fn stats(mut v: Vec<f64>) -> (f64, f64) {

@@ -24,6 +24,23 @@ impl Machine {
         }
     }
 
+    /// The least time of a predict over a state of dimension n with an r-dimensional
+    /// robot: its r contiguous columns read and written (the robot's rows are in the upper
+    /// triangle, which the filter does not keep).
+    pub(crate) fn predict_bound(self, n: usize, r: usize) -> f64 {
+        2.0 * (8 * r * n) as f64 / self.bandwidth
+    }
+
+    /// The least time of an update with k stacked rows over a state of dimension n that
+    /// gathers `gathered` columns of P: one triangle read and written (8 n² bytes) plus the
+    /// gathered columns, or the n²·k flops of one triangle's rank-k update, whichever is
+    /// longer.
+    pub(crate) fn update_bound(self, n: usize, k: usize, gathered: usize) -> f64 {
+        let nf = n as f64;
+        let bytes = 8.0 * nf * nf + (8 * n * gathered) as f64;
+        (bytes / self.bandwidth).max(nf * nf * k as f64 / self.flops)
+    }
+
     /// The larger of two measurements of each limit.
     pub(crate) fn max(self, other: Self) -> Self {
         Self {

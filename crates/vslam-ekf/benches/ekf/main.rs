@@ -180,15 +180,12 @@ fn refill(batch: &mut Observations, obs: &[RefObs]) {
 }
 
 fn bound_predict(n: usize, mc: Machine) -> f64 {
-    let bytes = 2.0 * (8 * R * n) as f64;
-    bytes / mc.bandwidth
+    mc.predict_bound(n, R)
 }
 
+/// The update's bound with `nobs` observations, each gathering a robot and a landmark block.
 fn bound_update(n: usize, k: usize, nobs: usize, mc: Machine) -> f64 {
-    let nf = n as f64;
-    let bytes = 8.0 * nf * nf + (nobs * 8 * n * (R + D)) as f64;
-    let flops = nf * nf * k as f64;
-    (bytes / mc.bandwidth).max(flops / mc.flops)
+    mc.update_bound(n, k, nobs * (R + D))
 }
 
 struct Record {
