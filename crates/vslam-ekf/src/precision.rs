@@ -41,8 +41,11 @@ impl Ekf {
     /// Sets the precision guard's tolerance: predict, update and insertion are refused
     /// ([`EkfError::PrecisionLoss`]) when the rounding-error bound of a variance they compute
     /// exceeds `tolerance` times it. The default, [`DEFAULT_VARIANCE_ACCURACY`] = 1e-6,
-    /// never binds on the pipeline's scenarios (their largest ratio is ~7e-9) and refuses the
-    /// updates f64 cannot carry out (such as 1e13 → 1e-6); 1e-9 bounds each operation's
+    /// does not bind on the pipeline's rooms and corridors (their largest ratio is ~7e-9)
+    /// and refuses the updates f64 cannot carry out (such as 1e13 → 1e-6). It binds in a
+    /// dense world after a fault: ~350 observations bringing an inflated pose variance of
+    /// 0.25 m² to 2e-6 m² at once (a bound of 7e-6 of the variance); the pipeline then
+    /// applies the block in parts (`vslam_map::UpdateConfig`). 1e-9 bounds each operation's
     /// rounding much more tightly (at the price of refusing updates that shrink a variance by
     /// more than ~10⁴–10⁶ at once); any value up to 0.5 keeps every variance positive.
     ///

@@ -348,6 +348,12 @@ impl Default for FaultRecovery {
 }
 
 /// How the matched observations of a step update the filter.
+///
+/// A block the estimator's precision guard refuses whole (hundreds of observations
+/// shrinking an inflated pose variance by more than f64 can carry in one update, as after
+/// a fault in a dense world) is applied in halves, recursively, each later half
+/// relinearized and re-gated at the estimate the earlier ones left;
+/// [`StepReport::update_parts`](crate::StepReport::update_parts) counts the parts.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "mode", rename_all = "snake_case", deny_unknown_fields)]
 pub enum UpdateConfig {

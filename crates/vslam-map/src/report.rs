@@ -111,6 +111,11 @@ pub struct StepReport {
     pub iterated_cost: Option<(f64, f64)>,
     /// An update the filter refused (state unchanged by it).
     pub update_error: Option<MapError>,
+    /// Filter updates the step's matched observations were applied in: 1 for one stacked
+    /// update, one per observation for the sequential update, and more than 1 for a block
+    /// the estimator's precision guard refused whole, applied in halves (see
+    /// [`UpdateConfig`](crate::UpdateConfig)); 0 without an update.
+    pub update_parts: usize,
     /// The step looked like an odometry failure and the pose covariance was inflated.
     pub fault_suspected: bool,
 }

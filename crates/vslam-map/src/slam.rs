@@ -356,6 +356,7 @@ impl StepReport {
             iterations: updated.iterations,
             iterated_cost: updated.iterated_cost,
             update_error: updated.error,
+            update_parts: updated.parts,
             fault_suspected: s.fault_suspected,
         }
     }

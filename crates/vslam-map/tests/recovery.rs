@@ -85,3 +85,57 @@ fn a_lift_of_metres_is_recovered_at_once_with_the_error_covered() {
     }
     assert!(worst_fixed > 3.0, "fixed inflation: {worst_fixed:.2} × 2σ");
 }
+
+/// A lift seen by hundreds of precise observations: the recovery inflates the pose to
+/// σ ≈ 0.5 m, and the stacked update would bring that variance down by ~10⁵ at once, more
+/// than the estimator's precision guard lets f64 do (it refuses the update whole). The
+/// step applies the block in halves instead: the lift's step updates, with no error, and
+/// the estimate is back on the robot, as close as it was before the lift (≈ 1.5 cm, with
+/// σ ≈ 3 mm: these precise sensors make the plain EKF over-confident before any fault).
+/// Before the fallback every step from the lift on updated nothing (the inflated pose
+/// stayed inflated, the error stayed the lift's 1 m) — the failure of the dense simulated
+/// world after its lift.
+#[test]
+fn a_block_the_precision_guard_refuses_whole_is_applied_in_parts() {
+    let sensor = RangeBearing::new(0.002, 0.0002);
+    let world = ring2(250, 6.0);
+    let noise = per_step_noise(0.02, 0.02);
+    let mut slam = slam_at_origin(noise, sensor, SlamConfig::default());
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let (at, lift) = (80, Vector2::new(0.8, -0.6));
+    let (mut before, mut parts_at_lift) = (0.0_f64, 0);
+    for (k, s) in circle(at + 20, 0.1, 0.5, 3.0, noise, 3).iter().enumerate() {
+        let truth = if k >= at {
+            Pose2::new(s.truth.x + lift.x, s.truth.y + lift.y, s.truth.theta)
+        } else {
+            s.truth
+        };
+        let obs = observe(&sensor, (), &truth, &world, &[0.002, 0.0002], &mut rng);
+        let report = slam.step(&s.control, s.dt, &obs).unwrap();
+        let p = slam.pose();
+        let error = (p.x - truth.x).hypot(p.y - truth.y);
+        if k < at {
+            before = before.max(error);
+            continue;
+        }
+        assert!(
+            report.update_error.is_none(),
+            "step {k}: {:?}",
+            report.update_error
+        );
+        assert!(
+            report.matched.len() > 100,
+            "step {k}: {} matched",
+            report.matched.len()
+        );
+        assert!(
+            error < before + 0.005,
+            "step {k}: {error:.4} m off, {before:.4} m before the lift"
+        );
+        if k == at {
+            assert!(report.fault_suspected, "the lift was not noticed");
+            parts_at_lift = report.update_parts;
+        }
+    }
+    assert!(parts_at_lift > 1, "the lift's update was applied whole");
+}

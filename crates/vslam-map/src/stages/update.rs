@@ -1,8 +1,17 @@
 //! Stage 4: apply the matched observations — one stacked update (optionally iterated,
 //! relinearizing through the same linearization as the association) or one at a time,
 //! relinearizing and re-gating between them.
+//!
+//! When the estimator refuses the stacked update because f64 cannot carry it at once
+//! ([`EkfError::PrecisionLoss`]: hundreds of observations bringing an inflated pose
+//! variance down by 10⁵ in one step, as after a fault in a dense world), the block is
+//! applied in parts instead: halves, recursively, down to single observations. The first
+//! half keeps the linearization it had; each later half is relinearized at the estimate
+//! the earlier ones left and re-gated observation by observation, as the sequential update
+//! does. Without it such a step, and every step after it while the pose stays inflated,
+//! would update nothing.
 
-use vslam_ekf::Observations;
+use vslam_ekf::{EkfError, Observations};
 use vslam_sensors::InverseModel;
 
 use crate::config::UpdateConfig;
@@ -32,6 +41,9 @@ pub(crate) struct Updated {
     pub(crate) iterated_cost: Option<(f64, f64)>,
     /// An update the filter refused.
     pub(crate) error: Option<MapError>,
+    /// Updates the block was applied in (1 for one stacked update; more when the precision
+    /// guard refused it whole).
+    pub(crate) parts: usize,
 }
 
 /// Applies `matched`, whose linearizations at the prior are `lin` (in the same order).
@@ -89,9 +101,17 @@ where
             match result {
                 Ok(r) => {
                     out.step_nis = Some((r.step_nis, Z * matched.len()));
+                    out.parts = 1;
                     for m in matched {
                         out.applied.push((m.index, m.landmark));
                         out.nis.push(m.nis);
+                    }
+                }
+                Err(EkfError::PrecisionLoss { .. }) if matched.len() > 1 => {
+                    let mut total = 0.0;
+                    in_parts(ctx, state, observations, matched, lin, &mut out, &mut total);
+                    if !out.applied.is_empty() {
+                        out.step_nis = Some((total, Z * out.applied.len()));
                     }
                 }
                 Err(e) => out.error = Some(e.into()),
@@ -143,6 +163,7 @@ where
                         total += r.step_nis;
                         out.nis.push(r.step_nis);
                         out.applied.push((m.index, m.landmark));
+                        out.parts += 1;
                     }
                     Err(e) => out.error = Some(e.into()),
                 }
@@ -154,4 +175,98 @@ where
     }
     state.mark_seen(out.applied.iter().map(|a| a.1));
     out
+}
+
+/// Applies `matched`, linearized at the current estimate as `batch` (same order), as one
+/// update, or — when the precision guard refuses it — as two halves, recursively (see the
+/// module's documentation). Applied observations, their NIS and the parts are added to
+/// `out`, the parts' stacked NIS to `total`.
+fn in_parts<O, const R: usize, const Z: usize, const L: usize>(
+    ctx: Context<'_, O>,
+    state: &mut MapState<R>,
+    observations: &[Measurement<O::Setting, Z>],
+    matched: &[Matched],
+    batch: &Observations,
+    out: &mut Updated,
+    total: &mut f64,
+) where
+    O: InverseModel<Z, L>,
+{
+    match state.ekf.update(batch) {
+        Ok(r) => {
+            *total += r.step_nis;
+            out.parts += 1;
+            for m in matched {
+                out.applied.push((m.index, m.landmark));
+                out.nis.push(m.nis);
+            }
+        }
+        Err(EkfError::PrecisionLoss { .. }) if matched.len() > 1 => {
+            let mid = matched.len() / 2;
+            let mut first = Observations::new();
+            for i in 0..mid {
+                first.push_from(batch, i);
+            }
+            in_parts(
+                ctx,
+                state,
+                observations,
+                &matched[..mid],
+                &first,
+                out,
+                total,
+            );
+            let (rest, second) = relinearize(ctx, state, observations, &matched[mid..], out);
+            if !rest.is_empty() {
+                in_parts(ctx, state, observations, &rest, &second, out, total);
+            }
+        }
+        Err(e) => out.error = Some(e.into()),
+    }
+}
+
+/// Linearizes `matched` at the current estimate and gates each observation there; returns
+/// those that pass (with their NIS there) and their batch. The others are added to `out`
+/// as gated or rejected.
+fn relinearize<O, const R: usize, const Z: usize, const L: usize>(
+    ctx: Context<'_, O>,
+    state: &MapState<R>,
+    observations: &[Measurement<O::Setting, Z>],
+    matched: &[Matched],
+    out: &mut Updated,
+) -> (Vec<Matched>, Observations)
+where
+    O: InverseModel<Z, L>,
+{
+    let mut kept = Vec::with_capacity(matched.len());
+    let mut batch = Observations::new();
+    for m in matched {
+        let o = &observations[m.index];
+        let pushed = push_observation::<O, R, Z, L>(
+            ctx.sensor,
+            state.gauge.as_ref(),
+            &state.ekf,
+            &o.setting,
+            &o.z,
+            m.landmark,
+            Viewpoint::Robot,
+            &mut batch,
+        )
+        .and_then(|()| Ok(state.ekf.nis(&batch, batch.len() - 1)?));
+        match pushed {
+            Ok(nis) if nis <= ctx.gate => kept.push(Matched { nis, ..*m }),
+            Ok(nis) => {
+                batch.truncate(kept.len());
+                out.gated.push((m.index, m.landmark, nis));
+            }
+            Err(error) => {
+                batch.truncate(kept.len());
+                out.rejected.push(Rejection {
+                    index: m.index,
+                    error,
+                });
+            }
+        }
+    }
+    (kept, batch)
 }
