@@ -166,6 +166,13 @@ fn montecarlo_writes_the_consistency_figure() {
     assert_eq!(mc["per_run"].as_array().unwrap().len(), 3);
     let band = mc["nees_band_95"].as_array().unwrap();
     assert!(band[0].as_f64().unwrap() < 3.0 && band[1].as_f64().unwrap() > 3.0);
+    // The NIS of every update against its band, and the per-run NIS.
+    let nis = &mc["nis"];
+    assert!(nis["updates"].as_u64().unwrap() > 100, "{nis}");
+    let inside = nis["fraction_inside"].as_f64().unwrap();
+    assert!(inside > 0.5 && inside <= 1.0, "{nis}");
+    assert!(mc["per_run"][0]["mean_nis_per_dof"].as_f64().is_some());
+    assert!(mc["worst_mean_nees"].as_f64().is_some());
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -176,6 +183,30 @@ fn default_scenario_prints_and_parses_back() {
     let text = String::from_utf8(o.stdout).unwrap();
     assert_eq!(text, vslam::sim::Scenario::default_toml());
     assert!(vslam::sim::Scenario::from_toml_str(&text).is_ok());
+}
+
+#[test]
+fn a_scenario_family_prints_runs_and_an_unknown_one_is_named() {
+    let o = bin().args(["scenario", "--family", "corridor"]).output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8(o.stdout).unwrap();
+    assert!(text.starts_with("# vslam scenario family `corridor`"), "{text}");
+    let printed = vslam::sim::Scenario::from_toml_str(&text).unwrap();
+    assert_eq!(printed, vslam::sim::Scenario::family("corridor").unwrap());
+    let o = bin()
+        .args(["montecarlo", "--runs", "2", "--family", "cave"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    assert!(err.contains("cave") && err.contains("dense_bounded"), "{err}");
+    // A file and a family at once is refused, not one silently preferred.
+    let o = bin()
+        .args(["sim", "--scenario", "x.toml", "--family", "fixed"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
 }
 
 #[test]

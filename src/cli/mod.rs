@@ -19,13 +19,24 @@ pub struct Cli {
     command: Option<Command>,
 }
 
+/// Which scenario a simulation runs: a file, a named family, or the embedded default.
+#[derive(Debug, Clone, clap::Args)]
+struct ScenarioArgs {
+    /// Scenario TOML file (default: the embedded default scenario).
+    #[arg(long, conflicts_with = "family")]
+    scenario: Option<PathBuf>,
+    /// A scenario family by name: default, fixed, active, corridor, sparse_loop, dense,
+    /// dense_bounded (`vslam scenario --family NAME` prints it).
+    #[arg(long, value_name = "NAME")]
+    family: Option<String>,
+}
+
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Run SLAM on a simulated scenario and write the outputs.
     Sim {
-        /// Scenario TOML file (default: the embedded default scenario).
-        #[arg(long)]
-        scenario: Option<PathBuf>,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
         /// Override the scenario's seed.
         #[arg(long)]
         seed: Option<u64>,
@@ -51,9 +62,8 @@ enum Command {
         /// The first seed (default: the scenario's).
         #[arg(long, value_name = "FIRST")]
         first_seed: Option<u64>,
-        /// Scenario TOML file (default: the embedded default scenario).
-        #[arg(long)]
-        scenario: Option<PathBuf>,
+        #[command(flatten)]
+        scenario: ScenarioArgs,
         /// Output directory.
         #[arg(long, default_value = "out/montecarlo")]
         out: PathBuf,
@@ -61,8 +71,11 @@ enum Command {
     /// Print a scenario file.
     Scenario {
         /// Print the embedded default scenario (to copy and edit).
-        #[arg(long)]
+        #[arg(long, conflicts_with = "family")]
         default: bool,
+        /// Print a scenario family as a complete scenario (without comments).
+        #[arg(long, value_name = "NAME")]
+        family: Option<String>,
     },
     /// Run SLAM on the UTIAS MRCLAM dataset (range–bearing or bearing-only).
     Mrclam(Box<mrclam::MrclamArgs>),
@@ -123,24 +136,36 @@ pub enum AssociationKind {
     Nearest,
 }
 
+impl ScenarioArgs {
+    fn which(&self) -> sim::Which<'_> {
+        match (&self.scenario, &self.family) {
+            (Some(path), _) => sim::Which::File(path),
+            (None, Some(name)) => sim::Which::Family(name),
+            (None, None) => sim::Which::Default,
+        }
+    }
+}
+
 /// Parses the command line and runs it.
 pub fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        None => sim::run_sim(None, None, false, &PathBuf::from("out")),
+        None => sim::run_sim(&sim::Which::Default, None, false, &PathBuf::from("out")),
         Some(Command::Sim {
             scenario,
             seed,
             images,
             out,
-        }) => sim::run_sim(scenario.as_deref(), seed, images, &out),
+        }) => sim::run_sim(&scenario.which(), seed, images, &out),
         Some(Command::Montecarlo {
             runs,
             first_seed,
             scenario,
             out,
-        }) => sim::run_montecarlo(scenario.as_deref(), runs, first_seed, &out),
-        Some(Command::Scenario { default }) => sim::print_scenario(default),
+        }) => sim::run_montecarlo(&scenario.which(), runs, first_seed, &out),
+        Some(Command::Scenario { default, family }) => {
+            sim::print_scenario(default, family.as_deref())
+        }
         Some(Command::Mrclam(args)) => mrclam::run_cli(&args),
         Some(Command::Kitti { dir, seed, lk, out }) => images::run_kitti(&dir, seed, lk, &out),
         Some(Command::Images {

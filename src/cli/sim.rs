@@ -10,16 +10,27 @@ use vslam_sim::Scenario;
 use super::progress::bar;
 use super::table::{UNDEFINED, num, opt, opt_unit, per_step, reasons};
 
-fn load(scenario: Option<&Path>) -> Result<Scenario> {
-    match scenario {
-        None => Ok(Scenario::default_scenario()),
-        Some(p) => Scenario::load(p).with_context(|| format!("scenario {}", p.display())),
+/// The scenario a command runs.
+pub enum Which<'a> {
+    /// The embedded default.
+    Default,
+    /// A scenario file.
+    File(&'a Path),
+    /// A named family (`vslam_sim::scenario::FAMILIES`).
+    Family(&'a str),
+}
+
+fn load(which: &Which) -> Result<Scenario> {
+    match which {
+        Which::Default => Ok(Scenario::default_scenario()),
+        Which::File(p) => Scenario::load(p).with_context(|| format!("scenario {}", p.display())),
+        Which::Family(name) => Ok(Scenario::family(name)?),
     }
 }
 
 /// `vslam sim`: one run, every output file, a short table; with `images` (or the
 /// scenario's `[images]` table) from rendered images, with the front end's pictures.
-pub fn run_sim(scenario: Option<&Path>, seed: Option<u64>, images: bool, out: &Path) -> Result<()> {
+pub fn run_sim(scenario: &Which, seed: Option<u64>, images: bool, out: &Path) -> Result<()> {
     let mut s = load(scenario)?;
     if let Some(seed) = seed {
         s.seed = seed;
@@ -139,7 +150,7 @@ fn write_overlays(out: &Path, overlays: &[vslam_sim::Overlay]) -> Result<()> {
 
 /// `vslam montecarlo`: K runs, NEES consistency figure and table.
 pub fn run_montecarlo(
-    scenario: Option<&Path>,
+    scenario: &Which,
     runs: u64,
     first_seed: Option<u64>,
     out: &Path,
@@ -151,21 +162,22 @@ pub fn run_montecarlo(
     pb.finish_and_clear();
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     figures::nees_svg(out.join("nees.svg"), &mc.times, &mc.nees)?;
-    let summary = MonteCarloSummary::of(&mc);
+    let summary = MonteCarloSummary::of(&mc, "image point (u, v)");
     write_json(out.join("montecarlo.json"), &summary)?;
     let mut table = format!(
         "vslam montecarlo: {runs} runs from seed {first}, outputs in {}\n",
         out.display()
     );
-    table += "  seed   ATE odo [m]  ATE est [m]      ratio  mean NEES\n";
+    table += "  seed   ATE odo [m]  ATE est [m]      ratio  mean NEES  NIS/dof\n";
     for r in &summary.per_run {
         table += &format!(
-            "  {:>4}   {:>10}  {:>11}  {:>9}  {:>9}\n",
+            "  {:>4}   {:>10}  {:>11}  {:>9}  {:>9}  {:>7}\n",
             r.seed,
             num(r.ate_odometry_m, 3),
             num(r.ate_estimate_m, 3),
             opt(r.ratio, 3),
-            opt(r.mean_nees, 2)
+            opt(r.mean_nees, 2),
+            opt(r.mean_nis_per_dof, 3)
         );
     }
     table += &format!(
@@ -183,6 +195,20 @@ pub fn run_montecarlo(
         opt(summary.worst_ate_ratio, 3),
         summary.all_faults_recovered
     );
+    let nis = &summary.nis;
+    table += &format!(
+        "  worst run's mean NEES {} (3 dof); NIS of the {} updates ({}): {} inside its 95 % band, {} above, NIS/dof {}\n",
+        opt(summary.worst_mean_nees, 2),
+        nis.updates,
+        summary.observation_type,
+        opt_unit(nis.fraction_inside.map(|f| 100.0 * f), 1, "%"),
+        opt_unit(nis.fraction_above.map(|f| 100.0 * f), 1, "%"),
+        opt(nis.mean_nis_per_dof, 3)
+    );
+    table += &format!(
+        "  faults back within 2σ within 10 s: {} of {}\n",
+        summary.faults_recovered_within_10s, summary.faults
+    );
     for r in &summary.per_run {
         table += &reasons(&format!("seed {}: ", r.seed), &r.undefined);
     }
@@ -192,10 +218,18 @@ pub fn run_montecarlo(
 }
 
 /// `vslam scenario --default`.
-pub fn print_scenario(default: bool) -> Result<()> {
-    if !default {
-        bail!("nothing to print: use `vslam scenario --default`");
+pub fn print_scenario(default: bool, family: Option<&str>) -> Result<()> {
+    match family {
+        Some(name) => {
+            let text = Scenario::family_toml(name)?;
+            let about = vslam_sim::scenario::FAMILIES
+                .iter()
+                .find(|f| f.name == name)
+                .map_or("", |f| f.about);
+            print!("# vslam scenario family `{name}`: {about}.\n{text}");
+        }
+        None if default => print!("{}", Scenario::default_toml()),
+        None => bail!("nothing to print: use `vslam scenario --default` or `--family NAME`"),
     }
-    print!("{}", Scenario::default_toml());
     Ok(())
 }

@@ -34,9 +34,9 @@ mod undefined;
 pub use align::{aligned_ate_rmse, ate_rmse, best_fit_se2};
 pub use error::EvalError;
 pub use metrics::{
-    EstimatedLandmark, LandmarkError, MonteCarloNees, NeesBand, StepErrors, StepRecord,
+    EstimatedLandmark, LandmarkError, MonteCarloNees, NeesBand, StepErrors, StepNis, StepRecord,
     heading_error, landmark_errors, landmark_rmse, monte_carlo_nees, position_error, robot_nees,
-    step_errors,
+    step_errors, step_nis,
 };
 pub use montecarlo::{
     MAX_MONTE_CARLO_RUNS, MonteCarloResult, MonteCarloRun, MonteCarloSummary, monte_carlo,

@@ -334,6 +334,78 @@ pub fn monte_carlo_nees(
     })
 }
 
+/// The stacked NIS of a set of updates, each against the two-sided band of its own
+/// χ²(dof) distribution: for a consistent filter `fraction_inside` is near the band's
+/// confidence and `mean_nis_per_dof` near 1.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepNis {
+    /// Updates counted.
+    pub updates: usize,
+    /// The band's confidence (0.95).
+    pub confidence: f64,
+    /// Fraction of the updates whose NIS lies inside its band (`None` without updates).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fraction_inside: Option<f64>,
+    /// Fraction above the band (over-confidence shows here).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fraction_above: Option<f64>,
+    /// Σ NIS / Σ dof (`None` without updates).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_nis_per_dof: Option<f64>,
+}
+
+/// [`StepNis`] of the updates `(nis, dof)` (a zero dof is an error).
+///
+/// ```
+/// use vslam_eval::step_nis;
+/// let s = step_nis(&[(2.0, 2), (30.0, 2), (0.001, 2)], 0.95).unwrap();
+/// assert_eq!(s.updates, 3);
+/// assert_eq!(s.fraction_above, Some(1.0 / 3.0));
+/// assert_eq!(s.fraction_inside, Some(1.0 / 3.0)); // 0.001 is below χ²₂'s 2.5 % point
+/// ```
+///
+/// # Errors
+/// [`EvalError::InvalidInput`] for a dof of 0 or a confidence outside (0, 1).
+pub fn step_nis(updates: &[(f64, usize)], confidence: f64) -> Result<StepNis, EvalError> {
+    if !(confidence > 0.0 && confidence < 1.0) {
+        return Err(EvalError::InvalidInput {
+            reason: format!("confidence {confidence} is not in (0, 1)"),
+        });
+    }
+    let tail = (1.0 - confidence) / 2.0;
+    let (mut inside, mut above, mut nis, mut dofs) = (0usize, 0usize, 0.0, 0usize);
+    let mut bands: std::collections::HashMap<usize, (f64, f64)> = Default::default();
+    for &(value, dof) in updates {
+        let band = match bands.get(&dof) {
+            Some(b) => *b,
+            None => {
+                let q = |p: f64| {
+                    chi2_quantile(dof, p).map_err(|e| EvalError::InvalidInput {
+                        reason: format!("NIS band of {dof} dof: {e}"),
+                    })
+                };
+                *bands.entry(dof).or_insert((q(tail)?, q(1.0 - tail)?))
+            }
+        };
+        if value > band.1 {
+            above += 1;
+        } else if value >= band.0 {
+            inside += 1;
+        }
+        nis += value;
+        dofs += dof;
+    }
+    let n = updates.len();
+    let of = |k: usize| (n > 0).then(|| k as f64 / n as f64);
+    Ok(StepNis {
+        updates: n,
+        confidence,
+        fraction_inside: of(inside),
+        fraction_above: of(above),
+        mean_nis_per_dof: (dofs > 0).then(|| nis / dofs as f64),
+    })
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;

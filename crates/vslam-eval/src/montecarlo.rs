@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use serde::Serialize;
 
 use crate::EvalError;
-use crate::metrics::{MonteCarloNees, monte_carlo_nees, robot_nees};
+use crate::metrics::{MonteCarloNees, StepNis, monte_carlo_nees, robot_nees, step_nis};
 use crate::runner::{FaultOutcome, RunResult};
 use crate::summary::Summary;
 use crate::undefined::is_not_finite;
@@ -32,6 +32,8 @@ pub struct MonteCarloResult {
     pub times: Vec<f64>,
     /// Mean robot NEES per record and its band.
     pub nees: MonteCarloNees,
+    /// The stacked NIS of every update of every run against its own χ² band.
+    pub nis: StepNis,
 }
 
 /// Runs `run_one(seed)` for each seed and averages the robot NEES record by record (every
@@ -64,6 +66,7 @@ pub fn monte_carlo<E: From<EvalError>>(
     let mut out_seeds = Vec::with_capacity(at_least);
     let mut summaries = Vec::with_capacity(at_least);
     let mut nees_runs = Vec::with_capacity(at_least);
+    let mut nis_steps = Vec::new();
     let mut times = Vec::new();
     for seed in seeds {
         if out_seeds.len() == MAX_MONTE_CARLO_RUNS {
@@ -79,6 +82,7 @@ pub fn monte_carlo<E: From<EvalError>>(
                 .map(|x| robot_nees(&x.truth, &x.estimate, &x.estimate_cov))
                 .collect(),
         );
+        nis_steps.extend(r.records.iter().filter_map(|x| Some((x.nis?, x.nis_dof))));
         out_seeds.push(seed);
         summaries.push(r.summary);
         progress(out_seeds.len());
@@ -90,11 +94,13 @@ pub fn monte_carlo<E: From<EvalError>>(
         .into());
     }
     let nees = monte_carlo_nees(&nees_runs, 3, 0.95)?;
+    let nis = step_nis(&nis_steps, 0.95)?;
     Ok(MonteCarloResult {
         seeds: out_seeds,
         summaries,
         times,
         nees,
+        nis,
     })
 }
 
@@ -120,6 +126,9 @@ pub struct MonteCarloRun {
     /// Mean robot NEES.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mean_nees: Option<f64>,
+    /// Mean NIS per degree of freedom of the run's updates (1 for a consistent filter).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_nis_per_dof: Option<f64>,
     /// Landmarks in the map at the end.
     pub landmarks_mapped: usize,
     /// Mean wall-clock time per step \[ms\].
@@ -148,6 +157,19 @@ pub struct MonteCarloSummary {
     pub nees_fraction_inside: Option<f64>,
     /// Records counted (those where every run's NEES is defined).
     pub nees_steps_counted: usize,
+    /// The largest per-run mean robot NEES (3 dof: a consistent filter's is near 3).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub worst_mean_nees: Option<f64>,
+    /// What the runs observed (every update of these runs is of this one type), e.g.
+    /// `image point (u, v)`.
+    pub observation_type: String,
+    /// The stacked NIS of every update of every run against its own χ² band.
+    pub nis: StepNis,
+    /// Fault events over all runs.
+    pub faults: usize,
+    /// Of those, the events after which the error came back within 2σ within 10 s of the
+    /// event's end.
+    pub faults_recovered_within_10s: usize,
     /// The largest estimate/baseline ATE ratio over the runs where it is defined (`None`
     /// when it is defined in none).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -165,11 +187,12 @@ pub struct MonteCarloSummary {
 }
 
 /// The keys of a [`Summary`] a [`MonteCarloRun`] carries.
-const CARRIED: [&str; 5] = [
+const CARRIED: [&str; 6] = [
     "ate_odometry_m",
     "ate_estimate_m",
     "final_error_estimate_m",
     "mean_nees",
+    "mean_nis_per_dof",
     "cpu_ms_per_step",
 ];
 
@@ -214,6 +237,7 @@ impl MonteCarloRun {
             ratio,
             final_error_estimate_m: s.final_error_estimate_m,
             mean_nees: s.mean_nees,
+            mean_nis_per_dof: s.mean_nis_per_dof,
             landmarks_mapped: s.landmarks_mapped,
             ms_per_step: s.ms_per_step,
             cpu_ms_per_step: s.cpu_ms_per_step,
@@ -224,8 +248,8 @@ impl MonteCarloRun {
 }
 
 impl MonteCarloSummary {
-    /// The summary of a Monte Carlo result.
-    pub fn of(mc: &MonteCarloResult) -> Self {
+    /// The summary of a Monte Carlo result whose updates are all of `observation_type`.
+    pub fn of(mc: &MonteCarloResult, observation_type: &str) -> Self {
         let per_run: Vec<MonteCarloRun> = mc
             .seeds
             .iter()
@@ -250,6 +274,14 @@ impl MonteCarloSummary {
                 ),
             );
         }
+        let worst_mean_nees = per_run.iter().filter_map(|r| r.mean_nees).reduce(f64::max);
+        if worst_mean_nees.is_none() {
+            undefined.insert(
+                "worst_mean_nees".into(),
+                "no run has a mean NEES (see per_run)".into(),
+            );
+        }
+        let faults: Vec<&FaultOutcome> = per_run.iter().flat_map(|r| &r.faults).collect();
         if mc.nees.fraction_inside.is_none() {
             undefined.insert(
                 "nees_fraction_inside".into(),
@@ -262,12 +294,17 @@ impl MonteCarloSummary {
             nees_band_95: [mc.nees.band.lower, mc.nees.band.upper],
             nees_fraction_inside: mc.nees.fraction_inside,
             nees_steps_counted: mc.nees.steps_counted,
+            worst_mean_nees,
+            observation_type: observation_type.to_owned(),
+            nis: mc.nis.clone(),
+            faults: faults.len(),
+            faults_recovered_within_10s: faults
+                .iter()
+                .filter(|f| f.recovered_after_s.is_some_and(|s| s <= 10.0))
+                .count(),
             worst_ate_ratio,
             ratio_runs: ratios.len(),
-            all_faults_recovered: per_run
-                .iter()
-                .flat_map(|r| &r.faults)
-                .all(|f| f.recovered_after_s.is_some()),
+            all_faults_recovered: faults.iter().all(|f| f.recovered_after_s.is_some()),
             per_run,
             undefined,
         }

@@ -212,8 +212,9 @@ fn a_zero_odometry_ate_leaves_the_ratio_out_with_its_reason() {
             steps_counted: 0,
             fraction_inside: None,
         },
+        nis: vslam_eval::step_nis(&[], 0.95).unwrap(),
     };
-    let m = MonteCarloSummary::of(&mc);
+    let m = MonteCarloSummary::of(&mc, "image point (u, v)");
     assert_eq!(m.per_run[0].ratio, None);
     let ratio = m.per_run[1].ratio.unwrap();
     assert!((ratio - 0.5).abs() < 1e-12, "{ratio}");

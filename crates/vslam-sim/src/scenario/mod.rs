@@ -15,11 +15,13 @@ use vslam_sensors::{
 
 use crate::SimError;
 
+mod family;
 mod images;
 mod strict;
 mod toml_error;
 mod validate;
 
+pub use family::{FAMILIES, Family};
 pub use images::ImagesConfig;
 
 use toml_error::convert_toml_error;
