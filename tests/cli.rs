@@ -187,10 +187,16 @@ fn default_scenario_prints_and_parses_back() {
 
 #[test]
 fn a_scenario_family_prints_runs_and_an_unknown_one_is_named() {
-    let o = bin().args(["scenario", "--family", "corridor"]).output().unwrap();
+    let o = bin()
+        .args(["scenario", "--family", "corridor"])
+        .output()
+        .unwrap();
     assert!(o.status.success());
     let text = String::from_utf8(o.stdout).unwrap();
-    assert!(text.starts_with("# vslam scenario family `corridor`"), "{text}");
+    assert!(
+        text.starts_with("# vslam scenario family `corridor`"),
+        "{text}"
+    );
     let printed = vslam::sim::Scenario::from_toml_str(&text).unwrap();
     assert_eq!(printed, vslam::sim::Scenario::family("corridor").unwrap());
     let o = bin()
@@ -200,7 +206,10 @@ fn a_scenario_family_prints_runs_and_an_unknown_one_is_named() {
     assert!(!o.status.success());
     let err = String::from_utf8(o.stderr).unwrap();
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
-    assert!(err.contains("cave") && err.contains("dense_bounded"), "{err}");
+    assert!(
+        err.contains("cave") && err.contains("dense_bounded"),
+        "{err}"
+    );
     // A file and a family at once is refused, not one silently preferred.
     let o = bin()
         .args(["sim", "--scenario", "x.toml", "--family", "fixed"])

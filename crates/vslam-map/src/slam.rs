@@ -158,6 +158,7 @@ where
         let recovered = recover::run(ctx, state, observations, &matches);
         if let Some(r) = &recovered {
             matches = associate::run(ctx, state, observations, &usable, lin, r.at.as_ref());
+            matches.exclude(lin, &r.outliers);
         }
         let fault_suspected = recovered.is_some();
         let updated = update::run(ctx, state, observations, &matches.matched, lin);

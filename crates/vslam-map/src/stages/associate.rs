@@ -40,6 +40,28 @@ pub(crate) struct Matches {
 }
 
 impl Matches {
+    /// Moves the matched observations named in `outliers` (index, NIS) to `gated`, and
+    /// their linearizations out of `lin` (the batch of `matched`, same order).
+    pub(crate) fn exclude(&mut self, lin: &mut Observations, outliers: &[(usize, f64)]) {
+        let nis_of = |i: usize| outliers.iter().find(|o| o.0 == i).map(|o| o.1);
+        if !self.matched.iter().any(|m| nis_of(m.index).is_some()) {
+            return;
+        }
+        let mut kept_lin = Observations::new();
+        let mut kept = Vec::with_capacity(self.matched.len());
+        for (k, m) in self.matched.iter().enumerate() {
+            match nis_of(m.index) {
+                Some(nis) => self.gated.push((m.index, m.landmark, nis)),
+                None => {
+                    kept_lin.push_from(lin, k);
+                    kept.push(*m);
+                }
+            }
+        }
+        self.matched = kept;
+        *lin = kept_lin;
+    }
+
     /// The usable observations (indices below `n`) that were not matched, gated or
     /// rejected here: what the initialization gets.
     pub(crate) fn unmatched(&self, usable: &[usize], n: usize) -> Vec<usize> {

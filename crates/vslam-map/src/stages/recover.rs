@@ -20,11 +20,16 @@ use crate::stages::associate::Matches;
 use crate::state::MapState;
 
 /// What the recovery did in a step that looked like an odometry failure.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Recovered<const R: usize> {
     /// The robot state with the relocalized pose, at which the step's observations are to
     /// be linearized; `None` when the fixed inflation was used.
     pub(crate) at: Option<SVector<f64, R>>,
+    /// Observations of established landmarks outside the gate at the relocalized pose:
+    /// (index, NIS there). The pose that explains the others does not explain them, so
+    /// they are left out of the step's update (under the inflated covariance each alone
+    /// passes the gate, and together they can drag the update metres away).
+    pub(crate) outliers: Vec<(usize, f64)>,
 }
 
 /// Whether the step looks like an odometry failure; if so the pose covariance has been
@@ -70,6 +75,7 @@ where
     // The displacements within `linearize_beyond` σ of the fixed inflation (a Mahalanobis
     // distance): there the prediction is near enough for the filter's own linearization.
     let covered_nis = f.linearize_beyond.powi(2);
+    let mut outliers = Vec::new();
     if f.relocalize {
         let used: Vec<(usize, LandmarkId)> = matched.chain(gated.iter().copied()).collect();
         let fixes = fixed_landmarks::<_, R, Z, L>(state, observations, &used);
@@ -93,19 +99,25 @@ where
                 at[0] = fit.pose.x;
                 at[1] = fit.pose.y;
                 at[2] = fit.pose.theta;
-                return Some(Recovered { at: Some(at) });
+                return Some(Recovered {
+                    at: Some(at),
+                    outliers: fit.outliers,
+                });
             }
+            outliers = fit.outliers;
         }
     }
     state
         .inflate_pose(&Matrix3::from_diagonal(&base))
         .is_ok()
-        .then_some(Recovered { at: None })
+        .then_some(Recovered { at: None, outliers })
 }
 
 /// One observation of a landmark whose estimate is held fixed in the relocalization.
 #[derive(Debug, Clone)]
 pub(crate) struct Fixed<'a, S, const Z: usize, const L: usize> {
+    /// Its index in the step's observations.
+    pub(crate) index: usize,
     pub(crate) setting: &'a S,
     pub(crate) z: SVector<f64, Z>,
     /// The landmark's mean and covariance.
@@ -127,6 +139,7 @@ fn fixed_landmarks<'a, S, const R: usize, const Z: usize, const L: usize>(
             let mean = state.ekf.block_mean(id).ok()?;
             let range = state.ekf.block_range(id).ok()?;
             (mean.len() == L).then(|| Fixed {
+                index: i,
                 setting: &m.setting,
                 z: m.z,
                 landmark: SVector::from_column_slice(mean),
@@ -137,11 +150,14 @@ fn fixed_landmarks<'a, S, const R: usize, const Z: usize, const L: usize>(
 }
 
 /// A pose fitted to observations of fixed landmarks.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Relocalization {
     pub(crate) pose: Pose2,
     /// Observations within the gate at the pose.
     pub(crate) inliers: usize,
+    /// The others: (index in the step's observations, NIS at the pose; infinite where
+    /// the pose cannot predict it).
+    pub(crate) outliers: Vec<(usize, f64)>,
 }
 
 /// Levenberg–Marquardt steps per fit, fits per relocalization (each drops the
@@ -149,8 +165,9 @@ pub(crate) struct Relocalization {
 const MAX_STEPS: usize = 100;
 const MAX_FITS: usize = 4;
 
-/// Fits the pose alone to `obs` (landmarks fixed), starting at `start`: least squares on
-/// the residuals weighted by S⁻¹ = (R + H_l P_l H_lᵀ)⁻¹, by Levenberg–Marquardt; then the
+/// Fits the pose alone to `obs` (landmarks fixed), starting at `start`: robust (Cauchy)
+/// least squares on the residuals weighted by S⁻¹ = (R + H_l P_l H_lᵀ)⁻¹, by
+/// Levenberg–Marquardt; then the
 /// observations outside `gate` at the fit are dropped and the fit redone (at most
 /// [`MAX_FITS`] times). `None` if too few observations constrain the pose (fewer than
 /// two, or a singular fit).
@@ -173,7 +190,7 @@ where
         if active.len() < 2 {
             return None;
         }
-        pose = fit(sensor, obs, &active, &pose)?;
+        pose = fit(sensor, obs, &active, &pose, gate)?;
         inliers = (0..obs.len())
             .filter(|&i| weighted(sensor, &obs[i], &pose).is_some_and(|w| w.nis <= gate))
             .collect();
@@ -182,9 +199,17 @@ where
         }
         active.clone_from(&inliers);
     }
+    let outliers = (0..obs.len())
+        .filter(|i| !inliers.contains(i))
+        .map(|i| {
+            let nis = weighted(sensor, &obs[i], &pose).map_or(f64::INFINITY, |w| w.nis);
+            (obs[i].index, nis)
+        })
+        .collect();
     Some(Relocalization {
         pose,
         inliers: inliers.len(),
+        outliers,
     })
 }
 
@@ -217,41 +242,52 @@ where
     })
 }
 
-/// The weighted squared residuals of `active` at `pose`; `None` if one cannot be
-/// predicted there.
+/// The Cauchy loss of a NIS `s` at scale `c2` (the gate): c² ln(1 + s/c²), quadratic
+/// (s) for small residuals and logarithmic beyond the gate, so that a few gross outliers
+/// (a landmark whose estimate is metres off) cannot pull the fit away from the pose the
+/// others agree on; the weight of its normal equations is its derivative 1/(1 + s/c²).
+fn cauchy(s: f64, c2: f64) -> f64 {
+    c2 * (s / c2).ln_1p()
+}
+
+/// The robust cost (Σ [`cauchy`] of the NIS) of `active` at `pose`; `None` if one cannot
+/// be predicted there.
 fn cost<O, const Z: usize, const L: usize>(
     sensor: &O,
     obs: &[Fixed<'_, O::Setting, Z, L>],
     active: &[usize],
     pose: &Pose2,
+    gate: f64,
 ) -> Option<f64>
 where
     O: ObservationModel<Z, L>,
 {
     active
         .iter()
-        .map(|&i| weighted(sensor, &obs[i], pose).map(|w| w.nis))
+        .map(|&i| weighted(sensor, &obs[i], pose).map(|w| cauchy(w.nis, gate)))
         .sum()
 }
 
-/// Levenberg–Marquardt on the pose from `start` over the observations `active`.
+/// Levenberg–Marquardt (iteratively reweighted) on the pose from `start` over the
+/// observations `active`, minimizing their robust cost at scale `gate`.
 fn fit<O, const Z: usize, const L: usize>(
     sensor: &O,
     obs: &[Fixed<'_, O::Setting, Z, L>],
     active: &[usize],
     start: &Pose2,
+    gate: f64,
 ) -> Option<Pose2>
 where
     O: ObservationModel<Z, L>,
 {
     let mut pose = *start;
-    let mut current = cost(sensor, obs, active, &pose)?;
+    let mut current = cost(sensor, obs, active, &pose, gate)?;
     let mut lambda = 1e-3;
     for _ in 0..MAX_STEPS {
         let (mut a, mut b) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
         for &i in active {
             let w = weighted(sensor, &obs[i], &pose)?;
-            let jtw = w.j.transpose() * w.w;
+            let jtw = w.j.transpose() * w.w / (1.0 + w.nis / gate);
             a += jtw * w.j;
             b += jtw * w.r;
         }
@@ -273,7 +309,7 @@ where
                 pose.y + step[1],
                 wrap_angle(pose.theta + step[2]),
             );
-            match cost(sensor, obs, active, &candidate) {
+            match cost(sensor, obs, active, &candidate, gate) {
                 Some(c) if c < current => {
                     let small = step.norm() < 1e-10 || current - c < 1e-12 * current.max(1.0);
                     pose = candidate;
@@ -331,7 +367,9 @@ mod tests {
         let mut fixes: Vec<Fixed<'_, (), 2, 2>> = world
             .iter()
             .zip(&zs)
-            .map(|(l, z)| Fixed {
+            .enumerate()
+            .map(|(index, (l, z))| Fixed {
+                index,
                 setting: &(),
                 z: *z,
                 landmark: *l,
@@ -346,6 +384,50 @@ mod tests {
         assert!((fit.pose.y - truth.y).abs() < 1e-6, "{fit:?}");
         assert!(wrap_angle(fit.pose.theta - truth.theta).abs() < 1e-6);
         assert_eq!(fit.inliers, world.len() - 1);
+        assert_eq!(fit.outliers.len(), 1);
+        assert_eq!(fit.outliers[0].0, 3);
+        assert!(fit.outliers[0].1 > 13.8, "{:?}", fit.outliers);
+    }
+
+    /// A third of the landmarks metres off (estimates gone wrong) with a start near the
+    /// truth: the robust cost keeps the fit on the pose the others agree on and names the
+    /// wrong ones as outliers. With plain least squares the gross residuals pull the first
+    /// fit to where almost nothing is inside the gate, and the relocalization fails (the
+    /// fixed camera's failure after the default scenario's lift, seed 1).
+    #[test]
+    fn relocalization_ignores_a_third_of_gross_outliers() {
+        let sensor = RangeBearing::new(0.05, 0.01);
+        let world: Vec<Vector2<f64>> = (0..12)
+            .map(|k| {
+                let a = k as f64 * 0.5;
+                Vector2::new(4.0 * a.cos(), 3.0 * a.sin())
+            })
+            .collect();
+        let truth = Pose2::new(0.5, 0.2, 0.1);
+        let zs = observations(&sensor, &truth, &world);
+        let mut fixes: Vec<Fixed<'_, (), 2, 2>> = world
+            .iter()
+            .zip(&zs)
+            .enumerate()
+            .map(|(index, (l, z))| Fixed {
+                index,
+                setting: &(),
+                z: *z,
+                landmark: *l,
+                landmark_cov: SMatrix::identity() * 1e-6,
+            })
+            .collect();
+        for (k, shift) in [(1, 3.0), (5, -4.0), (8, 3.5), (10, 2.5)] {
+            fixes[k].landmark += Vector2::new(shift, 0.5 * shift);
+        }
+        let start = Pose2::new(0.3, 0.4, 0.0);
+        let fit = relocalize(&sensor, &fixes, &start, 13.8).unwrap();
+        assert!((fit.pose.x - truth.x).abs() < 1e-6, "{fit:?}");
+        assert!((fit.pose.y - truth.y).abs() < 1e-6, "{fit:?}");
+        assert!(wrap_angle(fit.pose.theta - truth.theta).abs() < 1e-6);
+        let mut out: Vec<usize> = fit.outliers.iter().map(|o| o.0).collect();
+        out.sort_unstable();
+        assert_eq!(out, [1, 5, 8, 10]);
     }
 
     /// One observation cannot fix a pose.
@@ -355,6 +437,7 @@ mod tests {
         let l = Vector2::new(2.0, 1.0);
         let z = sensor.observe(&(), &Pose2::identity(), &l).unwrap();
         let one = [Fixed {
+            index: 0,
             setting: &(),
             z,
             landmark: l,
