@@ -118,4 +118,8 @@ pub struct StepReport {
     pub update_parts: usize,
     /// The step looked like an odometry failure and the pose covariance was inflated.
     pub fault_suspected: bool,
+    /// A suspected fault is still open after the step (see
+    /// [`Recovery`](crate::Recovery)): the step initialized no landmark and buffered no
+    /// view, so its unmatched observations were not used.
+    pub fault_open: bool,
 }

@@ -40,6 +40,12 @@ pub(crate) struct MapState<const R: usize> {
     landmark_angles: Vec<usize>,
     pub(crate) step: u64,
     pub(crate) time: f64,
+    /// The time of the last step that inflated the pose for a suspected odometry fault,
+    /// while the fault is open (see `stages::recover`).
+    pub(crate) fault_since: Option<f64>,
+    /// Observations of established landmarks gated in the consecutive steps up to this
+    /// one in which none matched (see `stages::recover`).
+    pub(crate) gated_streak: usize,
 }
 
 impl<const R: usize> MapState<R> {
@@ -63,6 +69,8 @@ impl<const R: usize> MapState<R> {
             landmark_angles: landmark_angles.to_vec(),
             step: 0,
             time: 0.0,
+            fault_since: None,
+            gated_streak: 0,
         })
     }
 

@@ -29,6 +29,7 @@ fn everything_changed() -> SlamConfig {
             relocalize: false,
             min_inlier_fraction: 0.75,
             linearize_beyond: 2.0,
+            hold_s: 1.5,
         }),
         update: UpdateConfig::Block {
             iterations: NonZeroUsize::new(5).unwrap(),

@@ -43,6 +43,11 @@ pub(crate) fn run<O, const R: usize, const Z: usize, const L: usize>(
 where
     O: InverseModel<Z, L>,
 {
+    // No new landmark, nor a view waiting for one, from a pose an open fault makes
+    // suspect (see `Recovery`).
+    if state.fault_since.is_some() {
+        return Initialized::default();
+    }
     let mut stage = Initializer {
         sensor: ctx.sensor,
         config: ctx.config,

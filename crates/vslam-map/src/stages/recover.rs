@@ -63,15 +63,45 @@ where
         .filter(|m| established(&m.landmark))
         .map(|m| (m.index, m.landmark));
     let seen = gated.len() + matched.clone().count();
-    if !(seen >= f.min_observations.max(1) && gated.len() as f64 >= f.gated_fraction * seen as f64)
-    {
-        return None;
-    }
+    let enough = seen >= f.min_observations.max(1);
+    // Evidence over consecutive steps: in a sparse world a step may hold fewer than
+    // `min_observations` established landmarks, every one of them gated.
+    state.gated_streak = if gated.len() == seen && seen > 0 {
+        state.gated_streak + seen
+    } else {
+        0
+    };
+    let streak = state.gated_streak >= f.min_observations.max(1);
     let base = Vector3::new(
         f.sigma_xy.powi(2),
         f.sigma_xy.powi(2),
         f.sigma_theta.powi(2),
     );
+    if !(streak || enough && gated.len() as f64 >= f.gated_fraction * seen as f64) {
+        // Not a fault by this step's evidence. An open fault closes when enough
+        // established landmarks agree with the pose, or `hold_s` after its last inflation;
+        // until then a step with too few observations to decide, some of them gated,
+        // inflates again (the robot may still be moving unseen).
+        let since = state.fault_since?;
+        if enough || state.time - since > f.hold_s {
+            state.fault_since = None;
+            return None;
+        }
+        if gated.is_empty() {
+            return None;
+        }
+        state.fault_since = Some(state.time);
+        state.gated_streak = 0;
+        return state
+            .inflate_pose(&Matrix3::from_diagonal(&base))
+            .is_ok()
+            .then_some(Recovered {
+                at: None,
+                outliers: Vec::new(),
+            });
+    }
+    state.fault_since = Some(state.time);
+    state.gated_streak = 0;
     // The displacements within `linearize_beyond` σ of the fixed inflation (a Mahalanobis
     // distance): there the prediction is near enough for the filter's own linearization.
     let covered_nis = f.linearize_beyond.powi(2);
