@@ -320,3 +320,17 @@ fn error_messages_print_each_cause_once() {
         offending.join("\n")
     );
 }
+
+/// `cargo xtask consistency` runs every scenario family the library defines (the xtask
+/// cannot depend on the library, so it keeps its own list).
+#[test]
+fn the_consistency_task_lists_every_scenario_family() {
+    let text = std::fs::read_to_string(root().join("xtask/src/consistency.rs")).unwrap();
+    for f in vslam::sim::scenario::FAMILIES {
+        assert!(
+            text.contains(&format!("\"{}\"", f.name)),
+            "xtask/src/consistency.rs does not list the family `{}`",
+            f.name
+        );
+    }
+}

@@ -7,6 +7,9 @@
 //!   and writes `target/bench/vision.json`.
 //! - `cargo xtask bench-scaling`: the whole pipeline's step time as the map grows
 //!   (`benches/scaling.rs`); writes `target/bench/scaling.json` and `scaling.svg`.
+//! - `cargo xtask consistency [--runs N] [--first-seed S] [FAMILY...]`: the Monte Carlo
+//!   consistency of the scenario families; writes `target/consistency/` (see
+//!   `consistency.rs`).
 //! - `cargo xtask fuzz [--time SECONDS] [--runs N] [TARGET...]`: runs the fuzz targets of
 //!   `fuzz/` (nightly and cargo-fuzz) and reports their execution counts (see `fuzz.rs`).
 
@@ -15,6 +18,7 @@ use std::process::Command;
 use anyhow::{Context, Result, bail};
 
 mod bench_ekf;
+mod consistency;
 mod fuzz;
 
 fn main() -> Result<()> {
@@ -24,8 +28,9 @@ fn main() -> Result<()> {
         Some("bench-ekf") => bench_ekf::run(&args[1..]),
         Some("bench-vision") => cargo(&["bench", "--package", "vslam", "--bench", "vision"]),
         Some("bench-scaling") => cargo(&["bench", "--package", "vslam", "--bench", "scaling"]),
+        Some("consistency") => consistency::run(&args[1..]),
         Some("fuzz") => fuzz::run(&args[1..]),
-        _ => bail!("usage: cargo xtask <ci|bench-ekf|bench-vision|bench-scaling|fuzz>"),
+        _ => bail!("usage: cargo xtask <ci|bench-ekf|bench-vision|bench-scaling|consistency|fuzz>"),
     }
 }
 
