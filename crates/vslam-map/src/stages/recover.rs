@@ -370,14 +370,33 @@ mod tests {
     use nalgebra::Vector2;
     use vslam_sensors::RangeBearing;
 
-    fn observations(
+    /// Twelve landmarks on an ellipse of semi-axes 4 m and 3 m.
+    fn ellipse() -> Vec<Vector2<f64>> {
+        (0..12)
+            .map(|k| {
+                let a = k as f64 * 0.5;
+                Vector2::new(4.0 * a.cos(), 3.0 * a.sin())
+            })
+            .collect()
+    }
+
+    /// Noise-free observations of `world` from `truth`, each with its landmark held fixed
+    /// at its true position (σ 1 mm).
+    fn fixed_at(
         sensor: &RangeBearing,
         truth: &Pose2,
         world: &[Vector2<f64>],
-    ) -> Vec<SVector<f64, 2>> {
+    ) -> Vec<Fixed<'static, (), 2, 2>> {
         world
             .iter()
-            .map(|l| sensor.observe(&(), truth, l).unwrap())
+            .enumerate()
+            .map(|(index, l)| Fixed {
+                index,
+                setting: &(),
+                z: sensor.observe(&(), truth, l).unwrap(),
+                landmark: *l,
+                landmark_cov: SMatrix::identity() * 1e-6,
+            })
             .collect()
     }
 
@@ -386,26 +405,9 @@ mod tests {
     #[test]
     fn relocalization_recovers_a_known_displacement() {
         let sensor = RangeBearing::new(0.05, 0.01);
-        let world: Vec<Vector2<f64>> = (0..12)
-            .map(|k| {
-                let a = k as f64 * 0.5;
-                Vector2::new(4.0 * a.cos(), 3.0 * a.sin())
-            })
-            .collect();
+        let world = ellipse();
         let truth = Pose2::new(-1.5, 0.5, 0.3);
-        let zs = observations(&sensor, &truth, &world);
-        let mut fixes: Vec<Fixed<'_, (), 2, 2>> = world
-            .iter()
-            .zip(&zs)
-            .enumerate()
-            .map(|(index, (l, z))| Fixed {
-                index,
-                setting: &(),
-                z: *z,
-                landmark: *l,
-                landmark_cov: SMatrix::identity() * 1e-6,
-            })
-            .collect();
+        let mut fixes = fixed_at(&sensor, &truth, &world);
         // One landmark's estimate is 2 m off.
         fixes[3].landmark += Vector2::new(2.0, 0.0);
         let start = Pose2::new(1.5, 0.5, 0.3 - 20f64.to_radians());
@@ -427,26 +429,9 @@ mod tests {
     #[test]
     fn relocalization_ignores_a_third_of_gross_outliers() {
         let sensor = RangeBearing::new(0.05, 0.01);
-        let world: Vec<Vector2<f64>> = (0..12)
-            .map(|k| {
-                let a = k as f64 * 0.5;
-                Vector2::new(4.0 * a.cos(), 3.0 * a.sin())
-            })
-            .collect();
+        let world = ellipse();
         let truth = Pose2::new(0.5, 0.2, 0.1);
-        let zs = observations(&sensor, &truth, &world);
-        let mut fixes: Vec<Fixed<'_, (), 2, 2>> = world
-            .iter()
-            .zip(&zs)
-            .enumerate()
-            .map(|(index, (l, z))| Fixed {
-                index,
-                setting: &(),
-                z: *z,
-                landmark: *l,
-                landmark_cov: SMatrix::identity() * 1e-6,
-            })
-            .collect();
+        let mut fixes = fixed_at(&sensor, &truth, &world);
         for (k, shift) in [(1, 3.0), (5, -4.0), (8, 3.5), (10, 2.5)] {
             fixes[k].landmark += Vector2::new(shift, 0.5 * shift);
         }

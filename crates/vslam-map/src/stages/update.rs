@@ -123,40 +123,14 @@ where
             for (k, m) in matched.iter().enumerate() {
                 one.clear();
                 // Relinearize at the current estimate (the first uses the association's).
-                if k == 0 {
+                let kept = if k == 0 {
                     one.push_from(lin, 0);
+                    gate_last(state, &mut one, m, gate, &mut out)
                 } else {
-                    let o = &observations[m.index];
-                    if let Err(error) = push_observation::<O, R, Z, L>(
-                        sensor,
-                        state.gauge.as_ref(),
-                        &state.ekf,
-                        &o.setting,
-                        &o.z,
-                        m.landmark,
-                        Viewpoint::Robot,
-                        &mut one,
-                    ) {
-                        out.rejected.push(Rejection {
-                            index: m.index,
-                            error,
-                        });
-                        continue;
-                    }
-                }
-                match state.ekf.nis(&one, 0) {
-                    Ok(nis) if nis <= gate => {}
-                    Ok(nis) => {
-                        out.gated.push((m.index, m.landmark, nis));
-                        continue;
-                    }
-                    Err(e) => {
-                        out.rejected.push(Rejection {
-                            index: m.index,
-                            error: e.into(),
-                        });
-                        continue;
-                    }
+                    push_gated(ctx, state, observations, m, &mut one, &mut out)
+                };
+                if kept.is_none() {
+                    continue;
                 }
                 match state.ekf.update(&one) {
                     Ok(r) => {
@@ -241,32 +215,68 @@ where
     let mut kept = Vec::with_capacity(matched.len());
     let mut batch = Observations::new();
     for m in matched {
-        let o = &observations[m.index];
-        let pushed = push_observation::<O, R, Z, L>(
-            ctx.sensor,
-            state.gauge.as_ref(),
-            &state.ekf,
-            &o.setting,
-            &o.z,
-            m.landmark,
-            Viewpoint::Robot,
-            &mut batch,
-        )
-        .and_then(|()| Ok(state.ekf.nis(&batch, batch.len() - 1)?));
-        match pushed {
-            Ok(nis) if nis <= ctx.gate => kept.push(Matched { nis, ..*m }),
-            Ok(nis) => {
-                batch.truncate(kept.len());
-                out.gated.push((m.index, m.landmark, nis));
-            }
-            Err(error) => {
-                batch.truncate(kept.len());
-                out.rejected.push(Rejection {
-                    index: m.index,
-                    error,
-                });
-            }
+        if let Some(nis) = push_gated(ctx, state, observations, m, &mut batch, out) {
+            kept.push(Matched { nis, ..*m });
         }
     }
     (kept, batch)
+}
+
+/// Pushes `m` linearized at the current estimate onto `batch` and gates it there (see
+/// [`gate_last`]); a linearization that fails is added to `out` as rejected.
+fn push_gated<O, const R: usize, const Z: usize, const L: usize>(
+    ctx: Context<'_, O>,
+    state: &MapState<R>,
+    observations: &[Measurement<O::Setting, Z>],
+    m: &Matched,
+    batch: &mut Observations,
+    out: &mut Updated,
+) -> Option<f64>
+where
+    O: InverseModel<Z, L>,
+{
+    let o = &observations[m.index];
+    let pushed = push_observation::<O, R, Z, L>(
+        ctx.sensor,
+        state.gauge.as_ref(),
+        &state.ekf,
+        &o.setting,
+        &o.z,
+        m.landmark,
+        Viewpoint::Robot,
+        batch,
+    );
+    match pushed {
+        Ok(()) => gate_last(state, batch, m, ctx.gate, out),
+        Err(error) => {
+            out.rejected.push(Rejection {
+                index: m.index,
+                error,
+            });
+            None
+        }
+    }
+}
+
+/// The NIS of `batch`'s last observation (`m`'s) at the current estimate if it passes
+/// `gate`; otherwise it is taken off `batch` and added to `out` as gated (or rejected when
+/// its NIS cannot be formed).
+fn gate_last<const R: usize>(
+    state: &MapState<R>,
+    batch: &mut Observations,
+    m: &Matched,
+    gate: f64,
+    out: &mut Updated,
+) -> Option<f64> {
+    let last = batch.len() - 1;
+    match state.ekf.nis(batch, last) {
+        Ok(nis) if nis <= gate => return Some(nis),
+        Ok(nis) => out.gated.push((m.index, m.landmark, nis)),
+        Err(e) => out.rejected.push(Rejection {
+            index: m.index,
+            error: e.into(),
+        }),
+    }
+    batch.truncate(last);
+    None
 }
