@@ -20,8 +20,8 @@ pub struct Cli {
 }
 
 /// Which scenario a simulation runs: a file, a named family, or the embedded default.
-#[derive(Debug, Clone, clap::Args)]
-struct ScenarioArgs {
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ScenarioArgs {
     /// Scenario TOML file (default: the embedded default scenario).
     #[arg(long, conflicts_with = "family")]
     scenario: Option<PathBuf>,
@@ -136,33 +136,23 @@ pub enum AssociationKind {
     Nearest,
 }
 
-impl ScenarioArgs {
-    fn which(&self) -> sim::Which<'_> {
-        match (&self.scenario, &self.family) {
-            (Some(path), _) => sim::Which::File(path),
-            (None, Some(name)) => sim::Which::Family(name),
-            (None, None) => sim::Which::Default,
-        }
-    }
-}
-
 /// Parses the command line and runs it.
 pub fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        None => sim::run_sim(&sim::Which::Default, None, false, &PathBuf::from("out")),
+        None => sim::run_sim(&ScenarioArgs::default(), None, false, &PathBuf::from("out")),
         Some(Command::Sim {
             scenario,
             seed,
             images,
             out,
-        }) => sim::run_sim(&scenario.which(), seed, images, &out),
+        }) => sim::run_sim(&scenario, seed, images, &out),
         Some(Command::Montecarlo {
             runs,
             first_seed,
             scenario,
             out,
-        }) => sim::run_montecarlo(&scenario.which(), runs, first_seed, &out),
+        }) => sim::run_montecarlo(&scenario, runs, first_seed, &out),
         Some(Command::Scenario { default, family }) => {
             sim::print_scenario(default, family.as_deref())
         }

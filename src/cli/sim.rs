@@ -7,30 +7,21 @@ use vslam::eval::{MonteCarloSummary, figures, write_json, write_run_outputs};
 use vslam::simulation::SimInfo;
 use vslam_sim::Scenario;
 
+use super::ScenarioArgs;
 use super::progress::bar;
 use super::table::{UNDEFINED, num, opt, opt_unit, per_step, reasons};
 
-/// The scenario a command runs.
-pub enum Which<'a> {
-    /// The embedded default.
-    Default,
-    /// A scenario file.
-    File(&'a Path),
-    /// A named family (`vslam_sim::scenario::FAMILIES`).
-    Family(&'a str),
-}
-
-fn load(which: &Which) -> Result<Scenario> {
-    match which {
-        Which::Default => Ok(Scenario::default_scenario()),
-        Which::File(p) => Scenario::load(p).with_context(|| format!("scenario {}", p.display())),
-        Which::Family(name) => Ok(Scenario::family(name)?),
+fn load(which: &ScenarioArgs) -> Result<Scenario> {
+    match (&which.scenario, &which.family) {
+        (Some(p), _) => Scenario::load(p).with_context(|| format!("scenario {}", p.display())),
+        (None, Some(name)) => Ok(Scenario::family(name)?),
+        (None, None) => Ok(Scenario::default_scenario()),
     }
 }
 
 /// `vslam sim`: one run, every output file, a short table; with `images` (or the
 /// scenario's `[images]` table) from rendered images, with the front end's pictures.
-pub fn run_sim(scenario: &Which, seed: Option<u64>, images: bool, out: &Path) -> Result<()> {
+pub fn run_sim(scenario: &ScenarioArgs, seed: Option<u64>, images: bool, out: &Path) -> Result<()> {
     let mut s = load(scenario)?;
     if let Some(seed) = seed {
         s.seed = seed;
@@ -150,7 +141,7 @@ fn write_overlays(out: &Path, overlays: &[vslam_sim::Overlay]) -> Result<()> {
 
 /// `vslam montecarlo`: K runs, NEES consistency figure and table.
 pub fn run_montecarlo(
-    scenario: &Which,
+    scenario: &ScenarioArgs,
     runs: u64,
     first_seed: Option<u64>,
     out: &Path,
@@ -221,11 +212,8 @@ pub fn run_montecarlo(
 pub fn print_scenario(default: bool, family: Option<&str>) -> Result<()> {
     match family {
         Some(name) => {
+            let about = vslam_sim::scenario::Family::named(name)?.about;
             let text = Scenario::family_toml(name)?;
-            let about = vslam_sim::scenario::FAMILIES
-                .iter()
-                .find(|f| f.name == name)
-                .map_or("", |f| f.about);
             print!("# vslam scenario family `{name}`: {about}.\n{text}");
         }
         None if default => print!("{}", Scenario::default_toml()),

@@ -3,9 +3,9 @@
 //! default, 20 runs each from seed 0). Each family's `vslam montecarlo` output goes to
 //! `target/consistency/FAMILY/` (`montecarlo.json`, `nees.svg`) with its table in
 //! `target/consistency/FAMILY.txt`; the families' summary lines are collected in
-//! `target/consistency/summary.txt`. The dense family takes about 40 minutes of CPU
-//! (~100 ms a step: ~350 observations a step over ~1 000 landmarks); the others seconds
-//! to a few minutes.
+//! `target/consistency/summary.txt`. The dense family took 41 minutes of CPU (93–120 ms
+//! a step: ~350 observations a step over ~1 000 landmarks; measured 2026-12-18); the
+//! others seconds to a few minutes.
 
 use std::process::Command;
 

@@ -359,7 +359,7 @@ impl StepReport {
             update_error: updated.error,
             update_parts: updated.parts,
             fault_suspected: s.fault_suspected,
-            fault_open: state.fault_since.is_some(),
+            fault_open: state.fault_inflated_at.is_some(),
         }
     }
 }

@@ -42,7 +42,7 @@ pub(crate) struct MapState<const R: usize> {
     pub(crate) time: f64,
     /// The time of the last step that inflated the pose for a suspected odometry fault,
     /// while the fault is open (see `stages::recover`).
-    pub(crate) fault_since: Option<f64>,
+    pub(crate) fault_inflated_at: Option<f64>,
     /// Observations of established landmarks gated in the consecutive steps up to this
     /// one in which none matched (see `stages::recover`).
     pub(crate) gated_streak: usize,
@@ -69,7 +69,7 @@ impl<const R: usize> MapState<R> {
             landmark_angles: landmark_angles.to_vec(),
             step: 0,
             time: 0.0,
-            fault_since: None,
+            fault_inflated_at: None,
             gated_streak: 0,
         })
     }

@@ -45,7 +45,7 @@ where
 {
     // No new landmark, nor a view waiting for one, from a pose an open fault makes
     // suspect (see `Recovery`).
-    if state.fault_since.is_some() {
+    if state.fault_inflated_at.is_some() {
         return Initialized::default();
     }
     let mut stage = Initializer {

@@ -77,36 +77,28 @@ where
         f.sigma_xy.powi(2),
         f.sigma_theta.powi(2),
     );
-    if !(streak || enough && gated.len() as f64 >= f.gated_fraction * seen as f64) {
+    let triggered = streak || enough && gated.len() as f64 >= f.gated_fraction * seen as f64;
+    if !triggered {
         // Not a fault by this step's evidence. An open fault closes when enough
         // established landmarks agree with the pose, or `hold_s` after its last inflation;
         // until then a step with too few observations to decide, some of them gated,
-        // inflates again (the robot may still be moving unseen).
-        let since = state.fault_since?;
-        if enough || state.time - since > f.hold_s {
-            state.fault_since = None;
+        // inflates again (the robot may still be moving unseen): the fixed inflation.
+        let last = state.fault_inflated_at?;
+        if enough || state.time - last > f.hold_s {
+            state.fault_inflated_at = None;
             return None;
         }
         if gated.is_empty() {
             return None;
         }
-        state.fault_since = Some(state.time);
-        state.gated_streak = 0;
-        return state
-            .inflate_pose(&Matrix3::from_diagonal(&base))
-            .is_ok()
-            .then_some(Recovered {
-                at: None,
-                outliers: Vec::new(),
-            });
     }
-    state.fault_since = Some(state.time);
+    state.fault_inflated_at = Some(state.time);
     state.gated_streak = 0;
     // The displacements within `linearize_beyond` σ of the fixed inflation (a Mahalanobis
     // distance): there the prediction is near enough for the filter's own linearization.
     let covered_nis = f.linearize_beyond.powi(2);
     let mut outliers = Vec::new();
-    if f.relocalize {
+    if triggered && f.relocalize {
         let used: Vec<(usize, LandmarkId)> = matched.chain(gated.iter().copied()).collect();
         let fixes = fixed_landmarks::<_, R, Z, L>(state, observations, &used);
         let start = state.pose();
@@ -215,27 +207,24 @@ where
         .filter(|&i| weighted(sensor, &obs[i], start).is_some())
         .collect();
     let mut pose = *start;
-    let mut inliers = Vec::new();
+    let (mut inliers, mut outliers) = (Vec::new(), Vec::new());
     for _ in 0..MAX_FITS {
         if active.len() < 2 {
             return None;
         }
         pose = fit(sensor, obs, &active, &pose, gate)?;
-        inliers = (0..obs.len())
-            .filter(|&i| weighted(sensor, &obs[i], &pose).is_some_and(|w| w.nis <= gate))
-            .collect();
+        (inliers, outliers) = (Vec::new(), Vec::new());
+        for (i, o) in obs.iter().enumerate() {
+            match weighted(sensor, o, &pose).map_or(f64::INFINITY, |w| w.nis) {
+                nis if nis <= gate => inliers.push(i),
+                nis => outliers.push((o.index, nis)),
+            }
+        }
         if inliers == active {
             break;
         }
         active.clone_from(&inliers);
     }
-    let outliers = (0..obs.len())
-        .filter(|i| !inliers.contains(i))
-        .map(|i| {
-            let nis = weighted(sensor, &obs[i], &pose).map_or(f64::INFINITY, |w| w.nis);
-            (obs[i].index, nis)
-        })
-        .collect();
     Some(Relocalization {
         pose,
         inliers: inliers.len(),

@@ -98,23 +98,10 @@ where
             } else {
                 state.ekf.update(lin)
             };
-            match result {
-                Ok(r) => {
-                    out.step_nis = Some((r.step_nis, Z * matched.len()));
-                    out.parts = 1;
-                    for m in matched {
-                        out.applied.push((m.index, m.landmark));
-                        out.nis.push(m.nis);
-                    }
-                }
-                Err(EkfError::PrecisionLoss { .. }) if matched.len() > 1 => {
-                    let mut total = 0.0;
-                    in_parts(ctx, state, observations, matched, lin, &mut out, &mut total);
-                    if !out.applied.is_empty() {
-                        out.step_nis = Some((total, Z * out.applied.len()));
-                    }
-                }
-                Err(e) => out.error = Some(e.into()),
+            let result = result.map(|r| r.step_nis);
+            let total = settle(ctx, state, observations, matched, lin, result, &mut out);
+            if !out.applied.is_empty() {
+                out.step_nis = Some((total, Z * out.applied.len()));
             }
         }
         UpdateConfig::Sequential { .. } => {
@@ -151,29 +138,31 @@ where
     out
 }
 
-/// Applies `matched`, linearized at the current estimate as `batch` (same order), as one
-/// update, or — when the precision guard refuses it — as two halves, recursively (see the
-/// module's documentation). Applied observations, their NIS and the parts are added to
-/// `out`, the parts' stacked NIS to `total`.
-fn in_parts<O, const R: usize, const Z: usize, const L: usize>(
+/// Settles the update of `matched`, linearized at the estimate before it as `batch` (same
+/// order), whose result (its stacked NIS) is `result`: an applied update is recorded in
+/// `out` (the observations, their NIS, one part); one the precision guard refused is
+/// applied as two halves, recursively (see the module's documentation); any other error
+/// is recorded. Returns the stacked NIS of the parts applied.
+fn settle<O, const R: usize, const Z: usize, const L: usize>(
     ctx: Context<'_, O>,
     state: &mut MapState<R>,
     observations: &[Measurement<O::Setting, Z>],
     matched: &[Matched],
     batch: &Observations,
+    result: Result<f64, EkfError>,
     out: &mut Updated,
-    total: &mut f64,
-) where
+) -> f64
+where
     O: InverseModel<Z, L>,
 {
-    match state.ekf.update(batch) {
-        Ok(r) => {
-            *total += r.step_nis;
+    match result {
+        Ok(nis) => {
             out.parts += 1;
             for m in matched {
                 out.applied.push((m.index, m.landmark));
                 out.nis.push(m.nis);
             }
+            nis
         }
         Err(EkfError::PrecisionLoss { .. }) if matched.len() > 1 => {
             let mid = matched.len() / 2;
@@ -181,21 +170,19 @@ fn in_parts<O, const R: usize, const Z: usize, const L: usize>(
             for i in 0..mid {
                 first.push_from(batch, i);
             }
-            in_parts(
-                ctx,
-                state,
-                observations,
-                &matched[..mid],
-                &first,
-                out,
-                total,
-            );
+            let r = state.ekf.update(&first).map(|r| r.step_nis);
+            let mut total = settle(ctx, state, observations, &matched[..mid], &first, r, out);
             let (rest, second) = relinearize(ctx, state, observations, &matched[mid..], out);
             if !rest.is_empty() {
-                in_parts(ctx, state, observations, &rest, &second, out, total);
+                let r = state.ekf.update(&second).map(|r| r.step_nis);
+                total += settle(ctx, state, observations, &rest, &second, r, out);
             }
+            total
         }
-        Err(e) => out.error = Some(e.into()),
+        Err(e) => {
+            out.error = Some(e.into());
+            0.0
+        }
     }
 }
 

@@ -71,6 +71,24 @@ pub const FAMILIES: [Family; 7] = [
     },
 ];
 
+impl Family {
+    /// The family named `name`.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidInput`] naming the families when there is none of that name.
+    pub fn named(name: &str) -> Result<&'static Family, SimError> {
+        FAMILIES
+            .iter()
+            .find(|f| f.name == name)
+            .ok_or_else(|| SimError::InvalidInput {
+                reason: format!(
+                    "no scenario family `{name}`: expected one of {}",
+                    FAMILIES.map(|f| f.name).join(", ")
+                ),
+            })
+    }
+}
+
 /// Merges `overlay` into `base` (the rules of the module's documentation).
 fn merge(base: &mut toml::Table, overlay: toml::Table) {
     for (key, value) in overlay {
@@ -94,16 +112,7 @@ impl Scenario {
     /// [`SimError::InvalidInput`] naming the families when there is none of that name,
     /// [`SimError::Syntax`] if an overlay cannot be read (a defect of the crate).
     pub fn family_toml(name: &str) -> Result<String, SimError> {
-        let family =
-            FAMILIES
-                .iter()
-                .find(|f| f.name == name)
-                .ok_or_else(|| SimError::InvalidInput {
-                    reason: format!(
-                        "no scenario family `{name}`: expected one of {}",
-                        FAMILIES.map(|f| f.name).join(", ")
-                    ),
-                })?;
+        let family = Family::named(name)?;
         let syntax = |what: &str, e: toml::de::Error| SimError::Syntax {
             key: None,
             line: None,

@@ -1,23 +1,12 @@
-//! What the timing examples share: a tiny deterministic generator for their textures and
-//! a timer.
+//! What the timing examples share: the tests' deterministic generator for their textures
+//! (`tests/common`), and a timer.
 
 use std::time::Instant;
 
-/// xorshift64*: a tiny deterministic generator, enough for a texture.
-pub struct Rng(pub u64);
+#[path = "../../tests/common/mod.rs"]
+mod support;
 
-impl Rng {
-    pub fn next(&mut self) -> u64 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
-    }
-
-    pub fn below(&mut self, n: u32) -> u32 {
-        (self.next() % u64::from(n)) as u32
-    }
-}
+pub use support::Rng;
 
 /// Milliseconds of one call of `f`.
 pub fn time<T>(f: impl FnOnce() -> T) -> f64 {
