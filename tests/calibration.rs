@@ -83,3 +83,83 @@ fn calibration_keys_are_checked_and_named() {
     let e = Scenario::from_toml_str(&bad).unwrap_err();
     assert!(e.to_string().contains("spin"), "{e}");
 }
+
+/// The default scenario with its slip and lift and its own noise (a floor of 0.03), the
+/// scale errors, calibration on; `calibration_hold_s` as given.
+fn faulty(seed: u64, hold_s: f64) -> Scenario {
+    let text = Scenario::default_toml()
+        .replace("scale_v = 1.0", "scale_v = 1.05")
+        .replace("scale_omega = 1.0", "scale_omega = 1.03")
+        .replace(
+            "calibration_hold_s = 3.0",
+            &format!("calibration_hold_s = {hold_s}"),
+        );
+    let mut s = Scenario::from_toml_str(&text).unwrap();
+    s.seed = seed;
+    s.calibration = Some(Default::default());
+    s
+}
+
+/// While a fault is suspected the calibration states are held: a held step leaves s_v's
+/// mean bit for bit and does not shrink its variance, and the slip is no longer learned
+/// as a scale error — over seeds 0–4 the learned s_v ends nearer the truth and the ATE is
+/// lower than with the hold off (seeds 0–19 in the README: s_v within 2σ 5 → 14 of 20).
+#[test]
+fn a_suspected_fault_holds_the_calibration_states() {
+    use vslam::map::{Slam, StepSource};
+    use vslam_sensors::{CalibratedUnicycle, SCALE_V};
+    let mut s_v_errors = [0.0; 2];
+    let mut ates = [Vec::new(), Vec::new()];
+    for seed in 0..5 {
+        for (k, hold_s) in [0.0, 3.0].into_iter().enumerate() {
+            let run = run_calibrated(&faulty(seed, hold_s), |_| {}).unwrap();
+            let v = run.calibration.unwrap().scale_v;
+            s_v_errors[k] += (v.estimate - v.truth).abs();
+            ates[k].push(run.result.summary.ate_estimate_m);
+        }
+        // Step by step: what a held step does to s_v.
+        let scenario = faulty(seed, 3.0);
+        let mut source = vslam::sim::SimSource::new(vslam::sim::Simulator::ptz(&scenario).unwrap());
+        let sim = source.simulator();
+        let c = scenario.calibration.unwrap();
+        let model = CalibratedUnicycle::new(*sim.motion_model(), c.walk).unwrap();
+        let (x0, p0) = c.prior.start(&source.start()).unwrap();
+        let camera = *sim.camera();
+        let mut slam = Slam::new(model, camera, scenario.slam.clone(), x0, p0).unwrap();
+        let mut held = 0;
+        while let Some(step) = source.next_step(None).unwrap() {
+            let before = (
+                slam.robot_state()[SCALE_V],
+                slam.robot_covariance()[(SCALE_V, SCALE_V)],
+            );
+            let r = slam
+                .step(&step.control, step.dt, &step.measurements)
+                .unwrap();
+            assert!(
+                r.update_error.is_none(),
+                "seed {seed} at {}: {:?}",
+                step.t,
+                r.update_error
+            );
+            if r.parameters_held {
+                held += 1;
+                assert_eq!(slam.robot_state()[SCALE_V].to_bits(), before.0.to_bits());
+                assert!(slam.robot_covariance()[(SCALE_V, SCALE_V)] >= before.1);
+            }
+        }
+        assert!(held > 0, "seed {seed}: the faults held nothing");
+    }
+    assert!(
+        s_v_errors[1] < s_v_errors[0],
+        "Σ|s_v − truth| with the hold {} against {} without",
+        s_v_errors[1],
+        s_v_errors[0]
+    );
+    let sum = |v: &[f64]| v.iter().sum::<f64>();
+    assert!(
+        sum(&ates[1]) < sum(&ates[0]),
+        "ATE with the hold {:?} against {:?} without",
+        ates[1],
+        ates[0]
+    );
+}

@@ -29,6 +29,21 @@ pub enum EkfError {
     /// another filter: its Φ, ψ, η describe a state the filter no longer has.
     #[error("the local area is stale: the filter changed since it was opened or last applied")]
     StaleArea,
+    /// Components held with [`Ekf::hold`](crate::Ekf::hold) released into a filter whose
+    /// block no longer sits where it did (a block was added or removed in between), or
+    /// into another filter.
+    #[error("the held components are stale: their block moved since they were held")]
+    StaleHold,
+    /// A component index outside its block (or given twice).
+    #[error("{what}: component {index} is outside a block of dimension {dim} or repeated")]
+    InvalidComponent {
+        /// Which block.
+        what: String,
+        /// The offending index.
+        index: usize,
+        /// The block's dimension.
+        dim: usize,
+    },
     /// An input (or a result computed from it) is NaN or infinite.
     #[error("{what}: non-finite value {value} at index {index}")]
     NonFinite {
@@ -173,6 +188,7 @@ impl EkfError {
             | EkfError::NotPositiveSemidefinite { what, .. }
             | EkfError::PrecisionLoss { what, .. }
             | EkfError::InvalidAngleIndex { what, .. }
+            | EkfError::InvalidComponent { what, .. }
             | EkfError::EmptyBlock(what) => *what = format!("{}: {what}", context()),
             _ => {}
         }

@@ -158,6 +158,7 @@
 //! ```
 
 mod compressed;
+mod consider;
 mod covariance;
 mod error;
 mod filter;
@@ -173,6 +174,7 @@ mod update;
 mod validate;
 
 pub use compressed::LocalArea;
+pub use consider::Held;
 pub use covariance::Covariance;
 pub use error::{EkfError, Result};
 pub use filter::Ekf;

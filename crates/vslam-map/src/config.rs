@@ -211,6 +211,8 @@ enum RawRecovery {
         linearize_beyond: f64,
         #[serde(default = "default_hold_s")]
         hold_s: f64,
+        #[serde(default = "default_calibration_hold_s")]
+        calibration_hold_s: f64,
     },
 }
 
@@ -241,6 +243,9 @@ fn default_linearize_beyond() -> f64 {
 fn default_hold_s() -> f64 {
     FaultRecovery::default().hold_s
 }
+fn default_calibration_hold_s() -> f64 {
+    FaultRecovery::default().calibration_hold_s
+}
 
 impl From<RawRecovery> for Recovery {
     fn from(raw: RawRecovery) -> Self {
@@ -256,6 +261,7 @@ impl From<RawRecovery> for Recovery {
                 min_inlier_fraction,
                 linearize_beyond,
                 hold_s,
+                calibration_hold_s,
             } => Recovery::InflatePose(FaultRecovery {
                 min_observations,
                 min_times_seen,
@@ -266,6 +272,7 @@ impl From<RawRecovery> for Recovery {
                 min_inlier_fraction,
                 linearize_beyond,
                 hold_s,
+                calibration_hold_s,
             }),
         }
     }
@@ -354,6 +361,19 @@ pub struct FaultRecovery {
     /// closes it \[s\] (≥ 0; see above). The default 3 s (a lift or a slip of a few
     /// seconds) was not tuned.
     pub hold_s: f64,
+    /// How long after each suspected fault the motion model's odometry parameters
+    /// ([`MotionModel::odometry_parameters`](vslam_sensors::MotionModel::odometry_parameters):
+    /// scale factors, a bias) are held \[s\] (≥ 0; 0 never holds them). While held, the
+    /// prediction does not couple them to the pose, and the updates leave their means and
+    /// covariance unchanged while updating everything else as usual (the Schmidt–Kalman
+    /// update, [`vslam_ekf::Held`]): a slip's or a lift's readings say nothing about the
+    /// wheels' scale, but a filter that learns the scale takes a slip that the camera
+    /// corrects for a scale error. Default room, odometry scale errors 5 % (v) and 3 % (ω),
+    /// the slip and the lift, seeds 0–19: s_v within 2σ of the truth in 12 → 15 of 20 runs
+    /// (encoder-like noise) and 5 → 14 (the default noise), the median ATE ratio to the
+    /// odometry 0.079 → 0.051 and 0.164 → 0.100. The default 3 s is `hold_s`'s, not tuned.
+    /// Nothing changes for a model without odometry parameters.
+    pub calibration_hold_s: f64,
 }
 
 impl Default for FaultRecovery {
@@ -368,6 +388,7 @@ impl Default for FaultRecovery {
             min_inlier_fraction: 0.5,
             linearize_beyond: 1.0,
             hold_s: 3.0,
+            calibration_hold_s: 3.0,
         }
     }
 }
@@ -629,6 +650,7 @@ impl SlamConfig {
                 ("recovery.sigma_theta", f.sigma_theta),
                 ("recovery.linearize_beyond", f.linearize_beyond),
                 ("recovery.hold_s", f.hold_s),
+                ("recovery.calibration_hold_s", f.calibration_hold_s),
             ] {
                 if !(v.is_finite() && v >= 0.0) {
                     return invalid(name, v, "must be finite and ≥ 0");

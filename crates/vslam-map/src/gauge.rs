@@ -334,12 +334,12 @@ mod tests {
         let cov = SMatrix::<f64, 4, 4>::from_diagonal(&Vector4::new(1e-4, 1e-4, 1e-5, 1e-2));
         let options = UpdateOptions::default();
         assert!(
-            MapState::<4>::new(&start, &cov, &[2], &[], false, options)
+            MapState::<4>::new(&start, &cov, &[2], &[], &[3], false, options)
                 .unwrap()
                 .gauge
                 .is_none()
         );
-        let mut state = MapState::<4>::new(&start, &cov, &[2], &[], true, options).unwrap();
+        let mut state = MapState::<4>::new(&start, &cov, &[2], &[], &[3], true, options).unwrap();
         let check = |state: &MapState<4>, n: usize| {
             let (filter, gauge) = ids(state);
             assert_eq!(filter, gauge);

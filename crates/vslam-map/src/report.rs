@@ -109,7 +109,8 @@ pub struct StepReport {
     /// The iterated update's MAP cost after its first, plain EKF step and after the last
     /// kept iterate; `None` without iterations or when the cost could not be formed.
     pub iterated_cost: Option<(f64, f64)>,
-    /// An update the filter refused (state unchanged by it).
+    /// An update the filter refused (state unchanged by it), or the release of the held
+    /// odometry parameters after it (the plain update then stands).
     pub update_error: Option<MapError>,
     /// Filter updates the step's matched observations were applied in: 1 for one stacked
     /// update, one per observation for the sequential update, and more than 1 for a block
@@ -122,4 +123,8 @@ pub struct StepReport {
     /// [`Recovery`](crate::Recovery)): the step initialized no landmark and buffered no
     /// view, so its unmatched observations were not used.
     pub fault_open: bool,
+    /// The motion model's odometry parameters were held through the step's update, after a
+    /// suspected fault (see
+    /// [`FaultRecovery::calibration_hold_s`](crate::FaultRecovery::calibration_hold_s)).
+    pub parameters_held: bool,
 }

@@ -89,6 +89,7 @@ where
             &start_cov,
             motion.angles(),
             sensor.landmark_angles(),
+            motion.odometry_parameters(),
             config.jacobians == Jacobians::ObservabilityConstrained,
             UpdateOptions {
                 joseph: config.update.joseph(),
@@ -360,6 +361,7 @@ impl StepReport {
             update_parts: updated.parts,
             fault_suspected: s.fault_suspected,
             fault_open: state.fault_inflated_at.is_some(),
+            parameters_held: updated.parameters_held,
         }
     }
 }

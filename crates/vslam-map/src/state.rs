@@ -46,6 +46,11 @@ pub(crate) struct MapState<const R: usize> {
     /// Observations of established landmarks gated in the consecutive steps up to this
     /// one in which none matched (see `stages::recover`).
     pub(crate) gated_streak: usize,
+    /// The motion model's odometry parameters (indices in the robot block).
+    parameters: Vec<usize>,
+    /// Until when (exclusive) they are held after a suspected fault (see
+    /// `FaultRecovery::calibration_hold_s`).
+    pub(crate) parameters_held_until: Option<f64>,
 }
 
 impl<const R: usize> MapState<R> {
@@ -54,9 +59,17 @@ impl<const R: usize> MapState<R> {
         start_cov: &SMatrix<f64, R, R>,
         robot_angles: &[usize],
         landmark_angles: &[usize],
+        parameters: &[usize],
         constrained: bool,
         options: UpdateOptions,
     ) -> Result<Self, MapError> {
+        if let Some(&i) = parameters.iter().find(|&&i| !(3..R).contains(&i)) {
+            return Err(MapError::InvalidConfig {
+                name: "odometry_parameters",
+                value: i as f64,
+                reason: "must index the robot state after the pose (3..R)",
+            });
+        }
         let mut ekf = Ekf::new(start.as_slice(), view(start_cov), robot_angles)?;
         ekf.set_options(options);
         let pose = Pose2::new(start[0], start[1], start[2]);
@@ -71,7 +84,17 @@ impl<const R: usize> MapState<R> {
             time: 0.0,
             fault_inflated_at: None,
             gated_streak: 0,
+            parameters: parameters.to_vec(),
+            parameters_held_until: None,
         })
+    }
+
+    /// The odometry parameters held at this time (none outside a hold).
+    pub(crate) fn held_parameters(&self) -> &[usize] {
+        match self.parameters_held_until {
+            Some(until) if self.time < until => &self.parameters,
+            _ => &[],
+        }
     }
 
     /// The robot state estimate.

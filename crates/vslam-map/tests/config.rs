@@ -30,6 +30,7 @@ fn everything_changed() -> SlamConfig {
             min_inlier_fraction: 0.75,
             linearize_beyond: 2.0,
             hold_s: 1.5,
+            calibration_hold_s: 0.5,
         }),
         update: UpdateConfig::Block {
             iterations: NonZeroUsize::new(5).unwrap(),

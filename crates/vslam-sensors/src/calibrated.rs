@@ -284,6 +284,10 @@ impl MotionModel<6, 2> for CalibratedUnicycle {
         q
     }
 
+    fn odometry_parameters(&self) -> &[usize] {
+        &[SCALE_V, SCALE_OMEGA, BIAS_OMEGA]
+    }
+
     fn validate(&self) -> Result<(), SensorError> {
         self.odometry.validate()?;
         non_negative("walk.scale_v", self.walk.scale_v)?;

@@ -252,7 +252,10 @@ mod tests {
             let seg = cam.epipolar_segment(&then, &now, &z, &depths);
             prop_assert_eq!(rotated.is_some(), seg.is_some());
             if let (Some(r), Some(s)) = (rotated, seg) {
-                prop_assert!((s.far - r).norm() < 1e-6 && (s.near - r).norm() < 1e-6);
+                // Relative: a ray turned to almost 90° projects ~10⁷ px away (the saved
+                // case: 1.8e7 px, the two computations 3.5e-5 px or 2e-12 apart).
+                let tol = 1e-9 * (1.0 + r.norm());
+                prop_assert!((s.far - r).norm() < tol && (s.near - r).norm() < tol);
             }
         }
     }

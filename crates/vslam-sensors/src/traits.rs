@@ -120,6 +120,15 @@ pub trait MotionModel<const R: usize, const U: usize> {
         &[2]
     }
 
+    /// The indices of the state's odometry parameters (scale factors, biases: components
+    /// after the pose that only the odometry's readings inform). While an odometry fault
+    /// is suspected the pipeline holds them: the prediction does not couple them to the
+    /// pose and the updates leave them unchanged (see `vslam_map::FaultRecovery`).
+    /// Default: none.
+    fn odometry_parameters(&self) -> &[usize] {
+        &[]
+    }
+
     /// Checks the model's own parameters; the error names the parameter. Default: valid.
     fn validate(&self) -> Result<(), SensorError> {
         Ok(())

@@ -1,5 +1,9 @@
 //! Stage 1: predict the robot through the motion model, advance the clock, and let the
-//! buffered views that are now too old leave (with their pose clones).
+//! buffered views that are now too old leave (with their pose clones). While the
+//! odometry's parameters are held after a suspected fault, the prediction does not couple
+//! them to the rest of the robot state: the readings are suspect, and their Jacobian in
+//! the parameters would correlate the pose with the scales by a motion that did not
+//! happen.
 
 use nalgebra::{SMatrix, SVector};
 use vslam_sensors::{MotionLinearization, MotionModel, SensorError};
@@ -20,7 +24,12 @@ pub(crate) fn run<M, const R: usize, const U: usize>(
 where
     M: MotionModel<R, U>,
 {
-    let (lin, q) = motion(motion_model, &state.robot(), control, dt)?;
+    let (mut lin, q) = motion(motion_model, &state.robot(), control, dt)?;
+    for &j in state.held_parameters() {
+        for i in (0..R).filter(|i| !state.held_parameters().contains(i)) {
+            lin.d_state[(i, j)] = 0.0;
+        }
+    }
     state.predict(&lin, &q, dt)
 }
 

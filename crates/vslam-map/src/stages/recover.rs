@@ -93,6 +93,7 @@ where
         }
     }
     state.fault_inflated_at = Some(state.time);
+    state.parameters_held_until = Some(state.time + f.calibration_hold_s);
     state.gated_streak = 0;
     // The displacements within `linearize_beyond` σ of the fixed inflation (a Mahalanobis
     // distance): there the prediction is near enough for the filter's own linearization.

@@ -44,10 +44,40 @@ pub(crate) struct Updated {
     /// Updates the block was applied in (1 for one stacked update; more when the precision
     /// guard refused it whole).
     pub(crate) parts: usize,
+    /// Whether the odometry's parameters were held through the update.
+    pub(crate) parameters_held: bool,
 }
 
 /// Applies `matched`, whose linearizations at the prior are `lin` (in the same order).
+/// While the odometry's parameters are held after a suspected fault, the update is the
+/// Schmidt–Kalman one: they (and their covariance) are released unchanged afterwards. A
+/// release the estimator refuses (it cannot happen after updates alone) keeps the plain
+/// update and is reported as the step's update error.
 pub(crate) fn run<O, const R: usize, const Z: usize, const L: usize>(
+    ctx: Context<'_, O>,
+    state: &mut MapState<R>,
+    observations: &[Measurement<O::Setting, Z>],
+    matched: &[Matched],
+    lin: &Observations,
+) -> Updated
+where
+    O: InverseModel<Z, L>,
+{
+    let held = match state.held_parameters() {
+        [] => None,
+        held => state.ekf.hold(vslam_ekf::Block::Robot, held).ok(),
+    };
+    let mut out = apply(ctx, state, observations, matched, lin);
+    out.parameters_held = held.is_some();
+    if let Some(held) = held
+        && let Err(e) = state.ekf.release(held)
+    {
+        out.error.get_or_insert(e.into());
+    }
+    out
+}
+
+fn apply<O, const R: usize, const Z: usize, const L: usize>(
     ctx: Context<'_, O>,
     state: &mut MapState<R>,
     observations: &[Measurement<O::Setting, Z>],
