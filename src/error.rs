@@ -32,6 +32,15 @@ pub enum Error {
     /// one can).
     #[error("{0}")]
     Unsupported(&'static str),
+    /// A file or folder could not be written.
+    #[error("{path}")]
+    Io {
+        /// The file or folder.
+        path: String,
+        /// Why.
+        #[source]
+        source: std::io::Error,
+    },
     /// An options file could not be read as options.
     #[error("{path}{}: {message}", line.map(|l| format!(":{l}")).unwrap_or_default())]
     OptionsFile {
@@ -42,4 +51,14 @@ pub enum Error {
         /// What was wrong (the key, for an unknown or missing one).
         message: String,
     },
+}
+
+impl Error {
+    /// An I/O error at `path`.
+    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.display().to_string(),
+            source,
+        }
+    }
 }

@@ -29,6 +29,7 @@
 mod error;
 pub mod images;
 pub mod mrclam;
+pub mod mrclam_gen;
 pub mod simulation;
 
 pub use error::Error;

@@ -460,3 +460,66 @@ fn a_bad_mrclam_options_file_fails_with_one_line_naming_the_key() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `vslam generate-mrclam` writes the five files of robot 1 that `vslam mrclam` reads, and
+/// an output path it cannot write is one error line naming it.
+#[test]
+fn generate_mrclam_writes_a_data_set_that_mrclam_runs() {
+    let dir = temp_dir("generate-mrclam");
+    let scenario = short_scenario(&dir);
+    let data = dir.join("data");
+    let out = bin()
+        .args(["generate-mrclam", "--scenario"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&data)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = bin()
+        .args(["mrclam"])
+        .arg(&data)
+        .args([
+            "--robot",
+            "1",
+            "--odometry-delay",
+            "0",
+            "--scale-v",
+            "1",
+            "--scale-omega",
+            "1",
+        ])
+        .arg("--out")
+        .arg(dir.join("run"))
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run/summary.json")).unwrap())
+            .unwrap();
+    let (est, odo) = (
+        summary["ate_estimate_m"].as_f64().unwrap(),
+        summary["ate_odometry_m"].as_f64().unwrap(),
+    );
+    assert!(est < odo, "estimate {est} m against odometry {odo} m");
+    let file = dir.join("a-file");
+    std::fs::write(&file, "").unwrap();
+    let bad = bin()
+        .args(["generate-mrclam", "--out"])
+        .arg(file.join("sub"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success());
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("a-file"), "{err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -79,6 +79,18 @@ enum Command {
     },
     /// Run SLAM on the UTIAS MRCLAM dataset (range–bearing or bearing-only).
     Mrclam(Box<mrclam::MrclamArgs>),
+    /// Write a scenario's world, true path and odometry, seen by a range–bearing sensor,
+    /// as an MRCLAM-format data set for robot 1 (`vslam mrclam OUT --robot 1` runs it).
+    GenerateMrclam {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        /// Override the scenario's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Output directory.
+        #[arg(long, default_value = "out/generated-mrclam")]
+        out: PathBuf,
+    },
     /// Run SLAM from the images of a KITTI excerpt sequence (odometry made from its ground
     /// truth plus seeded noise; camera fixed).
     Kitti {
@@ -157,6 +169,11 @@ pub fn main() -> Result<()> {
             sim::print_scenario(default, family.as_deref())
         }
         Some(Command::Mrclam(args)) => mrclam::run_cli(&args),
+        Some(Command::GenerateMrclam {
+            scenario,
+            seed,
+            out,
+        }) => sim::generate_mrclam(&scenario, seed, &out),
         Some(Command::Kitti { dir, seed, lk, out }) => images::run_kitti(&dir, seed, lk, &out),
         Some(Command::Images {
             dir,

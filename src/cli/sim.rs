@@ -221,3 +221,23 @@ pub fn print_scenario(default: bool, family: Option<&str>) -> Result<()> {
     }
     Ok(())
 }
+
+/// `vslam generate-mrclam`: the scenario as an MRCLAM-format data set.
+pub fn generate_mrclam(scenario: &ScenarioArgs, seed: Option<u64>, out: &Path) -> Result<()> {
+    let mut s = load(scenario)?;
+    if let Some(seed) = seed {
+        s.seed = seed;
+    }
+    let sensor = vslam::mrclam_gen::GeneratorSensor::default();
+    let made = vslam::mrclam_gen::generate(&s, &sensor, out)?;
+    println!(
+        "vslam generate-mrclam: {} landmarks, {:.0} m of path in {:.0} s, {} odometry rows, {} measurements, written to {}",
+        made.landmarks,
+        made.path_length_m,
+        made.duration_s,
+        made.odometry_rows,
+        made.measurements,
+        out.display()
+    );
+    Ok(())
+}
