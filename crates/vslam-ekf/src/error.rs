@@ -30,8 +30,9 @@ pub enum EkfError {
     #[error("the local area is stale: the filter changed since it was opened or last applied")]
     StaleArea,
     /// Components held with [`Ekf::hold`](crate::Ekf::hold) released into a filter whose
-    /// block no longer sits where it did (a block was added or removed in between), or
-    /// into another filter.
+    /// block no longer sits where it did (the block was removed, or a block before it was
+    /// removed in between). A release into another filter of the same layout is not
+    /// detected.
     #[error("the held components are stale: their block moved since they were held")]
     StaleHold,
     /// A component index outside its block (or given twice).
