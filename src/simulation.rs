@@ -247,14 +247,51 @@ pub fn monte_carlo(
     runs: u64,
     progress: impl FnMut(usize),
 ) -> Result<MonteCarloResult, Error> {
+    Ok(monte_carlo_calibrated(scenario, first_seed, runs, progress)?.result)
+}
+
+/// A Monte Carlo run and, for a scenario with `[calibration]`, what each run learned of
+/// the odometry (in seed order; empty otherwise).
+#[derive(Debug, Clone)]
+pub struct CalibratedMonteCarlo {
+    /// The runs and their NEES.
+    pub result: MonteCarloResult,
+    /// Each run's learned calibration.
+    pub calibration: Vec<LearnedCalibration>,
+}
+
+/// [`monte_carlo`], keeping what each run learned of the odometry.
+///
+/// # Errors
+/// As [`monte_carlo`].
+pub fn monte_carlo_calibrated(
+    scenario: &Scenario,
+    first_seed: u64,
+    runs: u64,
+    progress: impl FnMut(usize),
+) -> Result<CalibratedMonteCarlo, Error> {
     let seeds = (0..runs).map(|k| first_seed.wrapping_add(k));
-    vslam_eval::monte_carlo(
+    let mut calibration = Vec::new();
+    let result = vslam_eval::monte_carlo(
         seeds,
         |seed| {
             let mut s = scenario.clone();
             s.seed = seed;
-            run(&s, |_| {})
+            let run = run_calibrated(&s, |_| {})?;
+            calibration.extend(run.calibration);
+            Ok::<_, Error>(run.result)
         },
         progress,
-    )
+    )?;
+    Ok(CalibratedMonteCarlo {
+        result,
+        calibration,
+    })
+}
+
+impl LearnedValue {
+    /// Whether the truth lies within `k` σ of the estimate.
+    pub fn within(&self, k: f64) -> bool {
+        (self.estimate - self.truth).abs() <= k * self.sigma
+    }
 }

@@ -173,6 +173,37 @@ fn montecarlo_writes_the_consistency_figure() {
     assert!(inside > 0.5 && inside <= 1.0, "{nis}");
     assert!(mc["per_run"][0]["mean_nis_per_dof"].as_f64().is_some());
     assert!(mc["worst_mean_nees"].as_f64().is_some());
+    // Without `[calibration]` there is nothing learned to report.
+    assert!(!out.join("calibration.json").exists());
+    assert!(!String::from_utf8_lossy(&o.stdout).contains("odometry calibration"));
+    // With it, each run's learned scales against the truth, and how often within 2σ.
+    let calibrated = dir.join("calibrated.toml");
+    let text = std::fs::read_to_string(&scenario)
+        .unwrap()
+        .replace("scale_v = 1.0", "scale_v = 1.05");
+    std::fs::write(&calibrated, format!("{text}\n[calibration]\n")).unwrap();
+    let o = bin()
+        .args(["montecarlo", "--runs", "2", "--scenario"])
+        .arg(&calibrated)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("s_v within 2σ of the truth in "),
+        "{stdout}"
+    );
+    assert!(stdout.contains(" of 2 runs"), "{stdout}");
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("calibration.json")).unwrap())
+            .unwrap();
+    let runs = c.as_array().unwrap();
+    assert_eq!(runs.len(), 2);
+    assert_eq!(runs[1]["seed"], 1);
+    assert_eq!(runs[0]["calibration"]["scale_v"]["truth"], 1.05);
+    assert!(runs[0]["calibration"]["scale_v"]["sigma"].as_f64().unwrap() < 0.1);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -149,7 +149,10 @@ pub fn run_montecarlo(
     let s = load(scenario)?;
     let first = first_seed.unwrap_or(s.seed);
     let pb = bar(runs, "runs");
-    let mc = vslam::simulation::monte_carlo(&s, first, runs, |k| pb.set_position(k as u64))?;
+    let vslam::simulation::CalibratedMonteCarlo {
+        result: mc,
+        calibration,
+    } = vslam::simulation::monte_carlo_calibrated(&s, first, runs, |k| pb.set_position(k as u64))?;
     pb.finish_and_clear();
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     figures::nees_svg(out.join("nees.svg"), &mc.times, &mc.nees)?;
@@ -200,6 +203,16 @@ pub fn run_montecarlo(
         "  faults back within 2σ within 10 s: {} of {}\n",
         summary.faults_recovered_within_10s, summary.faults
     );
+    if !calibration.is_empty() {
+        table += &calibration_lines(&summary, &calibration);
+        let per_run: Vec<_> = mc
+            .seeds
+            .iter()
+            .zip(&calibration)
+            .map(|(seed, c)| serde_json::json!({ "seed": seed, "calibration": c }))
+            .collect();
+        write_json(out.join("calibration.json"), &per_run)?;
+    }
     for r in &summary.per_run {
         table += &reasons(&format!("seed {}: ", r.seed), &r.undefined);
     }
@@ -240,4 +253,27 @@ pub fn generate_mrclam(scenario: &ScenarioArgs, seed: Option<u64>, out: &Path) -
         out.display()
     );
     Ok(())
+}
+
+/// The Monte Carlo's calibration lines: how often the learned scales end within 2σ of the
+/// truth, and the median ATE ratio to the odometry.
+fn calibration_lines(
+    summary: &vslam::eval::MonteCarloSummary,
+    calibration: &[vslam::simulation::LearnedCalibration],
+) -> String {
+    let n = calibration.len();
+    let within =
+        |f: fn(&vslam::simulation::LearnedCalibration) -> vslam::simulation::LearnedValue| {
+            calibration.iter().filter(|c| f(c).within(2.0)).count()
+        };
+    let mut ratios: Vec<f64> = summary.per_run.iter().filter_map(|r| r.ratio).collect();
+    ratios.sort_by(f64::total_cmp);
+    let m = ratios.len();
+    let median = (m > 0).then(|| 0.5 * (ratios[(m - 1) / 2] + ratios[m / 2]));
+    format!(
+        "  odometry calibration (calibration.json): s_v within 2σ of the truth in {} of {n} runs, s_ω in {} of {n}; median ATE ratio {}\n",
+        within(|c| c.scale_v),
+        within(|c| c.scale_omega),
+        opt(median, 3)
+    )
 }
