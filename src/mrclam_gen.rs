@@ -96,16 +96,13 @@ pub fn generate(
         ..RangeBearing::new(sensor.sigma_range, sensor.sigma_bearing)
     };
     let mut sim = Simulator::new(scenario, FixedSensing::<_, 2>::new(model, sensor.max_range))?;
-    let landmarks: Vec<(u64, f64, f64)> = sim
-        .world()
-        .landmarks
-        .iter()
-        .map(|l| (l.id, l.position.x, l.position.y))
-        .collect();
+    // The folder first: a path that cannot be written fails before the simulation runs.
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let landmarks = sim.world().landmarks.clone();
     let index: HashMap<u64, usize> = landmarks
         .iter()
         .enumerate()
-        .map(|(i, l)| (l.0, i))
+        .map(|(i, l)| (l.id, i))
         .collect();
     let header = |what: &str| {
         format!(
@@ -120,7 +117,8 @@ pub fn generate(
     let mut truth = header("Time [s]    x [m]    y [m]    orientation [rad]");
     // `write!` into a String cannot fail.
     let _ = writeln!(barcodes, "1 5");
-    for (i, &(_, x, y)) in landmarks.iter().enumerate() {
+    for (i, l) in landmarks.iter().enumerate() {
+        let (x, y) = (l.position.x, l.position.y);
         let _ = writeln!(barcodes, "{} {}", 6 + i, 100 + i);
         let _ = writeln!(truth_lm, "{} {x:.6} {y:.6} 0.0 0.0", 6 + i);
     }
@@ -161,7 +159,6 @@ pub fn generate(
         }
         made.duration_s = step.t;
     }
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     for (name, text) in [
         ("Barcodes.dat", barcodes),
         ("Landmark_Groundtruth.dat", truth_lm),

@@ -25,8 +25,9 @@ where
     M: MotionModel<R, U>,
 {
     let (mut lin, q) = motion(motion_model, &state.robot(), control, dt)?;
-    for &j in state.held_parameters() {
-        for i in (0..R).filter(|i| !state.held_parameters().contains(i)) {
+    let held = state.held_parameters();
+    for &j in held {
+        for i in (0..R).filter(|i| !held.contains(i)) {
             lin.d_state[(i, j)] = 0.0;
         }
     }

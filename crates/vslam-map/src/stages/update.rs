@@ -51,8 +51,9 @@ pub(crate) struct Updated {
 /// Applies `matched`, whose linearizations at the prior are `lin` (in the same order).
 /// While the odometry's parameters are held after a suspected fault, the update is the
 /// Schmidt–Kalman one: they (and their covariance) are released unchanged afterwards. A
-/// release the estimator refuses (it cannot happen after updates alone) keeps the plain
-/// update and is reported as the step's update error.
+/// hold or release the estimator refuses (neither can happen: the indices are checked
+/// when the pipeline is made, and updates alone never make a release fail) keeps the
+/// plain update and is reported as the step's update error.
 pub(crate) fn run<O, const R: usize, const Z: usize, const L: usize>(
     ctx: Context<'_, O>,
     state: &mut MapState<R>,
@@ -64,15 +65,20 @@ where
     O: InverseModel<Z, L>,
 {
     let held = match state.held_parameters() {
-        [] => None,
-        held => state.ekf.hold(vslam_ekf::Block::Robot, held).ok(),
+        [] => Ok(None),
+        held => state.ekf.hold(vslam_ekf::Block::Robot, held).map(Some),
     };
     let mut out = apply(ctx, state, observations, matched, lin);
-    out.parameters_held = held.is_some();
-    if let Some(held) = held
-        && let Err(e) = state.ekf.release(held)
-    {
-        out.error.get_or_insert(e.into());
+    let released = match held {
+        Ok(None) => Ok(false),
+        Ok(Some(held)) => state.ekf.release(held).map(|()| true),
+        Err(e) => Err(e),
+    };
+    match released {
+        Ok(held) => out.parameters_held = held,
+        Err(e) => {
+            out.error.get_or_insert(e.into());
+        }
     }
     out
 }
