@@ -466,15 +466,15 @@ impl Ekf {
         };
         {
             let mut pv = self.p.view_mut();
-            // The area's columns (contiguous), then its rows, column by column.
+            // The area's rows and columns, in the lower triangle only (entry (i, j) with
+            // i ≥ j; nothing above the diagonal is written).
             for (ja, &j) in a0.iter().enumerate() {
                 for i in 0..n {
-                    pv[(i, j)] = value(i, ja);
-                }
-            }
-            for i in 0..n {
-                for (ja, &j) in a0.iter().enumerate() {
-                    pv[(j, i)] = value(i, ja);
+                    if i >= j {
+                        pv[(i, j)] = value(i, ja);
+                    } else {
+                        pv[(j, i)] = value(i, ja);
+                    }
                 }
             }
         }

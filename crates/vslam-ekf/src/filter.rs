@@ -481,11 +481,11 @@ impl Ekf {
         let d = range.len();
         check_covariance("inflation", added, d, false)?;
         check_psd("inflation", added)?;
-        self.p.sync_columns(range.start, d);
+        // The block read from the lower triangle (nothing above the diagonal is written).
         let p = self.p.lower();
-        let sub = p.submatrix(range.start, range.start, d, d);
+        let sub = |i: usize, j: usize| p[(range.start + i.max(j), range.start + i.min(j))];
         let new = Mat::from_fn(d, d, |i, j| {
-            symmetric_mean(sub[(i, j)] + added[(i, j)], sub[(j, i)] + added[(j, i)])
+            symmetric_mean(sub(i, j) + added[(i, j)], sub(j, i) + added[(j, i)])
         });
         check_finite_mat("inflated covariance", new.as_ref())?;
         self.p
@@ -534,20 +534,15 @@ impl Ekf {
             src_ranges.push(range);
         }
         let n = self.dim();
-        for range in &src_ranges {
-            self.p.sync_columns(range.start, range.len());
-        }
-        let p = self.p.lower();
-        // B = P_x,L = Σ_i P[:, block_i] J_iᵀ (n×d).
+        // B = P_x,L = Σ_i P[:, block_i] J_iᵀ (n×d), read from the lower triangle alone.
         let mut b = panel(&mut self.ws.c, n, d);
         for ((_, jac), range) in sources.iter().zip(&src_ranges) {
-            matmul(
+            self.p.mul_columns(
+                range.start,
+                range.len(),
+                jac.transpose(),
                 b.as_mut(),
                 Accum::Add,
-                p.subcols(range.start, range.len()),
-                jac.transpose(),
-                1.0,
-                Par::Seq,
             );
         }
         let b = MatRef::from_column_major_slice(&self.ws.c, n, d);

@@ -171,6 +171,8 @@ mod small;
 mod storage;
 mod types;
 mod update;
+#[cfg(test)]
+mod upper_tests;
 mod validate;
 
 pub use compressed::LocalArea;

@@ -2,21 +2,29 @@
 //! leading dimension (`ld`) larger than the active size, so that landmarks can be appended
 //! without reallocation and removed by moving blocks in place.
 //!
-//! **The lower triangle is the covariance.** Entry (i, j) with i ≥ j is stored at row i of
-//! column j; the upper triangle is not kept up to date (the update's kernel writes the
-//! lower one only: mirroring every tile into the upper triangle cost as much as the
-//! update's flops). Readers go through [`SymStorage::sym`] (any entry, from the lower
-//! triangle) or first make whole columns valid with [`SymStorage::sync_columns`] and
-//! then read them through [`SymStorage::lower`].
+//! **The lower triangle is the covariance, and nothing else is written.** Entry (i, j)
+//! with i ≥ j is stored at row i of column j. Above the diagonal only each block's own
+//! diagonal block is ever written (a few entries per block); every operation here — push,
+//! copy, removal, growth, clone — moves lower parts of columns only, and the filter reads
+//! whole columns through [`SymStorage::mul_columns`] (the rows above a block from its rows
+//! of the earlier columns) instead of copying them into the upper triangle.
+//! [`SymStorage::sync_columns`] still does that, for the robot's first columns (inside its
+//! own diagonal block) and for the small filters of a compressed area. Readers go through
+//! [`SymStorage::sym`] (any entry, from the lower triangle).
 //!
-//! The buffer is allocated zeroed and lazily (an anonymous memory map for large buffers,
-//! `calloc` for small ones), so the operating system maps pages only when they are first
-//! written: the resident memory is that of the active n×n part, even when the capacity is
-//! larger. On Linux, large buffers are advised to use transparent huge pages: the robot
-//! rows touched by a prediction and the mirrored tiles of an update touch one page per
-//! column, and with 4 KiB pages those accesses are bound by TLB misses. The capacity grows
-//! by a factor 1.5 (amortized O(n) per inserted component), or is set exactly with
-//! [`crate::Ekf::reserve`].
+//! **Resident memory is one triangle for a large map.** The buffer is allocated zeroed and lazily (an
+//! anonymous memory map for large buffers, `calloc` for small ones), so the operating
+//! system maps a page only when it is first written. A column's part above the diagonal
+//! is never written, so its pages stay unmapped: the resident memory is the lower triangle
+//! of the active part plus at most one page per column (measured at N = 10 000 landmarks,
+//! n = 30 003: 3.63 GiB peak for a 6.71 GiB n×n matrix, against 6.90 GiB when every column
+//! was copied whole). The address space reserved is still the whole capacity². This holds
+//! for buffers of at least [`COMPACT_THRESHOLD`] (1 GiB), which are advised *against*
+//! transparent huge pages: a 2 MiB page spans several columns, and the first write to a
+//! column's lower part would map its upper part with it. Smaller mapped buffers are
+//! advised *for* huge pages (faster on two threads; their whole n×n part is resident). The
+//! capacity grows by a factor 1.5 (amortized O(n) per inserted component), or is set
+//! exactly with [`crate::Ekf::reserve`].
 //!
 //! Every allocation is fallible: a capacity the machine cannot provide is an
 //! [`EkfError::AllocationFailed`], never an abort. An anonymous map is only a reservation of
@@ -25,15 +33,23 @@
 //! or beyond what the kernel's overcommit policy accepts), and then the heap fallback is
 //! tried, fallibly as well.
 
-use faer::{MatMut, MatRef};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
 
 use crate::error::{EkfError, Result};
 
 /// Growth factor numerator/denominator for the capacity (1.5).
 const GROWTH_NUM: usize = 3;
 const GROWTH_DEN: usize = 2;
-/// Buffers of at least this many bytes are memory-mapped (and advised to use huge pages).
+/// Buffers of at least this many bytes are memory-mapped.
 const MAP_THRESHOLD: usize = 4 << 20;
+/// Mapped buffers of at least this many bytes (1 GiB: a capacity of 11 585, 3 861
+/// landmarks in 3-D) are advised against transparent huge pages, so that their resident
+/// memory is one triangle; smaller ones are advised for them, which their two-thread steps
+/// need (measured on this project's 2-core machine, 2026-12-18: a whole step at N = 3 000
+/// on two threads, median of four interleaved runs, 89 ms with huge pages and 106 ms
+/// without; one thread alike; at N = 10 000 no difference beyond the runs' ±25 %).
+pub(crate) const COMPACT_THRESHOLD: usize = 1 << 30;
 
 /// A zero-initialized, lazily committed buffer of f64.
 enum Buffer {
@@ -51,8 +67,15 @@ impl Buffer {
         {
             #[cfg(target_os = "linux")]
             {
-                // Advice only: without huge pages everything works, with more TLB misses.
-                let _ = map.advise(memmap2::Advice::HugePage);
+                // Advice only. A transparent huge page (2 MiB) spans several columns, and
+                // the first write to a column's lower part maps its upper part with it:
+                // small pages keep a large buffer's resident memory at one triangle.
+                let advice = if bytes >= COMPACT_THRESHOLD {
+                    memmap2::Advice::NoHugePage
+                } else {
+                    memmap2::Advice::HugePage
+                };
+                let _ = map.advise(advice);
             }
             return Some(Buffer::Mapped(map));
         }
@@ -112,7 +135,8 @@ impl Clone for SymStorage {
             Err(_) => (n, Buffer::Heap(vec![0.0; n * n])),
         };
         for j in 0..n {
-            data[j * ld..j * ld + n].copy_from_slice(&self.data[j * self.ld..j * self.ld + n]);
+            data[j * ld + j..j * ld + n]
+                .copy_from_slice(&self.data[j * self.ld + j..j * self.ld + n]);
         }
         Self { data, ld, n }
     }
@@ -180,6 +204,64 @@ impl SymStorage {
         }
     }
 
+    /// `out` (n × k) ← (or += with [`Accum::Add`]) P\[:, s..s+len\] · `m` (len × k),
+    /// reading the lower triangle alone and writing nothing to P: the rows above the block
+    /// are the block's rows of the earlier columns (transposed), the block itself is read
+    /// symmetrically, the rows below are its columns as stored. What
+    /// [`sync_columns`](Self::sync_columns) followed by a product would give, without
+    /// committing the upper triangle's pages (O(n·len), the same reads).
+    pub(crate) fn mul_columns(
+        &self,
+        s: usize,
+        len: usize,
+        m: MatRef<'_, f64>,
+        mut out: MatMut<'_, f64>,
+        accum: Accum,
+    ) {
+        let (n, p) = (self.n, self.lower());
+        debug_assert!(s + len <= n && m.nrows() == len && out.nrows() == n);
+        matmul(
+            out.as_mut().subrows_mut(0, s),
+            accum,
+            p.submatrix(s, 0, len, s).transpose(),
+            m,
+            1.0,
+            Par::Seq,
+        );
+        // The diagonal block, made whole in a small buffer (on the stack up to 8 × 8).
+        let mut stack = [0.0f64; 64];
+        let mut heap = Vec::new();
+        let block: &mut [f64] = if len * len <= stack.len() {
+            &mut stack[..len * len]
+        } else {
+            heap.resize(len * len, 0.0);
+            &mut heap
+        };
+        for j in 0..len {
+            for i in 0..len {
+                let (r, c) = if i >= j { (i, j) } else { (j, i) };
+                block[j * len + i] = p[(s + r, s + c)];
+            }
+        }
+        matmul(
+            out.as_mut().subrows_mut(s, len),
+            accum,
+            MatRef::from_column_major_slice(block, len, len),
+            m,
+            1.0,
+            Par::Seq,
+        );
+        let below = n - s - len;
+        matmul(
+            out.subrows_mut(s + len, below),
+            accum,
+            p.submatrix(s + len, s, below, len),
+            m,
+            1.0,
+            Par::Seq,
+        );
+    }
+
     pub(crate) fn view_mut(&mut self) -> MatMut<'_, f64> {
         MatMut::from_column_major_slice_with_stride_mut(
             &mut self.data,
@@ -207,8 +289,8 @@ impl SymStorage {
         let mut data = alloc(new_ld)?;
         let n = self.n;
         for j in 0..n {
-            data[j * new_ld..j * new_ld + n]
-                .copy_from_slice(&self.data[j * self.ld..j * self.ld + n]);
+            data[j * new_ld + j..j * new_ld + n]
+                .copy_from_slice(&self.data[j * self.ld + j..j * self.ld + n]);
         }
         self.data = data;
         self.ld = new_ld;
@@ -223,7 +305,8 @@ impl SymStorage {
         let n = self.n;
         let mut data = alloc(n)?;
         for j in 0..n {
-            data[j * n..j * n + n].copy_from_slice(&self.data[j * self.ld..j * self.ld + n]);
+            data[j * n + j..j * n + n]
+                .copy_from_slice(&self.data[j * self.ld + j..j * self.ld + n]);
         }
         self.data = data;
         self.ld = n;
@@ -236,12 +319,10 @@ impl SymStorage {
     pub(crate) fn push_block(&mut self, cross: MatRef<'_, f64>, corner: MatRef<'_, f64>) {
         let (n, d, ld) = (self.n, corner.nrows(), self.ld);
         debug_assert!(n + d <= ld && cross.nrows() == n && cross.ncols() == d);
+        // The new columns' rows above the corner are the upper triangle: not written.
         for c in 0..d {
-            let col = &mut self.data[(n + c) * ld..(n + c) * ld + n + d];
-            for (i, v) in col[..n].iter_mut().enumerate() {
-                *v = cross[(i, c)];
-            }
-            for (i, v) in col[n..].iter_mut().enumerate() {
+            let col = &mut self.data[(n + c) * ld + n..(n + c) * ld + n + d];
+            for (i, v) in col.iter_mut().enumerate() {
                 *v = corner[(i, c)];
             }
         }
@@ -260,20 +341,21 @@ impl SymStorage {
     pub(crate) fn push_copy_of(&mut self, start: usize, d: usize) {
         let (n, ld) = (self.n, self.ld);
         debug_assert!(start + d <= n && n + d <= ld);
-        self.sync_columns(start, d);
+        // P(i, j) read from the lower triangle.
+        let at = |data: &[f64], i: usize, j: usize| {
+            let (i, j) = if i >= j { (i, j) } else { (j, i) };
+            data[j * ld + i]
+        };
+        // The corner (the new columns' lower part): the source block itself.
         for c in 0..d {
-            let (src, dst) = ((start + c) * ld, (n + c) * ld);
-            // Rows 0..n of the new column: the source column.
-            self.data.copy_within(src..src + n, dst);
-            // The corner: rows n..n+d are the source block's rows of the same column.
-            self.data.copy_within(dst + start..dst + start + d, dst + n);
+            for i in 0..d {
+                self.data[(n + c) * ld + n + i] = at(&self.data, start + i, start + c);
+            }
         }
-        // The new rows (lower triangle): row n + c of column j is P(start + c, j), row j
-        // of the (now whole) source column start + c.
+        // The new rows (lower triangle): row n + c of column j is P(start + c, j).
         for c in 0..d {
-            let src = (start + c) * ld;
             for j in 0..n {
-                self.data[j * ld + n + c] = self.data[src + j];
+                self.data[j * ld + n + c] = at(&self.data, start + c, j);
             }
         }
         self.n = n + d;
@@ -292,15 +374,13 @@ impl SymStorage {
                 self.data.copy_within(base + a + d..base + n, base + a);
             }
         }
-        // Columns after the block: move column j to j - d, with the same row shift.
-        // Destinations never overlap sources not yet read (dst index ≤ src index).
+        // Columns after the block: move column j's lower part (rows j..n, all below the
+        // block) to column j - d, rows j - d..n - d. Destinations never overlap sources not
+        // yet read (dst index ≤ src index).
         for j in a + d..n {
             let src = j * ld;
             let dst = (j - d) * ld;
-            self.data.copy_within(src..src + a, dst);
-            if tail > 0 {
-                self.data.copy_within(src + a + d..src + n, dst + a);
-            }
+            self.data.copy_within(src + j..src + n, dst + j - d);
         }
         self.n = n - d;
     }
@@ -309,6 +389,7 @@ impl SymStorage {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use core::ops::Range;
     use faer::Mat;
 
     /// Push, copy, remove, grow and clone against a plain dense model, for a heap buffer and a
@@ -320,6 +401,7 @@ mod tests {
             let mut st = SymStorage::zeros(2, cap).unwrap();
             let mut model = Mat::<f64>::from_fn(2, 2, |i, j| if i == j { 1.0 } else { 0.5 });
             st.view_mut().copy_from(&model);
+            poison_upper(&mut st);
             let mut seed = 1.0f64;
             for step in 0..60 {
                 let n = model.nrows();
@@ -351,13 +433,23 @@ mod tests {
                     });
                 }
                 assert_eq!(st.sym().to_mat(), model, "cap {cap} step {step}");
+                // Nothing but a pushed block's own corner was written above the diagonal.
+                let corner = if step % 5 == 4 || !(step % 4 == 3 && model.nrows() > 6) {
+                    n..model.nrows()
+                } else {
+                    0..0
+                };
+                assert_upper_unwritten(&mut st, &corner, &format!("cap {cap} step {step}"));
+                poison_upper(&mut st);
+                // The product with any columns equals the dense one, upper triangle NaN.
                 let n = model.nrows();
-                let mut v = st.view_mut();
-                for j in 0..n {
-                    for i in 0..j {
-                        v[(i, j)] = f64::NAN;
-                    }
-                }
+                let (s0, len) = ((step * 5) % n, 1 + step % 3);
+                let len = len.min(n - s0);
+                let m = Mat::<f64>::from_fn(len, 2, |i, j| (i + 3 * j) as f64 - 1.5);
+                let mut out = Mat::<f64>::zeros(n, 2);
+                st.mul_columns(s0, len, m.as_ref(), out.as_mut(), Accum::Replace);
+                let dense = model.as_ref().subcols(s0, len) * &m;
+                assert!((&out - &dense).norm_max() <= 1e-12 * (1.0 + dense.norm_max()));
             }
             let cl = st.clone();
             assert_eq!(cl.sym().to_mat(), model);
@@ -372,6 +464,32 @@ mod tests {
                 st.lower().subcols(n / 2, n - n / 2),
                 model.as_ref().subcols(n / 2, n - n / 2)
             );
+        }
+    }
+
+    /// Every entry above the diagonal of the whole capacity set to NaN.
+    fn poison_upper(st: &mut SymStorage) {
+        let (data, ld, _) = st.raw_mut();
+        for j in 0..ld {
+            for i in 0..j {
+                data[j * ld + i] = f64::NAN;
+            }
+        }
+    }
+
+    /// Every entry above the diagonal of the capacity is NaN or the allocation's zero
+    /// (never written), except rows and columns both in `corner`.
+    fn assert_upper_unwritten(st: &mut SymStorage, corner: &Range<usize>, what: &str) {
+        let (data, ld, _) = st.raw_mut();
+        for j in 0..ld {
+            for i in 0..j {
+                let v = data[j * ld + i];
+                let unwritten = v.is_nan() || v.to_bits() == 0;
+                assert!(
+                    unwritten || (corner.contains(&i) && corner.contains(&j)),
+                    "{what}: ({i}, {j}) written: {v}"
+                );
+            }
         }
     }
 

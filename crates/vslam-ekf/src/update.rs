@@ -159,11 +159,10 @@ impl Ekf {
         self.check_batch(obs)?;
         let (n, k) = (self.dim(), obs.dim());
         let (joseph, threads) = (self.options.joseph, self.options.threads);
-        // The observed blocks' columns whole (P unchanged), then read as stored.
-        for &(start, len) in &self.ws.ranges {
-            self.p.sync_columns(start, len);
-        }
-        let p = self.p.lower();
+        // The observed blocks' columns are read from the lower triangle alone
+        // (`SymStorage::mul_columns`): nothing is written above the diagonal, whose pages
+        // stay uncommitted.
+        let p = &self.p;
         let Workspace {
             c: cbuf,
             w: wbuf,
@@ -189,13 +188,12 @@ impl Ekf {
             let mut cm = c.as_mut().subcols_mut(rows.start, rows.len());
             for (q, (_, h)) in obs.jacobians(i).enumerate() {
                 let (start, len) = ranges[e + q];
-                matmul(
+                p.mul_columns(
+                    start,
+                    len,
+                    h.transpose(),
                     cm.as_mut(),
                     if q == 0 { Accum::Replace } else { Accum::Add },
-                    p.subcols(start, len),
-                    h.transpose(),
-                    1.0,
-                    Par::Seq,
                 );
             }
             e += obs.jacobians(i).len();
@@ -320,7 +318,7 @@ impl Ekf {
         let kg = MatRef::from_column_major_slice(kbuf, n, k);
         // (`gp` is predict's scratch, free here.)
         let tol = self.variance_accuracy;
-        check_posterior_variances(obs, ranges, p, u, signs, kg, gp, abuf, ksbuf, tol)?;
+        check_posterior_variances(obs, ranges, p.lower(), u, signs, kg, gp, abuf, ksbuf, tol)?;
         // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
         sym_rank_update(data, ld, np, u, signs, threads, kernel);
