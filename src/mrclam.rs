@@ -240,6 +240,7 @@ impl MrclamOptions {
                     },
                 },
                 threads: 1,
+                consensus: None,
             },
             calibration: None,
         }

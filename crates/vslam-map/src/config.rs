@@ -76,6 +76,9 @@ pub struct SlamConfig {
     /// a few hundred landmarks on; the estimate is bit-for-bit the same for any value
     /// (see [`vslam_ekf::UpdateOptions::threads`]).
     pub threads: usize,
+    /// The consensus test on each step's matched observations (one-point RANSAC); off
+    /// (`None`) by default.
+    pub consensus: Option<crate::ConsensusConfig>,
 }
 
 /// The largest [`SlamConfig::threads`] accepted.
@@ -92,6 +95,7 @@ impl Default for SlamConfig {
             retire: RetireConfig::default(),
             init: InitConfig::default(),
             threads: 1,
+            consensus: None,
         }
     }
 }
@@ -656,6 +660,9 @@ impl SlamConfig {
                     return invalid(name, v, "must be finite and ≥ 0");
                 }
             }
+        }
+        if let Some(c) = &self.consensus {
+            c.validate()?;
         }
         let p = self.init.min_parallax_deg;
         if !(0.0..180.0).contains(&p) {

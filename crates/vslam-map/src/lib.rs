@@ -2,8 +2,8 @@
 //!
 //! - [`Slam`], generic over the motion model (any robot state whose first three
 //!   components are the pose) and the observation/inverse model, whose [`Slam::step`]
-//!   runs the stages predict → associate → recover → update → retire → initialize and
-//!   returns a [`StepReport`];
+//!   runs the stages predict → associate → recover → consensus (off by default) → update
+//!   → retire → initialize and returns a [`StepReport`];
 //! - one configuration, [`SlamConfig`], with one small serde type per stage;
 //! - a bounded [`FeatureBuffer`] of unmatched observations with the pose (estimate or
 //!   state clone) at which each was seen;
@@ -21,6 +21,7 @@
 pub mod association;
 mod buffer;
 mod config;
+mod consensus;
 mod error;
 mod gauge;
 mod linearize;
@@ -36,6 +37,7 @@ pub use config::{
     Association, FaultRecovery, InitConfig, Jacobians, MAX_THREADS, MapLimit, PastPose, Recovery,
     RemovalRule, RetireConfig, SlamConfig, UpdateConfig,
 };
+pub use consensus::ConsensusConfig;
 pub use error::MapError;
 pub use prediction::{PredictedObservation, Predictor, StepPredictor};
 pub use report::{FeatureId, LandmarkInfo, MappedLandmark, Measurement, Rejection, StepReport};

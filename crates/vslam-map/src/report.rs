@@ -127,4 +127,13 @@ pub struct StepReport {
     /// suspected fault (see
     /// [`FaultRecovery::calibration_hold_s`](crate::FaultRecovery::calibration_hold_s)).
     pub parameters_held: bool,
+    /// Hypotheses the consensus test tried (0: it did not run; see
+    /// [`ConsensusConfig`](crate::ConsensusConfig)).
+    pub consensus_hypotheses: usize,
+    /// Matched observations it held out of the step's first update.
+    pub consensus_held_out: usize,
+    /// Of those, the ones that passed the gate after that update and were applied (they
+    /// are in [`matched`](Self::matched); the others are in
+    /// [`gated_out`](Self::gated_out)).
+    pub consensus_rescued: usize,
 }

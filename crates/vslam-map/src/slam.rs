@@ -11,7 +11,7 @@ use crate::config::{Jacobians, SlamConfig};
 use crate::prediction::StepPredictor;
 use crate::report::{LandmarkInfo, MappedLandmark, Measurement, StepReport};
 use crate::stages::initialize::Initialized;
-use crate::stages::{Context, associate, initialize, predict, recover, retire, update};
+use crate::stages::{Context, associate, consensus, initialize, predict, recover, retire, update};
 use crate::state::MapState;
 use crate::{FeatureId, LandmarkId, MapError};
 
@@ -162,7 +162,9 @@ where
             matches.exclude(lin, &r.outliers);
         }
         let fault_suspected = recovered.is_some();
-        let updated = update::run(ctx, state, observations, &matches.matched, lin);
+        let test = ctx.config.consensus.as_ref();
+        let held_out = consensus::screen(test, &state.ekf, &mut matches, lin, fault_suspected);
+        let updated = update::run(ctx, state, observations, &matches.matched, lin, &held_out);
         let gated = [matches.gated.as_slice(), &updated.gated].concat();
         let retired = retire::run(state, &ctx.config.retire, &updated.applied, &gated);
         let unmatched = matches.unmatched(&usable, observations.len());
@@ -362,6 +364,9 @@ impl StepReport {
             fault_suspected: s.fault_suspected,
             fault_open: state.fault_inflated_at.is_some(),
             parameters_held: updated.parameters_held,
+            consensus_hypotheses: s.matches.hypotheses,
+            consensus_held_out: s.matches.held_out.len(),
+            consensus_rescued: updated.rescued,
         }
     }
 }

@@ -7,8 +7,8 @@ use std::num::{NonZeroU32, NonZeroUsize};
 use nalgebra::Matrix3;
 use vslam_geometry::Pose2;
 use vslam_map::{
-    Association, BufferConfig, FaultRecovery, InitConfig, Jacobians, MapError, MapLimit, PastPose,
-    Recovery, RemovalRule, RetireConfig, Slam, SlamConfig, UpdateConfig,
+    Association, BufferConfig, ConsensusConfig, FaultRecovery, InitConfig, Jacobians, MapError,
+    MapLimit, PastPose, Recovery, RemovalRule, RetireConfig, Slam, SlamConfig, UpdateConfig,
 };
 use vslam_sensors::{BearingOnly, Unicycle};
 
@@ -52,6 +52,11 @@ fn everything_changed() -> SlamConfig {
             },
         },
         threads: 2,
+        consensus: Some(ConsensusConfig {
+            min_matches: 7,
+            max_hypotheses: 30,
+            inlier_probability: 0.95,
+        }),
     }
 }
 
@@ -147,6 +152,16 @@ fn every_key_is_optional() {
     assert_eq!(config.association, Association::jcbb());
     let config: SlamConfig = toml::from_str("[update]\nmode = \"block\"").unwrap();
     assert_eq!(config.update, UpdateConfig::block(1));
+    // The consensus test is off without its table, on with its defaults with an empty one.
+    assert_eq!(SlamConfig::default().consensus, None);
+    let config: SlamConfig = toml::from_str("[consensus]\nmin_matches = 9").unwrap();
+    assert_eq!(
+        config.consensus,
+        Some(ConsensusConfig {
+            min_matches: 9,
+            ..ConsensusConfig::default()
+        })
+    );
 }
 
 /// Misspelt keys, keys in the wrong table and the names of the old flat configuration
@@ -283,6 +298,10 @@ fn recovery_mut(c: &mut SlamConfig) -> &mut FaultRecovery {
     }
 }
 
+fn consensus_mut(c: &mut SlamConfig) -> &mut ConsensusConfig {
+    c.consensus.get_or_insert_with(ConsensusConfig::default)
+}
+
 fn bad_values() -> Vec<Bad> {
     let gate = |c: &mut SlamConfig, v| c.gate_probability = v;
     let parallax = |c: &mut SlamConfig, v| c.init.min_parallax_deg = v;
@@ -294,6 +313,9 @@ fn bad_values() -> Vec<Bad> {
     let max_age = |c: &mut SlamConfig, v| c.init.buffer.max_age_s = v;
     let max_entries = |c: &mut SlamConfig, v: f64| c.init.buffer.max_entries = v as usize;
     let threads = |c: &mut SlamConfig, v: f64| c.threads = v as usize;
+    let min_matches = |c: &mut SlamConfig, v: f64| consensus_mut(c).min_matches = v as usize;
+    let hypotheses = |c: &mut SlamConfig, v: f64| consensus_mut(c).max_hypotheses = v as usize;
+    let inlier = |c: &mut SlamConfig, v: f64| consensus_mut(c).inlier_probability = v;
     let bad = |key, value, toml_value, set| Bad {
         key,
         value,
@@ -319,6 +341,10 @@ fn bad_values() -> Vec<Bad> {
         bad("init.buffer.max_age_s", 0.0, "0.0", max_age),
         bad("init.buffer.max_age_s", f64::NAN, "nan", max_age),
         bad("init.buffer.max_entries", 0.0, "0", max_entries),
+        bad("consensus.min_matches", 2.0, "2", min_matches),
+        bad("consensus.max_hypotheses", 0.0, "0", hypotheses),
+        bad("consensus.inlier_probability", 1.0, "1.0", inlier),
+        bad("consensus.inlier_probability", f64::NAN, "nan", inlier),
     ]
 }
 

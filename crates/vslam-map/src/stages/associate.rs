@@ -37,6 +37,11 @@ pub(crate) struct Matches {
     pub(crate) gated: Vec<(usize, LandmarkId, f64)>,
     /// Observations that could not be linearized or gated.
     pub(crate) rejected: Vec<Rejection>,
+    /// Matched observations the consensus test left out of the batch (indices): neither
+    /// matched nor gated here, and no new landmark's (the update stage judges them).
+    pub(crate) held_out: Vec<usize>,
+    /// Hypotheses the consensus test tried (0: it did not run).
+    pub(crate) hypotheses: usize,
 }
 
 impl Matches {
@@ -62,12 +67,31 @@ impl Matches {
         *lin = kept_lin;
     }
 
+    /// Keeps in the batch only the matched observations marked in `keep` (one flag per
+    /// matched observation, in order); the others are held out (see
+    /// [`held_out`](Self::held_out)).
+    pub(crate) fn hold_out(&mut self, lin: &mut Observations, keep: &[bool]) {
+        let mut kept_lin = Observations::new();
+        let mut kept = Vec::with_capacity(self.matched.len());
+        for (k, (m, &keep)) in self.matched.iter().zip(keep).enumerate() {
+            if keep {
+                kept_lin.push_from(lin, k);
+                kept.push(*m);
+            } else {
+                self.held_out.push(m.index);
+            }
+        }
+        self.matched = kept;
+        *lin = kept_lin;
+    }
+
     /// The usable observations (indices below `n`) that were not matched, gated or
     /// rejected here: what the initialization gets.
     pub(crate) fn unmatched(&self, usable: &[usize], n: usize) -> Vec<usize> {
         let mut taken = vec![false; n];
         let indices = self.matched.iter().map(|m| m.index);
         let indices = indices.chain(self.gated.iter().map(|g| g.0));
+        let indices = indices.chain(self.held_out.iter().copied());
         for i in indices.chain(self.rejected.iter().map(|r| r.index)) {
             if let Some(t) = taken.get_mut(i) {
                 *t = true;

@@ -4,6 +4,7 @@
 //! report is assembled from those results.
 
 pub(crate) mod associate;
+pub(crate) mod consensus;
 pub(crate) mod initialize;
 pub(crate) mod predict;
 pub(crate) mod recover;

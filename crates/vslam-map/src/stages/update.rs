@@ -46,10 +46,16 @@ pub(crate) struct Updated {
     pub(crate) parts: usize,
     /// Whether the odometry's parameters were held through the update.
     pub(crate) parameters_held: bool,
+    /// Observations the consensus test held out that passed the gate after the update
+    /// and were applied then.
+    pub(crate) rescued: usize,
 }
 
-/// Applies `matched`, whose linearizations at the prior are `lin` (in the same order).
-/// While the odometry's parameters are held after a suspected fault, the update is the
+/// Applies `matched`, whose linearizations at the prior are `lin` (in the same order),
+/// then gives the observations the consensus test held out (`held_out`) their second
+/// chance: linearized at the updated estimate and gated there, those that pass are
+/// applied as one more update. While the odometry's parameters are held after a
+/// suspected fault, the update is the
 /// Schmidt–Kalman one: they (and their covariance) are released unchanged afterwards. A
 /// hold or release the estimator refuses (neither can happen: the indices are checked
 /// when the pipeline is made, and updates alone never make a release fail) keeps the
@@ -60,6 +66,7 @@ pub(crate) fn run<O, const R: usize, const Z: usize, const L: usize>(
     observations: &[Measurement<O::Setting, Z>],
     matched: &[Matched],
     lin: &Observations,
+    held_out: &[Matched],
 ) -> Updated
 where
     O: InverseModel<Z, L>,
@@ -69,6 +76,9 @@ where
         held => state.ekf.hold(vslam_ekf::Block::Robot, held).map(Some),
     };
     let mut out = apply(ctx, state, observations, matched, lin);
+    if !held_out.is_empty() && out.error.is_none() {
+        rescue(ctx, state, observations, held_out, &mut out);
+    }
     let released = match held {
         Ok(None) => Ok(false),
         Ok(Some(held)) => state.ekf.release(held).map(|()| true),
@@ -172,6 +182,30 @@ where
     }
     state.mark_seen(out.applied.iter().map(|a| a.1));
     out
+}
+
+/// The second chance of the observations the consensus test held out (see [`run`]).
+fn rescue<O, const R: usize, const Z: usize, const L: usize>(
+    ctx: Context<'_, O>,
+    state: &mut MapState<R>,
+    observations: &[Measurement<O::Setting, Z>],
+    held_out: &[Matched],
+    out: &mut Updated,
+) where
+    O: InverseModel<Z, L>,
+{
+    let (kept, batch) = relinearize(ctx, state, observations, held_out, out);
+    if kept.is_empty() {
+        return;
+    }
+    let before = out.applied.len();
+    let r = state.ekf.update(&batch).map(|r| r.step_nis);
+    let nis = settle(ctx, state, observations, &kept, &batch, r, out);
+    let rescued = out.applied.len() - before;
+    out.rescued = rescued;
+    state.mark_seen(out.applied[before..].iter().map(|a| a.1));
+    let (total, dof) = out.step_nis.unwrap_or((0.0, 0));
+    out.step_nis = Some((total + nis, dof + Z * rescued));
 }
 
 /// Settles the update of `matched`, linearized at the estimate before it as `batch` (same
