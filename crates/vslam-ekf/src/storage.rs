@@ -12,9 +12,9 @@
 //! own diagonal block) and for the small filters of a compressed area. Readers go through
 //! [`SymStorage::sym`] (any entry, from the lower triangle).
 //!
-//! **Resident memory is one triangle for a large map.** The buffer is allocated zeroed and lazily (an
-//! anonymous memory map for large buffers, `calloc` for small ones), so the operating
-//! system maps a page only when it is first written. A column's part above the diagonal
+//! **Resident memory is one triangle for a large map.** The buffer is allocated zeroed
+//! and lazily (an anonymous memory map for large buffers, `calloc` for small ones), so the
+//! operating system maps a page only when it is first written. A column's part above the diagonal
 //! is never written, so its pages stay unmapped: the resident memory is the lower triangle
 //! of the active part plus at most one page per column (measured at N = 10 000 landmarks,
 //! n = 30 003: 3.63 GiB peak for a 6.71 GiB n×n matrix, against 6.90 GiB when every column
