@@ -12,7 +12,7 @@ use vslam_datasets::{
 };
 use vslam_eval::{RunOptions, RunResult};
 use vslam_map::{Slam, SlamConfig, StepSource};
-use vslam_sensors::{Unicycle, UnicycleNoise};
+use vslam_sensors::{PtzInverseDepth, Unicycle, UnicycleNoise};
 use vslam_vision::{FrontEndOptions, TrackPath};
 
 use crate::{Error, PtzSlam};
@@ -82,6 +82,27 @@ pub fn kitti_lk_front_end() -> FrontEndOptions {
     }
 }
 
+/// How the KITTI runs represent a landmark.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KittiLandmarks {
+    /// An inverse-depth point ([`vslam_sensors::PtzInverseDepth`]), initialized from two
+    /// views [`KITTI_MIN_PARALLAX_DEG`] apart: the default. Measured on both sequences,
+    /// seeds 0–2, against the Euclidean point (2026-12-18): ATE better on 5 of 6 runs (sum
+    /// 1.76 → 1.29 m), the share of matches within 2 px of the truth 46–68 % → 67–72 %.
+    #[default]
+    InverseDepth,
+    /// A Euclidean point ([`vslam_sensors::PtzCamera`]) with the pipeline's default
+    /// minimum parallax (5°): what the KITTI runs used until 2026-12-18. At 2° it is worse
+    /// than at 5° (the bias of a point triangulated from rays 2° apart).
+    Euclidean,
+}
+
+/// The minimum parallax of a two-view initialization on KITTI with inverse-depth points
+/// \[deg\], chosen on the two excerpt sequences (seeds 0–2; sum of the six ATEs 1.29 m at 2°,
+/// 1.43 at 1.5°, 1.62 at 3°, 1.51 at 4°, 1.55 at 5°, 1.84 at 1°).
+pub const KITTI_MIN_PARALLAX_DEG: f64 = 2.0;
+
 /// The pixel noise σ the filter assumes on KITTI \[px\]: the planar model drops the car's
 /// pitch and roll, which change by up to 0.26° per frame and 0.78° over five frames
 /// (3 and 10 px), so 1 px makes the landmarks' ellipses too small to hold them.
@@ -93,10 +114,17 @@ pub const KITTI_PIXEL_SIGMA: f64 = 2.0;
 /// The data set's errors (a file or image that cannot be read), the pipeline's, the
 /// runner's.
 pub fn run_kitti(dir: &Path, seed: u64, progress: impl FnMut(u64)) -> Result<KittiRun, Error> {
-    run_kitti_with(dir, seed, kitti_front_end(), progress)
+    run_kitti_with(
+        dir,
+        seed,
+        kitti_front_end(),
+        KittiLandmarks::default(),
+        progress,
+    )
 }
 
-/// [`run_kitti`] with the front end's options `front` (e.g. [`kitti_lk_front_end`]).
+/// [`run_kitti`] with the front end's options `front` (e.g. [`kitti_lk_front_end`]) and
+/// the landmarks `landmarks`.
 ///
 /// # Errors
 /// As [`run_kitti`], and [`Error`] for invalid front-end options.
@@ -104,6 +132,7 @@ pub fn run_kitti_with(
     dir: &Path,
     seed: u64,
     front: FrontEndOptions,
+    landmarks: KittiLandmarks,
     progress: impl FnMut(u64),
 ) -> Result<KittiRun, Error> {
     let sequence = KittiSequence::load(dir)?;
@@ -117,14 +146,23 @@ pub fn run_kitti_with(
         ..defaults
     };
     let mut source = KittiSource::new(sequence, &options, front)?;
-    let mut slam: PtzSlam = Slam::new(
-        Unicycle::new(kitti_filter_noise())?,
-        *source.camera(),
-        SlamConfig::default(),
-        source.start(),
-        Matrix3::zeros(),
-    )?;
-    let result = vslam_eval::run(&mut slam, &mut source, &RunOptions::default(), progress)?;
+    let motion = Unicycle::new(kitti_filter_noise())?;
+    let (camera, start) = (*source.camera(), source.start());
+    let run = RunOptions::default();
+    let result = match landmarks {
+        KittiLandmarks::InverseDepth => {
+            let mut config = SlamConfig::default();
+            config.init.min_parallax_deg = KITTI_MIN_PARALLAX_DEG;
+            let sensor = PtzInverseDepth::new(camera);
+            let mut slam = Slam::new(motion, sensor, config, start, Matrix3::zeros())?;
+            vslam_eval::run(&mut slam, &mut source, &run, progress)?
+        }
+        KittiLandmarks::Euclidean => {
+            let config = SlamConfig::default();
+            let mut slam: PtzSlam = Slam::new(motion, camera, config, start, Matrix3::zeros())?;
+            vslam_eval::run(&mut slam, &mut source, &run, progress)?
+        }
+    };
     let report = source.front_end_report();
     let last = source
         .sequence()

@@ -16,20 +16,28 @@ struct KittiInfo<'a> {
     seed: u64,
     /// Said in every output: there is no wheel odometry in the excerpt.
     odometry: &'static str,
+    /// How landmarks were represented.
+    landmarks: vslam::images::KittiLandmarks,
     front_end: &'a vslam::datasets::KittiReport,
     matches_within_2px_fraction: Option<f64>,
 }
 
 /// `vslam kitti DIR`: one excerpt sequence, every output, the tracks picture, a table.
-pub fn run_kitti(dir: &Path, seed: u64, lk: bool, out: &Path) -> Result<()> {
+pub fn run_kitti(dir: &Path, seed: u64, lk: bool, euclidean: bool, out: &Path) -> Result<()> {
     let pb = bar(51, "kitti");
     let front = if lk {
         vslam::images::kitti_lk_front_end()
     } else {
         vslam::images::kitti_front_end()
     };
-    let run = vslam::images::run_kitti_with(dir, seed, front, |done| pb.set_position(done))
-        .with_context(|| format!("KITTI sequence {}", dir.display()))?;
+    let landmarks = if euclidean {
+        vslam::images::KittiLandmarks::Euclidean
+    } else {
+        vslam::images::KittiLandmarks::InverseDepth
+    };
+    let run =
+        vslam::images::run_kitti_with(dir, seed, front, landmarks, |done| pb.set_position(done))
+            .with_context(|| format!("KITTI sequence {}", dir.display()))?;
     pb.finish_and_clear();
     let odometry =
         "made from the ground truth plus seeded noise (the excerpt has no wheel odometry)";
@@ -40,6 +48,7 @@ pub fn run_kitti(dir: &Path, seed: u64, lk: bool, out: &Path) -> Result<()> {
             sequence: dir.display().to_string(),
             seed,
             odometry,
+            landmarks,
             front_end: &run.report,
             matches_within_2px_fraction: run.report.matches_within_2px_fraction,
         },

@@ -103,6 +103,10 @@ enum Command {
         /// not the default).
         #[arg(long)]
         lk: bool,
+        /// Euclidean landmarks with a 5° minimum parallax, as before 2026-12-18 (measured,
+        /// not the default: inverse-depth points with 2°).
+        #[arg(long)]
+        euclidean: bool,
         /// Output directory.
         #[arg(long, default_value = "out/kitti")]
         out: PathBuf,
@@ -174,7 +178,13 @@ pub fn main() -> Result<()> {
             seed,
             out,
         }) => sim::generate_mrclam(&scenario, seed, &out),
-        Some(Command::Kitti { dir, seed, lk, out }) => images::run_kitti(&dir, seed, lk, &out),
+        Some(Command::Kitti {
+            dir,
+            seed,
+            lk,
+            euclidean,
+            out,
+        }) => images::run_kitti(&dir, seed, lk, euclidean, &out),
         Some(Command::Images {
             dir,
             skip_bad_frames,

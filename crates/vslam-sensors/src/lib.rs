@@ -2,7 +2,8 @@
 //!
 //! - [`Unicycle`] odometry u = (v, ω) (paper eq. 3–5), a [`MotionModel`];
 //! - [`PtzCamera`], a pinhole camera on a pan–tilt unit (eq. 6–11), an
-//!   [`ObservationModel`] with the two-view least-squares [`InverseModel`] (eq. 12–15);
+//!   [`ObservationModel`] with the two-view least-squares [`InverseModel`] (eq. 12–15),
+//!   and the same camera over inverse-depth points ([`PtzInverseDepth`]);
 //! - [`RangeBearing`] and [`BearingOnly`], planar models that plug in through the same traits,
 //!   and bearing-only over inverse-depth landmarks, initialized from two views
 //!   ([`TwoViewInverseDepth`]) or from one with a depth prior ([`InverseDepthBearing`]).
@@ -33,6 +34,7 @@ mod inverse_depth;
 mod lsq;
 mod planar;
 mod ptz;
+mod ptz_inverse_depth;
 pub mod testing;
 mod traits;
 mod unicycle;
@@ -48,6 +50,7 @@ pub use planar::{BearingOnly, PlanarFov, RangeBearing};
 pub use ptz::{
     ImageSize, Intrinsics, Matrix2x3, PixelNoise, Projection, PtzCamera, TriangulationConfig,
 };
+pub use ptz_inverse_depth::{PtzInverseDepth, PtzInverseDepthLandmark};
 pub use traits::{
     Initialization, InverseModel, MotionLinearization, MotionModel, ObservationLinearization,
     ObservationModel, View, pose_of,

@@ -5,10 +5,12 @@
 use nalgebra::{SVector, Vector2, Vector3};
 use proptest::prelude::*;
 use vslam_geometry::{PanTilt, Pose2, check_jacobian, strategies};
-use vslam_sensors::testing::{check_inverse_model, check_motion_model, check_observation_model};
+use vslam_sensors::testing::{
+    check_inverse_model, check_landmark_point, check_motion_model, check_observation_model,
+};
 use vslam_sensors::{
     BearingOnly, CalibratedUnicycle, CalibrationWalk, InverseModel, ObservationModel, PtzCamera,
-    RangeBearing, Unicycle, UnicycleNoise, View,
+    PtzInverseDepth, RangeBearing, Unicycle, UnicycleNoise, View,
 };
 
 const TOL: f64 = 1e-6;
@@ -174,6 +176,31 @@ proptest! {
         views[1].z += Vector2::new(du, dv);
         if PtzCamera::default().initialize(&views).is_ok() {
             check_inverse_model(&PtzCamera::default(), &views, TOL).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        }
+    }
+
+    #[test]
+    fn ptz_inverse_depth_jacobians((views, l) in ptz_two_views(), du in -3.0f64..3.0, dv in -3.0f64..3.0) {
+        // The landmark of the two views (noisy pixels too), observed from both and from
+        // a third pose; its Euclidean point.
+        let model = PtzInverseDepth::new(PtzCamera::default());
+        let mut noisy = views.clone();
+        noisy[1].z += Vector2::new(du, dv);
+        for vs in [&views, &noisy] {
+            let Ok(init) = model.initialize(vs) else { continue };
+            check_inverse_model(&model, vs, TOL).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            for v in vs.iter() {
+                check_observation_model(&model, &v.setting, &v.pose, &init.landmark, TOL).map_err(|e| TestCaseError::fail(e.to_string()))?;
+            }
+            check_landmark_point(&model, &init.landmark, TOL).map_err(|e| TestCaseError::fail(e.to_string()))?;
+        }
+        // Noise-free views give the Euclidean camera's point back, and the same pixels.
+        let init = model.initialize(&views).unwrap();
+        let (p, _) = model.landmark_point(&init.landmark).unwrap();
+        prop_assert!((p - l).norm() <= 1e-6 * (1.0 + l.norm()), "{p} vs {l}");
+        for v in &views {
+            let z = model.linearize(&v.setting, &v.pose, &init.landmark).unwrap().z;
+            prop_assert!((z - v.z).norm() <= 1e-6, "{z} vs {}", v.z);
         }
     }
 
