@@ -31,8 +31,9 @@ pub struct PredictedObservation<const Z: usize> {
 /// Predicts what a sensor at a given setting will measure at the step being made.
 pub trait Predictor<S, const Z: usize> {
     /// Every mapped landmark the model can predict from the predicted robot state at
-    /// `setting` (a landmark behind a camera is left out; one outside the image is not:
-    /// the caller knows its image).
+    /// `setting` (a landmark behind a camera, or without a point to project — an inverse
+    /// depth ≤ 0 — is left out; one outside the image is not: the caller knows its
+    /// image).
     ///
     /// # Errors
     /// [`MapError`] when the step's control or time step cannot be predicted with, or
@@ -123,11 +124,14 @@ where
             let l = SVector::<f64, L>::from_column_slice(ekf.block_mean(info.id)?);
             let lin = match sensor.linearize(setting, &pose, &l) {
                 Ok(lin) => lin,
-                // Behind the camera, or otherwise not predictable from here.
+                // Behind the camera, or otherwise not predictable from here (an
+                // inverse-depth landmark whose inverse depth an update took through zero
+                // has no point to project).
                 Err(
                     SensorError::BehindCamera { .. }
                     | SensorError::OutsideImage { .. }
-                    | SensorError::ZeroRange { .. },
+                    | SensorError::ZeroRange { .. }
+                    | SensorError::BehindFirstView { .. },
                 ) => {
                     continue;
                 }

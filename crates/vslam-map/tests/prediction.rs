@@ -5,7 +5,10 @@
 use nalgebra::{DMatrix, Matrix3, Vector2};
 use vslam_geometry::Pose2;
 use vslam_map::{FeatureId, Measurement, Predictor, Slam, SlamConfig};
-use vslam_sensors::{ObservationModel, RangeBearing, Unicycle};
+use vslam_sensors::{
+    Initialization, InverseModel, ObservationLinearization, ObservationModel, RangeBearing,
+    SensorError, Unicycle, View,
+};
 
 fn mapped_slam() -> (Slam<Unicycle, RangeBearing, 3, 2, 2, 2>, RangeBearing) {
     let sensor = RangeBearing::new(0.05, 0.02);
@@ -100,4 +103,93 @@ fn a_bad_control_is_an_error_from_predict_and_changes_nothing() {
             .is_err()
     );
     assert_eq!((slam.robot_state(), slam.steps()), before);
+}
+
+/// Range–bearing, except that once `unpredictable` is set a landmark beyond x = 2.5 m has
+/// no point to predict (as an inverse-depth landmark whose inverse depth an update has
+/// pushed through zero).
+struct SometimesUnpredictable {
+    inner: RangeBearing,
+    unpredictable: std::cell::Cell<bool>,
+}
+
+impl ObservationModel<2, 2> for SometimesUnpredictable {
+    type Setting = ();
+
+    fn linearize(
+        &self,
+        setting: &(),
+        robot: &Pose2,
+        landmark: &Vector2<f64>,
+    ) -> Result<ObservationLinearization<2, 2>, SensorError> {
+        if self.unpredictable.get() && landmark.x > 2.5 {
+            return Err(SensorError::BehindFirstView {
+                inverse_depth: -0.01,
+            });
+        }
+        self.inner.linearize(setting, robot, landmark)
+    }
+
+    fn observe(
+        &self,
+        setting: &(),
+        robot: &Pose2,
+        landmark: &Vector2<f64>,
+    ) -> Result<Vector2<f64>, SensorError> {
+        self.inner.observe(setting, robot, landmark)
+    }
+
+    fn noise(&self) -> nalgebra::Matrix2<f64> {
+        self.inner.noise()
+    }
+}
+
+impl InverseModel<2, 2> for SometimesUnpredictable {
+    const MIN_VIEWS: usize = 1;
+
+    fn parallax(&self, views: &[View<(), 2>]) -> Option<f64> {
+        self.inner.parallax(views)
+    }
+
+    fn initialize(&self, views: &[View<(), 2>]) -> Result<Initialization<2, 2>, SensorError> {
+        self.inner.initialize(views)
+    }
+}
+
+/// A landmark the model cannot predict from here (its parametrization has no point) is
+/// left out of the prediction, as one behind the camera is; the run goes on.
+#[test]
+fn a_landmark_without_a_point_is_left_out_of_the_prediction() {
+    let sensor = SometimesUnpredictable {
+        inner: RangeBearing::new(0.05, 0.02),
+        unpredictable: std::cell::Cell::new(false),
+    };
+    let mut slam = Slam::new(
+        Unicycle::default(),
+        sensor,
+        SlamConfig::default(),
+        Pose2::identity(),
+        Matrix3::zeros(),
+    )
+    .unwrap();
+    let world = [Vector2::new(3.0, 1.0), Vector2::new(2.0, -2.0)];
+    let obs: Vec<_> = world
+        .iter()
+        .enumerate()
+        .map(|(i, l)| Measurement {
+            feature: Some(FeatureId(i as u64)),
+            setting: (),
+            z: slam
+                .sensor()
+                .inner
+                .observe(&(), &Pose2::identity(), l)
+                .unwrap(),
+        })
+        .collect();
+    slam.step(&Vector2::zeros(), 0.0, &obs).unwrap();
+    assert_eq!(slam.num_landmarks(), 2);
+    slam.sensor().unpredictable.set(true);
+    let predicted = slam.predictor(&Vector2::zeros(), 0.1).predict(&()).unwrap();
+    assert_eq!(predicted.len(), 1);
+    assert_eq!(predicted[0].feature, Some(FeatureId(1)));
 }
