@@ -433,12 +433,9 @@ mod tests {
                     });
                 }
                 assert_eq!(st.sym().to_mat(), model, "cap {cap} step {step}");
-                // Nothing but a pushed block's own corner was written above the diagonal.
-                let corner = if step % 5 == 4 || !(step % 4 == 3 && model.nrows() > 6) {
-                    n..model.nrows()
-                } else {
-                    0..0
-                };
+                // Nothing but a pushed block's own corner was written above the diagonal
+                // (after a removal the range is empty).
+                let corner = n..model.nrows();
                 assert_upper_unwritten(&mut st, &corner, &format!("cap {cap} step {step}"));
                 poison_upper(&mut st);
                 // The product with any columns equals the dense one, upper triangle NaN.

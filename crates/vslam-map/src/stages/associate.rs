@@ -49,40 +49,48 @@ impl Matches {
     /// their linearizations out of `lin` (the batch of `matched`, same order).
     pub(crate) fn exclude(&mut self, lin: &mut Observations, outliers: &[(usize, f64)]) {
         let nis_of = |i: usize| outliers.iter().find(|o| o.0 == i).map(|o| o.1);
-        if !self.matched.iter().any(|m| nis_of(m.index).is_some()) {
-            return;
-        }
-        let mut kept_lin = Observations::new();
-        let mut kept = Vec::with_capacity(self.matched.len());
-        for (k, m) in self.matched.iter().enumerate() {
-            match nis_of(m.index) {
-                Some(nis) => self.gated.push((m.index, m.landmark, nis)),
-                None => {
-                    kept_lin.push_from(lin, k);
-                    kept.push(*m);
-                }
+        let keep: Vec<bool> = self
+            .matched
+            .iter()
+            .map(|m| nis_of(m.index).is_none())
+            .collect();
+        for m in self.retain(lin, &keep) {
+            if let Some(nis) = nis_of(m.index) {
+                self.gated.push((m.index, m.landmark, nis));
             }
         }
-        self.matched = kept;
-        *lin = kept_lin;
     }
 
     /// Keeps in the batch only the matched observations marked in `keep` (one flag per
     /// matched observation, in order); the others are held out (see
-    /// [`held_out`](Self::held_out)).
-    pub(crate) fn hold_out(&mut self, lin: &mut Observations, keep: &[bool]) {
+    /// [`held_out`](Self::held_out)) and returned.
+    pub(crate) fn hold_out(&mut self, lin: &mut Observations, keep: &[bool]) -> Vec<Matched> {
+        let out = self.retain(lin, keep);
+        self.held_out.extend(out.iter().map(|m| m.index));
+        out
+    }
+
+    /// Keeps the matched observations marked in `keep` (and their rows of `lin`, the batch
+    /// of `matched` in the same order); returns the others. Nothing is copied when all
+    /// are kept.
+    fn retain(&mut self, lin: &mut Observations, keep: &[bool]) -> Vec<Matched> {
+        if keep.iter().all(|k| *k) {
+            return Vec::new();
+        }
         let mut kept_lin = Observations::new();
         let mut kept = Vec::with_capacity(self.matched.len());
+        let mut out = Vec::new();
         for (k, (m, &keep)) in self.matched.iter().zip(keep).enumerate() {
             if keep {
                 kept_lin.push_from(lin, k);
                 kept.push(*m);
             } else {
-                self.held_out.push(m.index);
+                out.push(*m);
             }
         }
         self.matched = kept;
         *lin = kept_lin;
+        out
     }
 
     /// The usable observations (indices below `n`) that were not matched, gated or

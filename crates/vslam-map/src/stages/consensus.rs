@@ -40,16 +40,8 @@ pub(crate) fn screen(
     let Some((inliers, hypotheses)) = consensus(config, ekf, lin) else {
         return Vec::new();
     };
-    let outliers: Vec<Matched> = matches
-        .matched
-        .iter()
-        .zip(&inliers)
-        .filter(|(_, inlier)| !**inlier)
-        .map(|(m, _)| *m)
-        .collect();
-    matches.hold_out(lin, &inliers);
     matches.hypotheses = hypotheses;
-    outliers
+    matches.hold_out(lin, &inliers)
 }
 
 /// Which observations of `lin` are inliers of the best hypothesis, and how many were
