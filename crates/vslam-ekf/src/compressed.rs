@@ -100,6 +100,11 @@ impl LocalArea {
         &self.inner
     }
 
+    /// The area's own filter, given up (the area is spent).
+    pub(crate) fn into_filter(self) -> Ekf {
+        self.inner
+    }
+
     /// The area's dimension now (robot, its blocks, those inserted in it).
     pub fn dim(&self) -> usize {
         self.inner.dim()
@@ -392,60 +397,7 @@ impl Ekf {
             }
         }
         check_finite_slice("global update correction", &dx)?;
-        // ψ = V Λ Vᵀ (Λ ≥ 0 up to rounding; negative rounding is dropped): U = M V Λ^½,
-        // its A rows zero, so that P ← P − U Uᵀ changes P_BB only.
-        let psi = &area.psi;
-        let (mut u, mut signs) = (Mat::<f64>::zeros(n, 0), Vec::new());
-        let scale = (0..na0).map(|i| psi[(i, i)].abs()).fold(0.0, f64::max);
-        if scale > 0.0 {
-            let scaled = Mat::from_fn(na0, na0, |i, j| psi[(i, j)] / scale);
-            let eig =
-                scaled
-                    .self_adjoint_eigen(faer::Side::Lower)
-                    .map_err(|_| EkfError::NonFinite {
-                        what: "global update ψ".into(),
-                        value: f64::NAN,
-                        index: 0,
-                    })?;
-            let (vecs, vals) = (eig.U(), eig.S().column_vector());
-            let keep: Vec<usize> = (0..na0).filter(|&q| vals[q] > 0.0).collect();
-            let mut vs = Mat::<f64>::zeros(na0, keep.len());
-            for (c, &q) in keep.iter().enumerate() {
-                let f = (vals[q] * scale).sqrt();
-                for i in 0..na0 {
-                    vs[(i, c)] = vecs[(i, q)] * f;
-                }
-            }
-            u = Mat::<f64>::zeros(n, keep.len());
-            matmul(
-                u.as_mut(),
-                Accum::Replace,
-                m.as_ref(),
-                vs.as_ref(),
-                1.0,
-                Par::Seq,
-            );
-            for (i, inside) in in_area.iter().enumerate() {
-                if *inside {
-                    for c in 0..keep.len() {
-                        u[(i, c)] = 0.0;
-                    }
-                }
-            }
-            check_finite_mat("global update factor", u.as_ref())?;
-            signs = vec![1.0; keep.len()];
-        }
-        // The variances of B after the correction, checked before anything changes: the
-        // rank-r kernel's rounding, γ_{r+2} (Pᵢᵢ + ‖Uᵢ‖²) with a factor 4, at most the
-        // filter's variance accuracy of the result (the rounding accumulated in Φ, ψ, η
-        // is the area's own, O(n_a) operations per step, and not in this bound).
-        let tol = self.variance_accuracy;
-        let gm = 4.0 * gamma(u.ncols() + 2);
-        for i in (0..n).filter(|&i| !in_area[i]) {
-            let before = p[(i, i)];
-            let drop: f64 = (0..u.ncols()).map(|c| u[(i, c)] * u[(i, c)]).sum();
-            check_bound("global update", i, before - drop, gm * (before + drop), tol)?;
-        }
+        let (u, signs) = passive_correction(self, m.as_ref(), area.psi.as_ref(), &in_area)?;
         let added: usize = na - na0;
         self.p.reserve(n + added, false)?;
         // Validation is over: mutate.
@@ -521,6 +473,71 @@ impl Ekf {
         area.revision = self.revision;
         Ok(())
     }
+}
+
+/// The global update's correction of P_BB, P ← P − U Uᵀ, from M = P[:, A0] and ψ:
+/// ψ = V Λ Vᵀ (Λ ≥ 0 up to rounding; negative rounding is dropped), U = M V Λ^½ with its
+/// A rows (`in_area`) zero, so that only P_BB changes. Returns U and its signs (all +1)
+/// after checking the variances of B it leaves: the rank-r kernel's rounding,
+/// γ_{r+2} (Pᵢᵢ + ‖Uᵢ‖²) with a factor 4, at most the filter's variance accuracy of the
+/// result (the rounding accumulated in Φ, ψ, η is the area's own, O(n_a) operations per
+/// step, and not in this bound).
+pub(crate) fn passive_correction(
+    ekf: &Ekf,
+    m: MatRef<'_, f64>,
+    psi: MatRef<'_, f64>,
+    in_area: &[bool],
+) -> Result<(Mat<f64>, Vec<f64>)> {
+    let (n, na0) = (m.nrows(), m.ncols());
+    let p = ekf.p.sym();
+    let (mut u, mut signs) = (Mat::<f64>::zeros(n, 0), Vec::new());
+    let scale = (0..na0).map(|i| psi[(i, i)].abs()).fold(0.0, f64::max);
+    if scale > 0.0 {
+        let scaled = Mat::from_fn(na0, na0, |i, j| psi[(i, j)] / scale);
+        let eig =
+            scaled
+                .self_adjoint_eigen(faer::Side::Lower)
+                .map_err(|_| EkfError::NonFinite {
+                    what: "global update ψ".into(),
+                    value: f64::NAN,
+                    index: 0,
+                })?;
+        let (vecs, vals) = (eig.U(), eig.S().column_vector());
+        let keep: Vec<usize> = (0..na0).filter(|&q| vals[q] > 0.0).collect();
+        let mut vs = Mat::<f64>::zeros(na0, keep.len());
+        for (c, &q) in keep.iter().enumerate() {
+            let f = (vals[q] * scale).sqrt();
+            for i in 0..na0 {
+                vs[(i, c)] = vecs[(i, q)] * f;
+            }
+        }
+        u = Mat::<f64>::zeros(n, keep.len());
+        matmul(
+            u.as_mut(),
+            Accum::Replace,
+            m.as_ref(),
+            vs.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        for (i, inside) in in_area.iter().enumerate() {
+            if *inside {
+                for c in 0..keep.len() {
+                    u[(i, c)] = 0.0;
+                }
+            }
+        }
+        check_finite_mat("global update factor", u.as_ref())?;
+        signs = vec![1.0; keep.len()];
+    }
+    let tol = ekf.variance_accuracy;
+    let gm = 4.0 * gamma(u.ncols() + 2);
+    for i in (0..n).filter(|&i| !in_area[i]) {
+        let before = p[(i, i)];
+        let drop: f64 = (0..u.ncols()).map(|c| u[(i, c)] * u[(i, c)]).sum();
+        check_bound("global update", i, before - drop, gm * (before + drop), tol)?;
+    }
+    Ok((u, signs))
 }
 
 /// The layout operations a local area needs from its filters.

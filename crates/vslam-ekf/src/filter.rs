@@ -96,6 +96,10 @@ pub struct Ekf {
     /// A number unique to this filter's current contents (see `compressed.rs`): every
     /// change takes a fresh one.
     pub(crate) revision: u64,
+    /// The block that carries an open area's Φ, ψ, η in an area's local filter (see
+    /// `area.rs`): the precision guard does not apply to it, its "covariance" being
+    /// −ψ. With the token that ties it to its [`Area`](crate::Area).
+    pub(crate) tracker: Option<(BlockId, u64)>,
 }
 
 impl core::fmt::Debug for Ekf {
@@ -172,6 +176,7 @@ impl Ekf {
             variance_accuracy: crate::precision::DEFAULT_VARIANCE_ACCURACY,
             ws: Workspace::default(),
             revision: crate::compressed::next_revision(),
+            tracker: None,
         };
         ekf.wrap_angles();
         Ok(ekf)

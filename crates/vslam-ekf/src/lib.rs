@@ -157,6 +157,7 @@
 //! # }
 //! ```
 
+mod area;
 mod compressed;
 mod consider;
 mod covariance;
@@ -175,6 +176,7 @@ mod update;
 mod upper_tests;
 mod validate;
 
+pub use area::Area;
 pub use compressed::LocalArea;
 pub use consider::Held;
 pub use covariance::Covariance;

@@ -1,12 +1,15 @@
 //! The update of the filter: the stacked update of a batch of observations (one
 //! symmetric rank-k pass over P, no allocation once warm) and the guarded iterated update.
 
+use core::ops::Range;
 use faer::linalg::matmul::matmul;
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
+
 use faer::{Accum, MatRef, Par};
 
+use crate::area::tracker_range;
 use crate::error::{EkfError, Result};
 use crate::filter::{Ekf, Workspace, check_finite_mat, panel};
 use crate::kernel::sym_rank_update;
@@ -44,6 +47,7 @@ fn check_posterior_variances(
     post: &mut Vec<f64>,
     g: &mut Vec<f64>,
     tolerance: f64,
+    skip: Range<usize>,
 ) -> Result<()> {
     let (n, k) = (u.nrows(), kg.ncols());
     // The measurement rows' envelope.
@@ -95,7 +99,7 @@ fn check_posterior_variances(
     }
     // C or S, the Cholesky factor and the solves (k each), the final pass (K + 1).
     let gm = 4.0 * gamma(dims + 2 * k + signs.len() + 2);
-    for i in 0..n {
+    for i in (0..n).filter(|i| !skip.contains(i)) {
         let bound = gm * g[i] * g[i];
         check_bound("updated covariance", i, post[i], bound, tolerance)?;
     }
@@ -318,7 +322,9 @@ impl Ekf {
         let kg = MatRef::from_column_major_slice(kbuf, n, k);
         // (`gp` is predict's scratch, free here.)
         let tol = self.variance_accuracy;
-        check_posterior_variances(obs, ranges, p.lower(), u, signs, kg, gp, abuf, ksbuf, tol)?;
+        let skip = tracker_range(&self.slots, self.tracker);
+        let (pl, a) = (p.lower(), abuf);
+        check_posterior_variances(obs, ranges, pl, u, signs, kg, gp, a, ksbuf, tol, skip)?;
         // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
         sym_rank_update(data, ld, np, u, signs, threads, kernel);

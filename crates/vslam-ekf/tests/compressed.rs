@@ -8,6 +8,10 @@ mod common;
 mod reference;
 
 use common::{Rng, correlated_map};
+
+fn assert_close(got: &Ekf, want: &Ekf, what: &str) {
+    common::assert_same_filter(got, want, 1e-9, what);
+}
 use faer::Mat;
 use vslam_ekf::{Block, BlockId, Ekf, EkfError, LocalArea, Observations};
 
@@ -40,29 +44,6 @@ fn step(rng: &mut Rng, robot: &[f64], seen: &[BlockId]) -> Step {
         .unwrap();
     }
     Step { mean, f, q, obs }
-}
-
-fn assert_close(got: &Ekf, want: &Ekf, what: &str) {
-    assert_eq!(got.dim(), want.dim(), "{what}: dimension");
-    let (pg, pw) = (got.covariance().to_mat(), want.covariance().to_mat());
-    let (pg, pw) = (pg.as_ref(), pw.as_ref());
-    let n = want.dim();
-    for i in 0..n {
-        let (a, b) = (got.mean()[i], want.mean()[i]);
-        let scale = pw[(i, i)].sqrt().max(1e-300);
-        assert!(
-            (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
-            "{what}: mean {i}: {a} vs {b}"
-        );
-        for j in 0..n {
-            let s = scale * pw[(j, j)].sqrt();
-            let (a, b) = (pg[(i, j)], pw[(i, j)]);
-            assert!((a - b).abs() <= 1e-9 * s, "{what}: P({i},{j}) {a} vs {b}");
-        }
-    }
-    let ids_g: Vec<_> = got.blocks().collect();
-    let ids_w: Vec<_> = want.blocks().collect();
-    assert_eq!(ids_g, ids_w, "{what}: blocks");
 }
 
 /// The area's filter holds exactly the full filter's blocks of the area.

@@ -276,3 +276,28 @@ pub fn assert_scalar_close(got: f64, want: f64, tol: f64, ctx: &str) {
         "{ctx}: {got} vs reference {want}"
     );
 }
+
+/// `got` equals `want`: the same blocks, means to `tol` relative (to 1 + |x|), covariance
+/// entries to `tol` relative to √(Pᵢᵢ Pⱼⱼ).
+pub fn assert_same_filter(got: &Ekf, want: &Ekf, tol: f64, what: &str) {
+    assert_eq!(got.dim(), want.dim(), "{what}: dimension");
+    let (pg, pw) = (got.covariance().to_mat(), want.covariance().to_mat());
+    let (pg, pw) = (pg.as_ref(), pw.as_ref());
+    let n = want.dim();
+    for i in 0..n {
+        let (a, b) = (got.mean()[i], want.mean()[i]);
+        let scale = pw[(i, i)].sqrt().max(1e-300);
+        assert!(
+            (a - b).abs() <= tol * (1.0 + b.abs()),
+            "{what}: mean {i}: {a} vs {b}"
+        );
+        for j in 0..n {
+            let s = scale * pw[(j, j)].sqrt();
+            let (a, b) = (pg[(i, j)], pw[(i, j)]);
+            assert!((a - b).abs() <= tol * s, "{what}: P({i},{j}) {a} vs {b}");
+        }
+    }
+    let ids_g: Vec<_> = got.blocks().collect();
+    let ids_w: Vec<_> = want.blocks().collect();
+    assert_eq!(ids_g, ids_w, "{what}: blocks");
+}
