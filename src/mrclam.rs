@@ -241,6 +241,7 @@ impl MrclamOptions {
                 },
                 threads: 1,
                 consensus: None,
+                compressed: None,
             },
             calibration: None,
         }

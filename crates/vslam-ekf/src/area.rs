@@ -97,6 +97,72 @@ impl Area {
     pub fn blocks(&self) -> &[BlockId] {
         &self.blocks
     }
+
+    /// The exact current mean and covariance of a block outside the area, without closing
+    /// it: x_b(0) + P_{b,A0}(0) η and P_bb(0) − P_{b,A0}(0) ψ P_{A0,b}(0), from the full
+    /// filter `full` (unchanged since opening) and the area's `local` filter. O(d · n_a0²).
+    ///
+    /// # Errors
+    /// [`EkfError::StaleArea`] as for [`Ekf::close_area`]; [`EkfError::UnknownBlock`] for
+    /// a block `full` does not have; [`EkfError::DuplicateBlock`] for a block of the area
+    /// (read it from `local`).
+    pub fn passive_block(
+        &self,
+        full: &Ekf,
+        local: &Ekf,
+        id: BlockId,
+    ) -> Result<(Vec<f64>, Mat<f64>)> {
+        let t = self.check(full, local)?;
+        if self.blocks.binary_search(&id).is_ok() {
+            return Err(EkfError::DuplicateBlock(id));
+        }
+        let b = full.block_range(id)?;
+        let (p, q) = (full.p.sym(), local.covariance());
+        let na0 = self.a0.len();
+        let m = Mat::from_fn(b.len(), na0, |i, j| p[(b.start + i, self.a0[j])]);
+        let eta = &local.x[t.clone()];
+        let mean = (0..b.len())
+            .map(|i| full.x[b.start + i] + (0..na0).map(|j| m[(i, j)] * eta[j]).sum::<f64>())
+            .collect();
+        // P_TT = −ψ: P_bb + M P_TT Mᵀ.
+        let psi_neg = Mat::from_fn(na0, na0, |i, j| q[(t.start + i, t.start + j)]);
+        let mut mp = Mat::<f64>::zeros(b.len(), na0);
+        matmul(
+            mp.as_mut(),
+            Accum::Replace,
+            m.as_ref(),
+            psi_neg.as_ref(),
+            1.0,
+            Par::Seq,
+        );
+        let mut cov = Mat::from_fn(b.len(), b.len(), |i, j| p[(b.start + i, b.start + j)]);
+        matmul(
+            cov.as_mut(),
+            Accum::Add,
+            mp.as_ref(),
+            m.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        let cov = Mat::from_fn(b.len(), b.len(), |i, j| 0.5 * (cov[(i, j)] + cov[(j, i)]));
+        Ok((mean, cov))
+    }
+
+    /// The tracker's range in `local`, after checking that `full` and `local` are this
+    /// area's filters.
+    fn check(&self, full: &Ekf, local: &Ekf) -> Result<core::ops::Range<usize>> {
+        let tracker_ok = local.tracker == Some((self.tracker, self.token));
+        if self.revision != full.revision || !tracker_ok {
+            return Err(EkfError::StaleArea);
+        }
+        let t = local
+            .block_range(self.tracker)
+            .map_err(|_| EkfError::StaleArea)?;
+        if t.len() != self.a0.len() {
+            return Err(EkfError::StaleArea);
+        }
+        Ok(t)
+    }
 }
 
 impl Ekf {
@@ -161,17 +227,8 @@ impl Ekf {
     /// f64 resolves), [`EkfError::CapacityOverflow`], [`EkfError::AllocationFailed`]; this
     /// filter is unchanged on error.
     pub fn close_area(&mut self, local: &Ekf, area: &Area) -> Result<()> {
-        let tracker_ok = local.tracker == Some((area.tracker, area.token));
-        if area.revision != self.revision || !tracker_ok {
-            return Err(EkfError::StaleArea);
-        }
-        let t = local
-            .block_range(area.tracker)
-            .map_err(|_| EkfError::StaleArea)?;
+        let t = area.check(self, local)?;
         let (n, na0) = (self.dim(), area.a0.len());
-        if t.len() != na0 {
-            return Err(EkfError::StaleArea);
-        }
         // The local filter's components other than T, and where each sits in this
         // filter: Some(full index) for the robot and surviving area blocks, None for
         // added ones.

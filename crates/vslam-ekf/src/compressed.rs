@@ -32,7 +32,7 @@ use crate::filter::{Ekf, Slot, check_finite_mat};
 use crate::kernel::sym_rank_update;
 use crate::observations::Observations;
 use crate::precision::{check_bound, gamma};
-use crate::small::cholesky_into;
+use crate::small::{cholesky_into, pivoted_cholesky};
 use crate::types::{Block, BlockId, BlockKind, UpdateReport};
 use crate::validate::check_finite_slice;
 
@@ -476,8 +476,8 @@ impl Ekf {
 }
 
 /// The global update's correction of P_BB, P ← P − U Uᵀ, from M = P[:, A0] and ψ:
-/// ψ = V Λ Vᵀ (Λ ≥ 0 up to rounding; negative rounding is dropped), U = M V Λ^½ with its
-/// A rows (`in_area`) zero, so that only P_BB changes. Returns U and its signs (all +1)
+/// ψ = F Fᵀ (pivoted Cholesky; negative rounding is dropped), U = M F with its A rows
+/// (`in_area`) zero, so that only P_BB changes. Returns U and its signs (all +1)
 /// after checking the variances of B it leaves: the rank-r kernel's rounding,
 /// γ_{r+2} (Pᵢᵢ + ‖Uᵢ‖²) with a factor 4, at most the filter's variance accuracy of the
 /// result (the rounding accumulated in Φ, ψ, η is the area's own, O(n_a) operations per
@@ -490,46 +490,19 @@ pub(crate) fn passive_correction(
 ) -> Result<(Mat<f64>, Vec<f64>)> {
     let (n, na0) = (m.nrows(), m.ncols());
     let p = ekf.p.sym();
-    let (mut u, mut signs) = (Mat::<f64>::zeros(n, 0), Vec::new());
-    let scale = (0..na0).map(|i| psi[(i, i)].abs()).fold(0.0, f64::max);
-    if scale > 0.0 {
-        let scaled = Mat::from_fn(na0, na0, |i, j| psi[(i, j)] / scale);
-        let eig =
-            scaled
-                .self_adjoint_eigen(faer::Side::Lower)
-                .map_err(|_| EkfError::NonFinite {
-                    what: "global update ψ".into(),
-                    value: f64::NAN,
-                    index: 0,
-                })?;
-        let (vecs, vals) = (eig.U(), eig.S().column_vector());
-        let keep: Vec<usize> = (0..na0).filter(|&q| vals[q] > 0.0).collect();
-        let mut vs = Mat::<f64>::zeros(na0, keep.len());
-        for (c, &q) in keep.iter().enumerate() {
-            let f = (vals[q] * scale).sqrt();
-            for i in 0..na0 {
-                vs[(i, c)] = vecs[(i, q)] * f;
+    // ψ = F Fᵀ (pivoted Cholesky; rounding below n·ε of its largest diagonal dropped).
+    let f = pivoted_cholesky(psi, na0 as f64 * f64::EPSILON);
+    let mut u = Mat::<f64>::zeros(n, f.ncols());
+    matmul(u.as_mut(), Accum::Replace, m, f.as_ref(), 1.0, Par::Seq);
+    for (i, inside) in in_area.iter().enumerate() {
+        if *inside {
+            for c in 0..f.ncols() {
+                u[(i, c)] = 0.0;
             }
         }
-        u = Mat::<f64>::zeros(n, keep.len());
-        matmul(
-            u.as_mut(),
-            Accum::Replace,
-            m.as_ref(),
-            vs.as_ref(),
-            1.0,
-            Par::Seq,
-        );
-        for (i, inside) in in_area.iter().enumerate() {
-            if *inside {
-                for c in 0..keep.len() {
-                    u[(i, c)] = 0.0;
-                }
-            }
-        }
-        check_finite_mat("global update factor", u.as_ref())?;
-        signs = vec![1.0; keep.len()];
     }
+    check_finite_mat("global update factor", u.as_ref())?;
+    let signs = vec![1.0; f.ncols()];
     let tol = ekf.variance_accuracy;
     let gm = 4.0 * gamma(u.ncols() + 2);
     for i in (0..n).filter(|&i| !in_area[i]) {

@@ -216,6 +216,27 @@ fn every_operation_in_an_area_equals_the_full_filter_after_closing() {
             blocks.extend(area_ids.iter().map(|&id| Block::Id(id)));
             assert_marginals_agree(&local, &full, &blocks);
         }
+        // A block outside the area is read exactly without closing.
+        let (mean, cov) = area.passive_block(&compressed, &local, ids[30]).unwrap();
+        let want = full.marginal_covariance(&[Block::Id(ids[30])]).unwrap();
+        for i in 0..3 {
+            let w = full.block_mean(ids[30]).unwrap()[i];
+            assert!(
+                (mean[i] - w).abs() <= 1e-9 * (1.0 + w.abs()),
+                "passive mean {i}"
+            );
+            for j in 0..3 {
+                let s = (want[(i, i)] * want[(j, j)]).sqrt();
+                assert!(
+                    (cov[(i, j)] - want[(i, j)]).abs() <= 1e-9 * s,
+                    "passive P({i},{j})"
+                );
+            }
+        }
+        assert!(matches!(
+            area.passive_block(&compressed, &local, area_ids[0]),
+            Err(EkfError::DuplicateBlock(_))
+        ));
         // Until it closes, the full filter has not moved.
         if round == 0 {
             assert_same_filter(&compressed, &before, 0.0, "before closing");

@@ -253,6 +253,13 @@ where
         }
         progress(steps);
     }
+    // In compressed mode, the full filter brought up to date (the map is read exactly
+    // either way; this leaves `slam.ekf()` the full filter).
+    slam.synchronize().map_err(|source| EvalError::Step {
+        step: steps,
+        t: slam.time(),
+        source,
+    })?;
     let mut unidentified = 0;
     let mut at_point = crate::summary::PointCheck::default();
     let landmarks: Vec<EstimatedLandmark> = slam

@@ -79,6 +79,9 @@ pub struct SlamConfig {
     /// The consensus test on each step's matched observations (one-point RANSAC); off
     /// (`None`) by default.
     pub consensus: Option<crate::ConsensusConfig>,
+    /// The compressed EKF's local areas (see [`CompressedConfig`](crate::CompressedConfig));
+    /// off (`None`, every step on the full filter) by default.
+    pub compressed: Option<crate::CompressedConfig>,
 }
 
 /// The largest [`SlamConfig::threads`] accepted.
@@ -96,6 +99,7 @@ impl Default for SlamConfig {
             init: InitConfig::default(),
             threads: 1,
             consensus: None,
+            compressed: None,
         }
     }
 }
@@ -663,6 +667,12 @@ impl SlamConfig {
         }
         if let Some(c) = &self.consensus {
             c.validate()?;
+        }
+        if let Some(c) = &self.compressed {
+            c.validate()?;
+            if self.jacobians == Jacobians::ObservabilityConstrained {
+                return invalid("compressed", 1.0, "needs jacobians = \"standard\"");
+            }
         }
         let p = self.init.min_parallax_deg;
         if !(0.0..180.0).contains(&p) {

@@ -12,12 +12,14 @@
 //! - delayed initialization through any [`InverseModel`](vslam_sensors::InverseModel), in
 //!   the paper's form or the consistent cloned-pose form ([`PastPose`]), an optional bound
 //!   on the number of landmarks ([`MapLimit`]), odometry-failure recovery
-//!   ([`FaultRecovery`]), observability-constrained Jacobians ([`Jacobians`]).
+//!   ([`FaultRecovery`]), observability-constrained Jacobians ([`Jacobians`]), and the
+//!   compressed EKF's local areas ([`CompressedConfig`]).
 //!
 //! The stages live in `src/stages/`; the filter, the unobservable directions and the
 //! landmark bookkeeping are changed only by the state's own operations (`src/state.rs`),
 //! so they cannot drift apart. See [`Slam`] for an example.
 
+mod area;
 pub mod association;
 mod buffer;
 mod config;
@@ -32,6 +34,7 @@ pub mod source;
 mod stages;
 mod state;
 
+pub use area::CompressedConfig;
 pub use buffer::{BufferConfig, BufferedObservation, FeatureBuffer, LaterView};
 pub use config::{
     Association, FaultRecovery, InitConfig, Jacobians, MAX_THREADS, MapLimit, PastPose, Recovery,

@@ -119,7 +119,8 @@ where
         let ekf = self.slam.ekf();
         let c = ekf.covariance();
         let mut out = Vec::new();
-        for info in self.slam.landmark_infos() {
+        // (In compressed mode, only the open area's landmarks.)
+        for info in self.slam.landmark_infos().filter(|i| ekf.contains(i.id)) {
             let range = ekf.block_range(info.id)?;
             let l = SVector::<f64, L>::from_column_slice(ekf.block_mean(info.id)?);
             let lin = match sensor.linearize(setting, &pose, &l) {

@@ -136,4 +136,10 @@ pub struct StepReport {
     /// are in [`matched`](Self::matched); the others are in
     /// [`gated_out`](Self::gated_out)).
     pub consensus_rescued: usize,
+    /// Observations (indices) of mapped landmarks outside the open local area (compressed
+    /// mode, [`CompressedConfig`](crate::CompressedConfig)): not used, not buffered.
+    pub outside_area: Vec<usize>,
+    /// Whether the step began with a global update (compressed mode: the robot had left
+    /// its area).
+    pub global_update: bool,
 }

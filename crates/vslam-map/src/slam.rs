@@ -141,8 +141,9 @@ where
     ///
     /// # Errors
     /// Only when the prediction cannot be made — `control` or `dt` unusable, the motion
-    /// model refusing to linearize, a predicted covariance that is not finite — and the
-    /// pipeline is then unchanged. Problems with single observations are reported in
+    /// model refusing to linearize, a predicted covariance that is not finite — or, in
+    /// compressed mode, when the estimator refuses the global update that leaving an area
+    /// makes; the pipeline is then unchanged. Problems with single observations are reported in
     /// [`StepReport::rejected`] and leave everything else untouched.
     pub fn step(
         &mut self,
@@ -150,6 +151,7 @@ where
         dt: f64,
         observations: &[Measurement<O::Setting, Z>],
     ) -> Result<StepReport, MapError> {
+        self.sync_area()?;
         let ctx = Context::new(&self.sensor, &self.config, self.gate);
         let (state, buffer, lin) = (&mut self.state, &mut self.buffer, &mut self.lin);
         predict::run(state, &self.motion, control, dt)?;
@@ -161,8 +163,7 @@ where
             matches = associate::run(ctx, state, observations, &usable, lin, r.at.as_ref());
             matches.exclude(lin, &r.outliers);
         }
-        let fault_suspected = recovered.is_some();
-        let test = ctx.config.consensus.as_ref();
+        let (test, fault_suspected) = (ctx.config.consensus.as_ref(), recovered.is_some());
         let held_out = consensus::screen(test, &state.ekf, &mut matches, lin, fault_suspected);
         let updated = update::run(ctx, state, observations, &matches.matched, lin, &held_out);
         let gated = [matches.gated.as_slice(), &updated.gated].concat();
@@ -182,6 +183,19 @@ where
                 fault_suspected,
             },
         ))
+    }
+
+    /// In compressed mode, closes the area the robot has left (noting the step it closed
+    /// at) and opens one where it is (see `area.rs`).
+    fn sync_area(&mut self) -> Result<(), MapError> {
+        let (sensor, config) = (&self.sensor, self.config.compressed.as_ref());
+        if self
+            .state
+            .sync_area(config, |l| plane_point::<O, Z, L>(sensor, l))?
+        {
+            self.state.area_closed_at = Some(self.state.step + 1);
+        }
+        Ok(())
     }
 
     /// What the map expects the sensor to see at the step `control` over `dt` would make,
@@ -211,9 +225,23 @@ where
         &self.sensor
     }
 
-    /// The filter (mean, covariance, layout).
+    /// The filter (mean, covariance, layout). In compressed mode
+    /// ([`SlamConfig::compressed`]) while an area is open, it is the area's local filter
+    /// (the robot, the pose clones, the area's landmarks and the area's tracker block);
+    /// [`synchronize`](Self::synchronize) first for the full one.
     pub fn ekf(&self) -> &Ekf {
         &self.state.ekf
+    }
+
+    /// In compressed mode, closes the open area (the global update, one pass over the
+    /// full covariance): afterwards [`ekf`](Self::ekf) is the full filter, up to date,
+    /// until the next step opens a new area. Returns whether an area was open; without
+    /// compressed mode it does nothing.
+    ///
+    /// # Errors
+    /// The estimator's refusal of the global update; nothing changes then.
+    pub fn synchronize(&mut self) -> Result<bool, MapError> {
+        self.state.close_area()
     }
 
     /// The buffer of unmatched observations.
@@ -282,10 +310,10 @@ where
             .landmarks
             .get(&id)
             .ok_or(MapError::UnknownLandmark(id))?;
-        let mean = SVector::<f64, L>::from_column_slice(self.state.ekf.block_mean(id)?);
-        let range = self.state.ekf.block_range(id)?;
-        let c = self.state.ekf.covariance();
-        let cov = SMatrix::<f64, L, L>::from_fn(|i, j| c[(range.start + i, range.start + j)]);
+        // Exact outside an open area too (compressed mode): see `area.rs`.
+        let (mean, c) = self.state.landmark_estimate(id)?;
+        let mean = SVector::<f64, L>::from_column_slice(&mean);
+        let cov = SMatrix::<f64, L, L>::from_fn(|i, j| c[(i, j)]);
         Ok(MappedLandmark { info, mean, cov })
     }
 
@@ -366,7 +394,20 @@ impl StepReport {
             parameters_held: updated.parameters_held,
             consensus_hypotheses: s.matches.hypotheses,
             consensus_held_out: s.matches.held_out.len(),
+            outside_area: s.matches.outside_area,
+            global_update: state.area_closed_at == Some(state.step),
             consensus_rescued: updated.rescued,
         }
     }
+}
+
+/// A landmark's point in the plane, for choosing a local area (`None`: no point).
+fn plane_point<O: InverseModel<Z, L>, const Z: usize, const L: usize>(
+    sensor: &O,
+    mean: &[f64],
+) -> Option<[f64; 2]> {
+    (mean.len() == L)
+        .then(|| SVector::<f64, L>::from_column_slice(mean))
+        .and_then(|l| sensor.landmark_point(&l))
+        .map(|(p, _)| [p[0], p[1]])
 }

@@ -51,6 +51,11 @@ pub(crate) struct MapState<const R: usize> {
     /// Until when (exclusive) they are held after a suspected fault (see
     /// `FaultRecovery::calibration_hold_s`).
     pub(crate) parameters_held_until: Option<f64>,
+    /// The full filter while a local area is open (`ekf` is then the area's filter; see
+    /// `area.rs`).
+    pub(crate) parked: Option<Box<crate::area::Parked>>,
+    /// The step (numbered as `step` after it) that began by closing an area.
+    pub(crate) area_closed_at: Option<u64>,
 }
 
 impl<const R: usize> MapState<R> {
@@ -86,6 +91,8 @@ impl<const R: usize> MapState<R> {
             gated_streak: 0,
             parameters: parameters.to_vec(),
             parameters_held_until: None,
+            parked: None,
+            area_closed_at: None,
         })
     }
 
@@ -211,6 +218,10 @@ impl<const R: usize> MapState<R> {
             .landmarks
             .get(&id)
             .ok_or(MapError::UnknownLandmark(id))?;
+        if !self.ekf.contains(id) {
+            // Outside the open area: in the full filter, brought up to date first.
+            self.close_area()?;
+        }
         self.ekf.marginalize(id)?;
         self.landmarks.remove(&id);
         if let Some(g) = &mut self.gauge {

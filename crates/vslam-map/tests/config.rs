@@ -57,6 +57,8 @@ fn everything_changed() -> SlamConfig {
             max_hypotheses: 30,
             inlier_probability: 0.95,
         }),
+        // (With the observability-constrained Jacobians it is refused: see `variants`.)
+        compressed: None,
     }
 }
 
@@ -66,6 +68,14 @@ fn variants() -> Vec<SlamConfig> {
     vec![
         SlamConfig::default(),
         base.clone(),
+        SlamConfig {
+            jacobians: Jacobians::Standard,
+            compressed: Some(vslam_map::CompressedConfig {
+                radius_m: 7.5,
+                leave_m: 0.5,
+            }),
+            ..base.clone()
+        },
         SlamConfig {
             association: Association::NearestNeighbour,
             recovery: Recovery::Off,

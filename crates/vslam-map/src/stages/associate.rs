@@ -42,6 +42,9 @@ pub(crate) struct Matches {
     pub(crate) held_out: Vec<usize>,
     /// Hypotheses the consensus test tried (0: it did not run).
     pub(crate) hypotheses: usize,
+    /// Observations of mapped landmarks outside the open area (compressed mode): not
+    /// used, and not buffered either.
+    pub(crate) outside_area: Vec<usize>,
 }
 
 impl Matches {
@@ -100,6 +103,7 @@ impl Matches {
         let indices = self.matched.iter().map(|m| m.index);
         let indices = indices.chain(self.gated.iter().map(|g| g.0));
         let indices = indices.chain(self.held_out.iter().copied());
+        let indices = indices.chain(self.outside_area.iter().copied());
         for i in indices.chain(self.rejected.iter().map(|r| r.index)) {
             if let Some(t) = taken.get_mut(i) {
                 *t = true;
@@ -189,6 +193,10 @@ where
             let Some(id) = state.landmark_of(m.feature) else {
                 continue;
             };
+            if !state.ekf.contains(id) {
+                out.outside_area.push(i);
+                continue;
+            }
             if let Err(error) = linearize(m, id, lin) {
                 out.rejected.push(Rejection { index: i, error });
                 continue;
@@ -270,8 +278,13 @@ where
             });
         } else if let Some(id) = state.landmark_of(observations[i].feature) {
             // Its feature is mapped but no landmark took it: do not buffer it (that
-            // would duplicate the landmark); report it as gated out.
-            out.gated.push((i, id, f64::INFINITY));
+            // would duplicate the landmark); report it as gated out, or as outside the
+            // open area.
+            if state.ekf.contains(id) {
+                out.gated.push((i, id, f64::INFINITY));
+            } else {
+                out.outside_area.push(i);
+            }
         }
     }
     out
