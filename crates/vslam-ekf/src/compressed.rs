@@ -29,10 +29,10 @@ use faer::{Accum, Mat, MatRef, Par};
 
 use crate::error::{EkfError, Result};
 use crate::filter::{Ekf, Slot, check_finite_mat};
-use crate::kernel::sym_rank_update;
+use crate::kernel::product_update;
 use crate::observations::Observations;
 use crate::precision::{check_bound, gamma};
-use crate::small::{cholesky_into, pivoted_cholesky};
+use crate::small::cholesky_into;
 use crate::types::{Block, BlockId, BlockKind, UpdateReport};
 use crate::validate::check_finite_slice;
 
@@ -397,15 +397,12 @@ impl Ekf {
             }
         }
         check_finite_slice("global update correction", &dx)?;
-        let (u, signs) = passive_correction(self, m.as_ref(), area.psi.as_ref(), &in_area)?;
+        let (a, b) = passive_correction(self, m.as_ref(), area.psi.as_ref(), &in_area)?;
         let added: usize = na - na0;
         self.p.reserve(n + added, false)?;
         // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
-        let threads = self.options.threads;
-        let mut ws = core::mem::take(&mut self.ws.kernel);
-        sym_rank_update(data, ld, np, u.as_ref(), &signs, threads, &mut ws);
-        self.ws.kernel = ws;
+        product_update(data, ld, np, a.as_ref(), b.as_ref(), self.options.threads);
         let q = area.inner.covariance();
         // The area's index of each full index (usize::MAX: outside the area).
         let mut area_index = vec![usize::MAX; n];
@@ -475,42 +472,44 @@ impl Ekf {
     }
 }
 
-/// The global update's correction of P_BB, P ← P − U Uᵀ, from M = P[:, A0] and ψ:
-/// ψ = F Fᵀ (pivoted Cholesky; negative rounding is dropped), U = M F with its A rows
-/// (`in_area`) zero, so that only P_BB changes. Returns U and its signs (all +1)
-/// after checking the variances of B it leaves: the rank-r kernel's rounding,
-/// γ_{r+2} (Pᵢᵢ + ‖Uᵢ‖²) with a factor 4, at most the filter's variance accuracy of the
-/// result (the rounding accumulated in Φ, ψ, η is the area's own, O(n_a) operations per
-/// step, and not in this bound).
+/// The global update's correction of P_BB, P ← P − M ψ Mᵀ, from M = P[:, A0] and ψ, as
+/// the two factors (A, B) = (M ψ, M) with their A0 rows (`in_area`) zero, so that only
+/// P_BB changes, for [`product_update`]. No factorization of ψ (positive semidefinite,
+/// often singular) is needed. Checks first the variances of B it leaves: the product's
+/// rounding, γ_{n_a0+2} (Pᵢᵢ + Σ_c |Aᵢc Bᵢc|) with a factor 4, at most the filter's
+/// variance accuracy of the result (the rounding accumulated in Φ, ψ, η is the area's
+/// own, O(n_a) operations per step, and not in this bound).
 pub(crate) fn passive_correction(
     ekf: &Ekf,
     m: MatRef<'_, f64>,
     psi: MatRef<'_, f64>,
     in_area: &[bool],
-) -> Result<(Mat<f64>, Vec<f64>)> {
+) -> Result<(Mat<f64>, Mat<f64>)> {
     let (n, na0) = (m.nrows(), m.ncols());
-    let p = ekf.p.sym();
-    // ψ = F Fᵀ (pivoted Cholesky; rounding below n·ε of its largest diagonal dropped).
-    let f = pivoted_cholesky(psi, na0 as f64 * f64::EPSILON);
-    let mut u = Mat::<f64>::zeros(n, f.ncols());
-    matmul(u.as_mut(), Accum::Replace, m, f.as_ref(), 1.0, Par::Seq);
+    let mut b = m.to_owned();
     for (i, inside) in in_area.iter().enumerate() {
         if *inside {
-            for c in 0..f.ncols() {
-                u[(i, c)] = 0.0;
+            for c in 0..na0 {
+                b[(i, c)] = 0.0;
             }
         }
     }
-    check_finite_mat("global update factor", u.as_ref())?;
-    let signs = vec![1.0; f.ncols()];
+    let psi = Mat::from_fn(na0, na0, |i, j| 0.5 * (psi[(i, j)] + psi[(j, i)]));
+    let mut a = Mat::<f64>::zeros(n, na0);
+    matmul(a.as_mut(), Accum::Replace, b.as_ref(), psi.as_ref(), 1.0, Par::Seq);
+    check_finite_mat("global update factor", a.as_ref())?;
+    let p = ekf.p.sym();
     let tol = ekf.variance_accuracy;
-    let gm = 4.0 * gamma(u.ncols() + 2);
+    let gm = 4.0 * gamma(na0 + 2);
     for i in (0..n).filter(|&i| !in_area[i]) {
         let before = p[(i, i)];
-        let drop: f64 = (0..u.ncols()).map(|c| u[(i, c)] * u[(i, c)]).sum();
-        check_bound("global update", i, before - drop, gm * (before + drop), tol)?;
+        let (drop, size) = (0..na0).fold((0.0, 0.0), |(d, s), c| {
+            let t = a[(i, c)] * b[(i, c)];
+            (d + t, s + t.abs())
+        });
+        check_bound("global update", i, before - drop, gm * (before + size), tol)?;
     }
-    Ok((u, signs))
+    Ok((a, b))
 }
 
 /// The layout operations a local area needs from its filters.

@@ -1,9 +1,7 @@
 //! Small dense helpers on column-major slices (k×k innovation covariances and their
-//! Cholesky factors), written out so that the update reuses its buffers, and the pivoted
-//! Cholesky factor of a positive semidefinite matrix that the compressed EKF's global
-//! update needs.
+//! Cholesky factors), written out so that the update reuses its buffers.
 
-use faer::{Mat, MatRef};
+use faer::MatRef;
 
 /// Cholesky factor L (lower; the upper part is zeroed) of the symmetric k×k `a` into `l`
 /// (resized to k²); `Err(pivot)` at the first pivot that is not positive and finite.
@@ -65,53 +63,6 @@ pub(crate) fn quadratic_form_inverse(a: MatRef<'_, f64>, y: &[f64]) -> Option<f6
     Some(v.iter().map(|x| x * x).sum())
 }
 
-/// A factor F (n × r, r the numerical rank) with F Fᵀ = A for a symmetric positive
-/// semidefinite A, by Cholesky with diagonal pivoting (LAPACK's `pstrf`, outer-product
-/// form) on the diagonally scaled matrix, so that the result does not depend on the
-/// components' units: each step eliminates the remaining diagonal that is largest
-/// relative to A's own diagonal there, until every one is at most `tol` of it; the
-/// remainder (positive semidefinite up to rounding, each entry (i, j) at most
-/// `tol` √(Aᵢᵢ Aⱼⱼ)) is dropped, negative rounding included. O(n² r). Unlike an
-/// eigendecomposition it cannot fail to converge.
-pub(crate) fn pivoted_cholesky(a: MatRef<'_, f64>, tol: f64) -> Mat<f64> {
-    let n = a.nrows();
-    let mut w = Mat::from_fn(n, n, |i, j| 0.5 * (a[(i, j)] + a[(j, i)]));
-    let diag: Vec<f64> = (0..n).map(|i| w[(i, i)]).collect();
-    let relative = |w: &Mat<f64>, i: usize| {
-        if diag[i] > 0.0 {
-            w[(i, i)] / diag[i]
-        } else {
-            0.0
-        }
-    };
-    let mut left: Vec<usize> = (0..n).collect();
-    let mut cols: Vec<Vec<f64>> = Vec::new();
-    while let Some((at, &p)) = left
-        .iter()
-        .enumerate()
-        .max_by(|x, y| relative(&w, *x.1).total_cmp(&relative(&w, *y.1)))
-    {
-        let d = w[(p, p)];
-        if !(relative(&w, p) > tol && d > 0.0) {
-            break;
-        }
-        left.swap_remove(at);
-        let s = d.sqrt();
-        let mut col = vec![0.0; n];
-        col[p] = s;
-        for &i in &left {
-            col[i] = w[(i, p)] / s;
-        }
-        for &j in &left {
-            for &i in &left {
-                w[(i, j)] -= col[i] * col[j];
-            }
-        }
-        cols.push(col);
-    }
-    Mat::from_fn(n, cols.len(), |i, c| cols[c][i])
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -148,44 +99,6 @@ mod tests {
         assert_eq!(
             cholesky_into(mat![[1.0, 2.0], [2.0, 1.0]].as_ref(), &mut l),
             Err(1)
-        );
-    }
-
-    /// F Fᵀ against A itself for positive semidefinite matrices of every rank, with
-    /// column scales over 12 orders of magnitude; the rank is found; zero gives nothing.
-    #[test]
-    fn pivoted_cholesky_reproduces_positive_semidefinite_matrices() {
-        let mut seed = 7u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        for (n, rank) in [(1, 1), (6, 6), (12, 5), (30, 1), (30, 29)] {
-            let g = Mat::from_fn(n, rank, |_, _| next());
-            let scale: Vec<f64> = (0..n)
-                .map(|i| 10f64.powf(-6.0 + 12.0 * i as f64 / n as f64))
-                .collect();
-            let a = Mat::from_fn(n, n, |i, j| {
-                scale[i] * scale[j] * (0..rank).map(|c| g[(i, c)] * g[(j, c)]).sum::<f64>()
-            });
-            let f = pivoted_cholesky(a.as_ref(), n as f64 * f64::EPSILON);
-            assert_eq!(f.ncols(), rank, "n = {n}");
-            let back = &f * f.transpose();
-            for i in 0..n {
-                for j in 0..n {
-                    let s = (a[(i, i)] * a[(j, j)]).sqrt();
-                    assert!(
-                        (back[(i, j)] - a[(i, j)]).abs() <= 1e-10 * s,
-                        "n = {n} ({i},{j})"
-                    );
-                }
-            }
-        }
-        assert_eq!(
-            pivoted_cholesky(Mat::<f64>::zeros(4, 4).as_ref(), 1e-15).ncols(),
-            0
         );
     }
 }

@@ -120,4 +120,17 @@ fn no_operation_writes_the_upper_triangle() {
     area.update(&obs).unwrap();
     ekf.apply_local(&mut area).unwrap();
     assert_upper_unwritten(&mut ekf, "compressed global update");
+    // An area of `open_area`, with a clone, an insertion and a removal in it.
+    let (mut local, open) = ekf.open_area(&area_ids).unwrap();
+    local.update(&obs).unwrap();
+    let clone = local.clone_block(Block::Robot, 0..D).unwrap();
+    let j = mat(D, D, 42);
+    let added = Mat::<f64>::from_fn(D, D, |i, j| if i == j { 0.1 } else { 0.0 });
+    let sources = [(Block::Id(clone), j.as_ref())];
+    local
+        .insert_landmark(&[1.0; D], &[], &sources, added.as_ref())
+        .unwrap();
+    local.marginalize(area_ids[4]).unwrap();
+    ekf.close_area(&local, &open).unwrap();
+    assert_upper_unwritten(&mut ekf, "closing an area");
 }
