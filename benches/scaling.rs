@@ -19,8 +19,16 @@
 //! rate measured in the same run (the estimator bench's `machine.rs`), on one or two
 //! cores as the run uses.
 //!
-//! Writes `target/bench/scaling.json` and `target/bench/scaling.svg` (time per step
-//! against landmarks mapped, with the bounds), and prints the table.
+//! A second world, the **strip**, is where the compressed EKF should pay: 3 000 landmarks
+//! in x ∈ [−4, 94], y ∈ [−4, 8], z ∈ [0, 3], the default robot driving 60 m down it in
+//! 150 s (waypoints to x = 90), the camera's range 6 m; the full EKF and the compressed
+//! mode (`slam.compressed`, radius 8 m, leave 1.5 m: wider than the range plus the leave,
+//! so both give the same estimate), one thread each (`SCALING_STRIP=0` skips it). The
+//! strip's steps are binned and bounded as above (the bound is the full filter's).
+//!
+//! Writes `target/bench/scaling.json`, `target/bench/scaling.svg` and
+//! `target/bench/scaling-strip.svg` (time per step against landmarks mapped, with the
+//! bounds), and prints the tables.
 
 #![allow(clippy::print_stdout, clippy::print_stderr, missing_docs)]
 
@@ -78,6 +86,33 @@ fn scenario(count: usize, duration: f64, threads: usize, limit: Option<usize>) -
         slam.insert("retire".into(), toml::Value::Table(retire));
     }
     // The default's faults are at 30 s and 75 s: inside any duration ≥ 80 s.
+    Scenario::from_toml_str(&toml::to_string(&t).expect("toml")).expect("scenario")
+}
+
+/// The strip world (see the file's documentation), with or without compressed mode.
+fn strip(compressed: bool) -> Scenario {
+    let mut t: toml::Table = toml::from_str(Scenario::default_toml()).expect("default scenario");
+    t.insert("duration".into(), toml::Value::Float(150.0));
+    let world: toml::Table = toml::from_str(
+        "kind = \"random\"\ncount = 3000\nx = [-4.0, 94.0]\ny = [-4.0, 8.0]\nz = [0.0, 3.0]\n",
+    )
+    .expect("world");
+    t.insert("world".into(), toml::Value::Table(world));
+    let traj = t.get_mut("trajectory").and_then(|v| v.as_table_mut());
+    let waypoints: toml::Table =
+        toml::from_str("w = [[0.0, 0.0], [90.0, 0.0], [90.0, 4.0], [0.0, 4.0]]").expect("path");
+    traj.expect("trajectory")
+        .insert("waypoints".into(), waypoints["w"].clone());
+    let camera = t.get_mut("camera").and_then(|v| v.as_table_mut());
+    camera
+        .expect("camera")
+        .insert("max_range".into(), toml::Value::Float(6.0));
+    if compressed {
+        let slam = t.get_mut("slam").and_then(|v| v.as_table_mut());
+        let area: toml::Table = toml::from_str("radius_m = 8.0\nleave_m = 1.5").expect("area");
+        slam.expect("slam")
+            .insert("compressed".into(), toml::Value::Table(area));
+    }
     Scenario::from_toml_str(&toml::to_string(&t).expect("toml")).expect("scenario")
 }
 
@@ -144,7 +179,7 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
-fn plot(path: &PathBuf, series: &[(&str, Vec<Bin>)]) {
+fn plot(path: &PathBuf, title: &str, series: &[(&str, Vec<Bin>)]) {
     let xmax = series
         .iter()
         .flat_map(|(_, b)| b.iter().map(|x| x.from + BIN))
@@ -157,10 +192,7 @@ fn plot(path: &PathBuf, series: &[(&str, Vec<Bin>)]) {
     let root = SVGBackend::new(path, (760, 460)).into_drawing_area();
     root.fill(&WHITE).expect("svg");
     let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "Pipeline step time against landmarks mapped",
-            ("sans-serif", 18),
-        )
+        .caption(title, ("sans-serif", 18))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(56)
@@ -198,6 +230,51 @@ fn plot(path: &PathBuf, series: &[(&str, Vec<Bin>)]) {
     root.present().expect("svg");
 }
 
+/// Prints each run's table and adds its bins to `json` (under `world`); returns the
+/// series to plot.
+fn table<'a>(
+    runs: &'a [Run],
+    mc1: Machine,
+    mc2: Machine,
+    world: &str,
+    json: &mut Vec<serde_json::Value>,
+) -> Vec<(&'a str, Vec<Bin>)> {
+    let mut series = Vec::new();
+    for r in runs {
+        let mc = if r.threads > 1 { mc2 } else { mc1 };
+        let b = bins(r, mc);
+        println!(
+            "{}: {} landmarks mapped at the end, {:.1} ms/step ({} ms CPU)",
+            r.name,
+            r.mapped,
+            r.ms_per_step,
+            r.cpu_ms_per_step
+                .map_or("n/a".into(), |c| format!("{c:.1}"))
+        );
+        println!("  mapped ≥   steps   median ms   bound ms   ratio");
+        for &Bin {
+            from: c,
+            median_s: t,
+            bound_s: bd,
+            steps: k,
+        } in &b
+        {
+            println!(
+                "  {c:>8} {k:>7} {:>11.2} {:>10.2} {:>7.2}",
+                t * 1e3,
+                bd * 1e3,
+                t / bd
+            );
+            json.push(serde_json::json!({
+                "world": world, "run": r.name, "threads": r.threads, "landmarks_mapped": c, "steps": k,
+                "median_s": t, "bound_s": bd,
+            }));
+        }
+        series.push((r.name, b));
+    }
+    series
+}
+
 fn main() {
     let env = |k: &str, d: f64| {
         std::env::var(k)
@@ -229,40 +306,17 @@ fn main() {
         mc2.bandwidth / 1e9,
         mc2.flops / 1e9
     );
-    let mut series = Vec::new();
     let mut json = Vec::new();
-    for r in &runs {
-        let mc = if r.threads > 1 { mc2 } else { mc1 };
-        let b = bins(r, mc);
-        println!(
-            "{}: {} landmarks mapped at the end, {:.1} ms/step ({} ms CPU)",
-            r.name,
-            r.mapped,
-            r.ms_per_step,
-            r.cpu_ms_per_step
-                .map_or("n/a".into(), |c| format!("{c:.1}"))
-        );
-        println!("  mapped ≥   steps   median ms   bound ms   ratio");
-        for &Bin {
-            from: c,
-            median_s: t,
-            bound_s: bd,
-            steps: k,
-        } in &b
-        {
-            println!(
-                "  {c:>8} {k:>7} {:>11.2} {:>10.2} {:>7.2}",
-                t * 1e3,
-                bd * 1e3,
-                t / bd
-            );
-            json.push(serde_json::json!({
-                "run": r.name, "threads": r.threads, "landmarks_mapped": c, "steps": k,
-                "median_s": t, "bound_s": bd,
-            }));
-        }
-        series.push((r.name, b));
-    }
+    let series = table(&runs, mc1, mc2, "box", &mut json);
+    let strip_runs = if env("SCALING_STRIP", 1.0) > 0.0 {
+        vec![
+            run("strip, full EKF", &strip(false), 1),
+            run("strip, compressed (8 m, 1.5 m)", &strip(true), 1),
+        ]
+    } else {
+        Vec::new()
+    };
+    let strip_series = table(&strip_runs, mc1, mc2, "strip", &mut json);
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench");
     std::fs::create_dir_all(&dir).expect("target/bench");
     let doc = serde_json::json!({
@@ -278,7 +332,18 @@ fn main() {
         serde_json::to_string_pretty(&doc).expect("json"),
     )
     .expect("scaling.json");
-    plot(&dir.join("scaling.svg"), &series);
+    plot(
+        &dir.join("scaling.svg"),
+        "Pipeline step time against landmarks mapped",
+        &series,
+    );
+    if !strip_series.is_empty() {
+        plot(
+            &dir.join("scaling-strip.svg"),
+            "The strip: full EKF and compressed mode",
+            &strip_series,
+        );
+    }
     eprintln!(
         "scaling bench: wrote {} and scaling.svg",
         dir.join("scaling.json").display()
