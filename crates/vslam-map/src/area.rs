@@ -21,6 +21,12 @@ use crate::state::MapState;
 use crate::{LandmarkId, MapError};
 
 /// The compressed mode's options (off unless given: `SlamConfig::compressed`).
+///
+/// Keep `radius_m` above the sensor's range plus `leave_m`: a landmark outside the area
+/// that comes into view is not used until the next area, and a front end that does not
+/// label its features (images) then maps it again. The default room from rendered images
+/// with `radius_m = 4, leave_m = 1` (the camera sees 9 m) ended with 91 duplicate
+/// landmarks instead of 4.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CompressedConfig {
