@@ -496,7 +496,14 @@ pub(crate) fn passive_correction(
     }
     let psi = Mat::from_fn(na0, na0, |i, j| 0.5 * (psi[(i, j)] + psi[(j, i)]));
     let mut a = Mat::<f64>::zeros(n, na0);
-    matmul(a.as_mut(), Accum::Replace, b.as_ref(), psi.as_ref(), 1.0, Par::Seq);
+    matmul(
+        a.as_mut(),
+        Accum::Replace,
+        b.as_ref(),
+        psi.as_ref(),
+        1.0,
+        Par::Seq,
+    );
     check_finite_mat("global update factor", a.as_ref())?;
     let p = ekf.p.sym();
     let tol = ekf.variance_accuracy;
