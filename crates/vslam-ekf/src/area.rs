@@ -41,6 +41,16 @@ pub(crate) fn tracker_range(
         .map_or(0..0, |s| s.offset..s.offset + s.dim)
 }
 
+/// A block's mean and covariance, read from outside an area
+/// ([`Area::passive_block`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BlockEstimate {
+    /// The block's mean.
+    pub mean: Vec<f64>,
+    /// Its covariance (d × d).
+    pub cov: Mat<f64>,
+}
+
 /// What [`Ekf::close_area`] needs to bring a full filter up to date from the local
 /// filter [`Ekf::open_area`] made: the full filter's revision, the area's starting
 /// components, and the tracker's id.
@@ -100,33 +110,46 @@ impl Area {
 
     /// The exact current mean and covariance of a block outside the area, without closing
     /// it: x_b(0) + P_{b,A0}(0) η and P_bb(0) − P_{b,A0}(0) ψ P_{A0,b}(0), from the full
-    /// filter `full` (unchanged since opening) and the area's `local` filter. O(d · n_a0²).
+    /// filter `full` (unchanged since opening) and the area's `local` filter. O(n_a0²);
+    /// for many blocks, [`passive_blocks`](Self::passive_blocks) reads ψ once.
     ///
     /// # Errors
     /// [`EkfError::StaleArea`] as for [`Ekf::close_area`]; [`EkfError::UnknownBlock`] for
     /// a block `full` does not have; [`EkfError::DuplicateBlock`] for a block of the area
     /// (read it from `local`).
-    pub fn passive_block(
+    pub fn passive_block(&self, full: &Ekf, local: &Ekf, id: BlockId) -> Result<BlockEstimate> {
+        let mut one = self.passive_blocks(full, local, &[id])?;
+        Ok(one.remove(0))
+    }
+
+    /// [`passive_block`](Self::passive_block) of each of `ids`, in order: O(n_a0²) once
+    /// and O(d · n_a0 · Σd) for the blocks.
+    ///
+    /// # Errors
+    /// As [`passive_block`](Self::passive_block), for the first block that fails.
+    pub fn passive_blocks(
         &self,
         full: &Ekf,
         local: &Ekf,
-        id: BlockId,
-    ) -> Result<(Vec<f64>, Mat<f64>)> {
+        ids: &[BlockId],
+    ) -> Result<Vec<BlockEstimate>> {
         let t = self.check(full, local)?;
-        if self.blocks.binary_search(&id).is_ok() {
-            return Err(EkfError::DuplicateBlock(id));
+        let mut rows = Vec::new();
+        let mut ranges = Vec::with_capacity(ids.len());
+        for &id in ids {
+            if self.blocks.binary_search(&id).is_ok() {
+                return Err(EkfError::DuplicateBlock(id));
+            }
+            let b = full.block_range(id)?;
+            ranges.push(rows.len()..rows.len() + b.len());
+            rows.extend(b);
         }
-        let b = full.block_range(id)?;
         let (p, q) = (full.p.sym(), local.covariance());
         let na0 = self.a0.len();
-        let m = Mat::from_fn(b.len(), na0, |i, j| p[(b.start + i, self.a0[j])]);
-        let eta = &local.x[t.clone()];
-        let mean = (0..b.len())
-            .map(|i| full.x[b.start + i] + (0..na0).map(|j| m[(i, j)] * eta[j]).sum::<f64>())
-            .collect();
-        // P_TT = −ψ: P_bb + M P_TT Mᵀ.
+        // M = P[rows, A0](0); P_TT = −ψ, so P_bb = P_bb(0) + (M P_TT Mᵀ)_bb.
+        let m = Mat::from_fn(rows.len(), na0, |i, j| p[(rows[i], self.a0[j])]);
         let psi_neg = Mat::from_fn(na0, na0, |i, j| q[(t.start + i, t.start + j)]);
-        let mut mp = Mat::<f64>::zeros(b.len(), na0);
+        let mut mp = Mat::<f64>::zeros(rows.len(), na0);
         matmul(
             mp.as_mut(),
             Accum::Replace,
@@ -135,17 +158,27 @@ impl Area {
             1.0,
             Par::Seq,
         );
-        let mut cov = Mat::from_fn(b.len(), b.len(), |i, j| p[(b.start + i, b.start + j)]);
-        matmul(
-            cov.as_mut(),
-            Accum::Add,
-            mp.as_ref(),
-            m.transpose(),
-            1.0,
-            Par::Seq,
-        );
-        let cov = Mat::from_fn(b.len(), b.len(), |i, j| 0.5 * (cov[(i, j)] + cov[(j, i)]));
-        Ok((mean, cov))
+        let eta = &local.x[t];
+        let mut out = Vec::with_capacity(ids.len());
+        for r in ranges {
+            let d = r.len();
+            let mean = r
+                .clone()
+                .map(|i| full.x[rows[i]] + (0..na0).map(|j| m[(i, j)] * eta[j]).sum::<f64>())
+                .collect();
+            let mut cov = Mat::from_fn(d, d, |i, j| p[(rows[r.start + i], rows[r.start + j])]);
+            matmul(
+                cov.as_mut(),
+                Accum::Add,
+                mp.as_ref().subrows(r.start, d),
+                m.as_ref().subrows(r.start, d).transpose(),
+                1.0,
+                Par::Seq,
+            );
+            let cov = Mat::from_fn(d, d, |i, j| 0.5 * (cov[(i, j)] + cov[(j, i)]));
+            out.push(BlockEstimate { mean, cov });
+        }
+        Ok(out)
     }
 
     /// The tracker's range in `local`, after checking that `full` and `local` are this

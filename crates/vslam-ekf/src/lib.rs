@@ -176,7 +176,7 @@ mod update;
 mod upper_tests;
 mod validate;
 
-pub use area::Area;
+pub use area::{Area, BlockEstimate};
 pub use compressed::LocalArea;
 pub use consider::Held;
 pub use covariance::Covariance;

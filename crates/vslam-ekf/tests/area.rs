@@ -217,7 +217,8 @@ fn every_operation_in_an_area_equals_the_full_filter_after_closing() {
             assert_marginals_agree(&local, &full, &blocks);
         }
         // A block outside the area is read exactly without closing.
-        let (mean, cov) = area.passive_block(&compressed, &local, ids[30]).unwrap();
+        let vslam_ekf::BlockEstimate { mean, cov } =
+            area.passive_block(&compressed, &local, ids[30]).unwrap();
         let want = full.marginal_covariance(&[Block::Id(ids[30])]).unwrap();
         for i in 0..3 {
             let w = full.block_mean(ids[30]).unwrap()[i];

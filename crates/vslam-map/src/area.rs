@@ -15,7 +15,7 @@
 //! workspace root).
 
 use serde::{Deserialize, Serialize};
-use vslam_ekf::{Area, BlockKind, Ekf};
+use vslam_ekf::{Area, BlockEstimate, BlockKind, Ekf};
 
 use crate::state::MapState;
 use crate::{LandmarkId, MapError};
@@ -157,16 +157,26 @@ impl<const R: usize> MapState<R> {
         Ok(closed)
     }
 
+    /// The means and covariances of landmarks outside the open area, read exactly from
+    /// the parked full filter and the area (ψ once); empty without an open area.
+    pub(crate) fn passive_estimates(
+        &self,
+        ids: &[LandmarkId],
+    ) -> Result<Vec<BlockEstimate>, MapError> {
+        match &self.parked {
+            Some(p) if !ids.is_empty() => Ok(p.area.passive_blocks(&p.full, &self.ekf, ids)?),
+            _ => Ok(Vec::new()),
+        }
+    }
+
     /// The mean and covariance of a mapped landmark: from the filter, or — outside an
     /// open area — read exactly from the parked full filter and the area.
-    pub(crate) fn landmark_estimate(
-        &self,
-        id: LandmarkId,
-    ) -> Result<(Vec<f64>, faer::Mat<f64>), MapError> {
+    pub(crate) fn landmark_estimate(&self, id: LandmarkId) -> Result<BlockEstimate, MapError> {
         if let (false, Some(p)) = (self.ekf.contains(id), &self.parked) {
             return Ok(p.area.passive_block(&p.full, &self.ekf, id)?);
         }
         let cov = self.ekf.marginal_covariance(&[vslam_ekf::Block::Id(id)])?;
-        Ok((self.ekf.block_mean(id)?.to_vec(), cov))
+        let mean = self.ekf.block_mean(id)?.to_vec();
+        Ok(BlockEstimate { mean, cov })
     }
 }

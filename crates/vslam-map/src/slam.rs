@@ -311,18 +311,33 @@ where
             .get(&id)
             .ok_or(MapError::UnknownLandmark(id))?;
         // Exact outside an open area too (compressed mode): see `area.rs`.
-        let (mean, c) = self.state.landmark_estimate(id)?;
-        let mean = SVector::<f64, L>::from_column_slice(&mean);
-        let cov = SMatrix::<f64, L, L>::from_fn(|i, j| c[(i, j)]);
+        let e = self.state.landmark_estimate(id)?;
+        let mean = SVector::<f64, L>::from_column_slice(&e.mean);
+        let cov = SMatrix::<f64, L, L>::from_fn(|i, j| e.cov[(i, j)]);
         Ok(MappedLandmark { info, mean, cov })
     }
 
     /// Every landmark's estimate, in id order.
     pub fn landmarks(&self) -> Vec<MappedLandmark<L>> {
-        self.state
-            .landmarks
-            .keys()
-            .filter_map(|&id| self.landmark(id).ok())
+        // Those outside an open area (compressed mode) are read together (ψ once).
+        let state = &self.state;
+        let outside: Vec<LandmarkId> = (state.landmarks.keys().copied())
+            .filter(|&id| !state.ekf.contains(id))
+            .collect();
+        let mut read: std::collections::HashMap<_, _> = state
+            .passive_estimates(&outside)
+            .map(|v| outside.iter().copied().zip(v).collect())
+            .unwrap_or_default();
+        (state.landmarks.iter())
+            .filter_map(|(&id, &info)| {
+                let e = match read.remove(&id) {
+                    Some(e) => e,
+                    None => state.landmark_estimate(id).ok()?,
+                };
+                let mean = SVector::<f64, L>::from_column_slice(&e.mean);
+                let cov = SMatrix::<f64, L, L>::from_fn(|i, j| e.cov[(i, j)]);
+                Some(MappedLandmark { info, mean, cov })
+            })
             .collect()
     }
 
