@@ -508,13 +508,19 @@ pub(crate) fn passive_correction(
     let p = ekf.p.sym();
     let tol = ekf.variance_accuracy;
     let gm = 4.0 * gamma(na0 + 2);
+    // Σ_c Aᵢc Bᵢc and Σ_c |Aᵢc Bᵢc|, column by column (A and B are column-major).
+    let (mut drop, mut size) = (vec![0.0; n], vec![0.0; n]);
+    for c in 0..na0 {
+        let (ac, bc) = (a.col(c), b.col(c));
+        for i in 0..n {
+            let t = ac[i] * bc[i];
+            drop[i] += t;
+            size[i] += t.abs();
+        }
+    }
     for i in (0..n).filter(|&i| !in_area[i]) {
         let before = p[(i, i)];
-        let (drop, size) = (0..na0).fold((0.0, 0.0), |(d, s), c| {
-            let t = a[(i, c)] * b[(i, c)];
-            (d + t, s + t.abs())
-        });
-        check_bound("global update", i, before - drop, gm * (before + size), tol)?;
+        check_bound("global update", i, before - drop[i], gm * (before + size[i]), tol)?;
     }
     Ok((a, b))
 }
