@@ -27,7 +27,7 @@ use faer::{Accum, Mat, Par};
 use crate::compressed::{next_revision, passive_correction};
 use crate::error::{EkfError, Result};
 use crate::filter::{Ekf, Slot, check_finite_mat};
-use crate::kernel::product_update;
+use crate::kernel::sym_rank_update;
 use crate::types::{BlockId, BlockKind};
 use crate::validate::check_finite_slice;
 
@@ -330,13 +330,16 @@ impl Ekf {
             }
         }
         check_finite_slice("global update correction", &dx)?;
-        let (a, b) = passive_correction(self, m.as_ref(), psi.as_ref(), &in_a0)?;
+        let (u, signs) = passive_correction(self, m.as_ref(), psi.as_ref(), &in_a0)?;
         let d_added: usize = added_slots.iter().map(|s| s.dim).sum();
         self.p.reserve(n + d_added, false)?;
 
         // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
-        product_update(data, ld, np, a.as_ref(), b.as_ref(), self.options.threads);
+        let mut ws = core::mem::take(&mut self.ws.kernel);
+        let threads = self.options.threads;
+        sym_rank_update(data, ld, np, u.as_ref(), &signs, threads, &mut ws);
+        self.ws.kernel = ws;
         // The local position of each full index in the area (usize::MAX: B or removed).
         let mut local_of = vec![usize::MAX; n];
         for (a, f) in full_of.iter().enumerate() {

@@ -29,10 +29,10 @@ use faer::{Accum, Mat, MatRef, Par};
 
 use crate::error::{EkfError, Result};
 use crate::filter::{Ekf, Slot, check_finite_mat};
-use crate::kernel::product_update;
+use crate::kernel::sym_rank_update;
 use crate::observations::Observations;
 use crate::precision::{check_bound, gamma};
-use crate::small::cholesky_into;
+use crate::small::{cholesky_into, pivoted_cholesky};
 use crate::types::{Block, BlockId, BlockKind, UpdateReport};
 use crate::validate::check_finite_slice;
 
@@ -397,12 +397,22 @@ impl Ekf {
             }
         }
         check_finite_slice("global update correction", &dx)?;
-        let (a, b) = passive_correction(self, m.as_ref(), area.psi.as_ref(), &in_area)?;
+        let (u, signs) = passive_correction(self, m.as_ref(), area.psi.as_ref(), &in_area)?;
         let added: usize = na - na0;
         self.p.reserve(n + added, false)?;
         // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
-        product_update(data, ld, np, a.as_ref(), b.as_ref(), self.options.threads);
+        let mut ws = core::mem::take(&mut self.ws.kernel);
+        sym_rank_update(
+            data,
+            ld,
+            np,
+            u.as_ref(),
+            &signs,
+            self.options.threads,
+            &mut ws,
+        );
+        self.ws.kernel = ws;
         let q = area.inner.covariance();
         // The area's index of each full index (usize::MAX: outside the area).
         let mut area_index = vec![usize::MAX; n];
@@ -472,57 +482,53 @@ impl Ekf {
     }
 }
 
-/// The global update's correction of P_BB, P ← P − M ψ Mᵀ, from M = P[:, A0] and ψ, as
-/// the two factors (A, B) = (M ψ, M) with their A0 rows (`in_area`) zero, so that only
-/// P_BB changes, for [`product_update`]. No factorization of ψ (positive semidefinite,
-/// often singular) is needed. Checks first the variances of B it leaves: the product's
-/// rounding, γ_{n_a0+2} (Pᵢᵢ + Σ_c |Aᵢc Bᵢc|) with a factor 4, at most the filter's
-/// variance accuracy of the result (the rounding accumulated in Φ, ψ, η is the area's
-/// own, O(n_a) operations per step, and not in this bound).
+/// The global update's correction of P_BB, P ← P − U Uᵀ, from M = P[:, A0] and ψ:
+/// ψ = F Fᵀ by pivoted Cholesky (rank-revealing, so U has ψ's numerical rank r of
+/// columns, and it cannot fail to converge as the eigendecomposition did; rounding below
+/// n_a0·ε of each diagonal dropped), U = M F with its A rows (`in_area`) zero, so that
+/// only P_BB changes. Returns U and its signs (all +1) after checking the variances of B
+/// it leaves: the rank-r kernel's rounding, γ_{r+2} (Pᵢᵢ + ‖Uᵢ‖²) with a factor 4, at most
+/// the filter's variance accuracy of the result (the rounding accumulated in Φ, ψ, η is
+/// the area's own, O(n_a) operations per step, and not in this bound). O(n_a0² r + n n_a0 r).
 pub(crate) fn passive_correction(
     ekf: &Ekf,
     m: MatRef<'_, f64>,
     psi: MatRef<'_, f64>,
     in_area: &[bool],
-) -> Result<(Mat<f64>, Mat<f64>)> {
+) -> Result<(Mat<f64>, Vec<f64>)> {
     let (n, na0) = (m.nrows(), m.ncols());
-    let mut b = m.to_owned();
+    let f = pivoted_cholesky(psi, na0 as f64 * f64::EPSILON);
+    let r = f.ncols();
+    let mut u = Mat::<f64>::zeros(n, r);
+    matmul(u.as_mut(), Accum::Replace, m, f.as_ref(), 1.0, Par::Seq);
     for (i, inside) in in_area.iter().enumerate() {
         if *inside {
-            for c in 0..na0 {
-                b[(i, c)] = 0.0;
+            for c in 0..r {
+                u[(i, c)] = 0.0;
             }
         }
     }
-    let psi = Mat::from_fn(na0, na0, |i, j| 0.5 * (psi[(i, j)] + psi[(j, i)]));
-    let mut a = Mat::<f64>::zeros(n, na0);
-    matmul(
-        a.as_mut(),
-        Accum::Replace,
-        b.as_ref(),
-        psi.as_ref(),
-        1.0,
-        Par::Seq,
-    );
-    check_finite_mat("global update factor", a.as_ref())?;
-    let p = ekf.p.sym();
-    let tol = ekf.variance_accuracy;
-    let gm = 4.0 * gamma(na0 + 2);
-    // Σ_c Aᵢc Bᵢc and Σ_c |Aᵢc Bᵢc|, column by column (A and B are column-major).
-    let (mut drop, mut size) = (vec![0.0; n], vec![0.0; n]);
-    for c in 0..na0 {
-        let (ac, bc) = (a.col(c), b.col(c));
-        for i in 0..n {
-            let t = ac[i] * bc[i];
-            drop[i] += t;
-            size[i] += t.abs();
+    check_finite_mat("global update factor", u.as_ref())?;
+    // ‖Uᵢ‖², column by column (U is column-major).
+    let mut drop = vec![0.0; n];
+    for c in 0..r {
+        for (d, x) in drop.iter_mut().zip(u.col(c).iter()) {
+            *d += x * x;
         }
     }
+    let p = ekf.p.sym();
+    let (tol, gm) = (ekf.variance_accuracy, 4.0 * gamma(r + 2));
     for i in (0..n).filter(|&i| !in_area[i]) {
         let before = p[(i, i)];
-        check_bound("global update", i, before - drop[i], gm * (before + size[i]), tol)?;
+        check_bound(
+            "global update",
+            i,
+            before - drop[i],
+            gm * (before + drop[i]),
+            tol,
+        )?;
     }
-    Ok((a, b))
+    Ok((u, vec![1.0; r]))
 }
 
 /// The layout operations a local area needs from its filters.

@@ -297,26 +297,6 @@ pub(crate) fn tiled_update(
     tiled_block(pm, u, v, pieces.max(1));
 }
 
-/// The lower triangle of the n×n matrix in `p` (leading dimension `ld`) −= A Bᵀ, for
-/// A, B (n × r) whose product is symmetric (the compressed EKF's P_BA ψ P_AB, as
-/// (M ψ, M)): the tiled kernel's tiles, on `threads` pieces of work when n is large
-/// (bit-for-bit the same for any number). Nothing above the diagonal is written.
-pub(crate) fn product_update(
-    p: &mut [f64],
-    ld: usize,
-    n: usize,
-    a: MatRef<'_, f64>,
-    b: MatRef<'_, f64>,
-    threads: usize,
-) {
-    if a.ncols() == 0 || n == 0 {
-        return;
-    }
-    let pieces = if n >= PAR_MIN_DIM { threads.max(1) } else { 1 };
-    let pm = MatMut::from_column_major_slice_with_stride_mut(p, n, n, ld);
-    tiled_block(pm, a, b, pieces);
-}
-
 /// The tiles of one diagonal block (its origin on the tile grid): split in two halves
 /// along the grid, the two diagonal halves and the two halves of the off-diagonal part
 /// below them go to two pieces of work.

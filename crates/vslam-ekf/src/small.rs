@@ -1,7 +1,9 @@
 //! Small dense helpers on column-major slices (k×k innovation covariances and their
-//! Cholesky factors), written out so that the update reuses its buffers.
+//! Cholesky factors), written out so that the update reuses its buffers, and the pivoted
+//! Cholesky factor of a positive semidefinite matrix that the compressed EKF's global
+//! update needs.
 
-use faer::MatRef;
+use faer::{Mat, MatRef};
 
 /// Cholesky factor L (lower; the upper part is zeroed) of the symmetric k×k `a` into `l`
 /// (resized to k²); `Err(pivot)` at the first pivot that is not positive and finite.
@@ -63,6 +65,77 @@ pub(crate) fn quadratic_form_inverse(a: MatRef<'_, f64>, y: &[f64]) -> Option<f6
     Some(v.iter().map(|x| x * x).sum())
 }
 
+/// A factor F (n × r, r the numerical rank) with F Fᵀ = A for a symmetric positive
+/// semidefinite A, by Cholesky with diagonal pivoting (LAPACK's `pstrf`, right-looking)
+/// on the diagonally scaled matrix, so that the result does not depend on the
+/// components' units: each step eliminates the remaining diagonal that is largest
+/// relative to A's own diagonal there, until every one is at most `tol` of it; the
+/// remainder (positive semidefinite up to rounding, each entry (i, j) at most
+/// `tol` √(Aᵢᵢ Aⱼⱼ)) is dropped, negative rounding included. O(n² r). Unlike an
+/// eigendecomposition it cannot fail to converge.
+pub(crate) fn pivoted_cholesky(a: MatRef<'_, f64>, tol: f64) -> Mat<f64> {
+    let n = a.nrows();
+    // W: the symmetric working matrix, column-major, rows and columns permuted as the
+    // pivots are taken (`perm[i]`: A's index of W's row i).
+    let mut w: Vec<f64> = (0..n * n)
+        .map(|e| {
+            let (i, j) = (e % n, e / n);
+            0.5 * (a[(i, j)] + a[(j, i)])
+        })
+        .collect();
+    let mut perm: Vec<usize> = (0..n).collect();
+    let diag: Vec<f64> = (0..n).map(|i| w[i * n + i]).collect();
+    let relative = |w: &[f64], perm: &[usize], i: usize| {
+        let d = diag[perm[i]];
+        if d > 0.0 { w[i * n + i] / d } else { 0.0 }
+    };
+    let mut cols: Vec<Vec<f64>> = Vec::new();
+    for k in 0..n {
+        let Some(p) =
+            (k..n).max_by(|&x, &y| relative(&w, &perm, x).total_cmp(&relative(&w, &perm, y)))
+        else {
+            break;
+        };
+        if !(relative(&w, &perm, p) > tol && w[p * n + p] > 0.0) {
+            break;
+        }
+        if p != k {
+            // Symmetric swap of rows and columns k and p.
+            for c in 0..n {
+                w.swap(c * n + k, c * n + p);
+            }
+            for r in 0..n {
+                w.swap(k * n + r, p * n + r);
+            }
+            perm.swap(k, p);
+            for l in &mut cols {
+                l.swap(k, p);
+            }
+        }
+        let s = w[k * n + k].sqrt();
+        let mut l = vec![0.0; n];
+        l[k] = s;
+        for i in k + 1..n {
+            l[i] = w[k * n + i] / s;
+        }
+        for j in k + 1..n {
+            let lj = l[j];
+            let col = &mut w[j * n + k + 1..j * n + n];
+            for (v, li) in col.iter_mut().zip(&l[k + 1..]) {
+                *v -= li * lj;
+            }
+        }
+        cols.push(l);
+    }
+    let mut f = Mat::<f64>::zeros(n, cols.len());
+    for (c, l) in cols.iter().enumerate() {
+        for (i, &v) in l.iter().enumerate() {
+            f[(perm[i], c)] = v;
+        }
+    }
+    f
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -99,6 +172,44 @@ mod tests {
         assert_eq!(
             cholesky_into(mat![[1.0, 2.0], [2.0, 1.0]].as_ref(), &mut l),
             Err(1)
+        );
+    }
+
+    /// F Fᵀ against A itself for positive semidefinite matrices of every rank, with
+    /// column scales over 12 orders of magnitude; the rank is found; zero gives nothing.
+    #[test]
+    fn pivoted_cholesky_reproduces_positive_semidefinite_matrices() {
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (n, rank) in [(1, 1), (6, 6), (12, 5), (30, 1), (30, 29)] {
+            let g = Mat::from_fn(n, rank, |_, _| next());
+            let scale: Vec<f64> = (0..n)
+                .map(|i| 10f64.powf(-6.0 + 12.0 * i as f64 / n as f64))
+                .collect();
+            let a = Mat::from_fn(n, n, |i, j| {
+                scale[i] * scale[j] * (0..rank).map(|c| g[(i, c)] * g[(j, c)]).sum::<f64>()
+            });
+            let f = pivoted_cholesky(a.as_ref(), n as f64 * f64::EPSILON);
+            assert_eq!(f.ncols(), rank, "n = {n}");
+            let back = &f * f.transpose();
+            for i in 0..n {
+                for j in 0..n {
+                    let s = (a[(i, i)] * a[(j, j)]).sqrt();
+                    assert!(
+                        (back[(i, j)] - a[(i, j)]).abs() <= 1e-10 * s,
+                        "n = {n} ({i},{j})"
+                    );
+                }
+            }
+        }
+        assert_eq!(
+            pivoted_cholesky(Mat::<f64>::zeros(4, 4).as_ref(), 1e-15).ncols(),
+            0
         );
     }
 }
