@@ -11,8 +11,7 @@
 //! mapped landmarks outside the open area are not used (they are counted in
 //! [`StepReport::outside_area`](crate::StepReport::outside_area), neither matched nor
 //! buffered); with an area larger than the sensor's range plus `leave_m` there are none,
-//! and the run equals the full filter's to rounding (`tests/compressed_pipeline.rs` in the
-//! workspace root).
+//! and the run equals the full filter's to rounding (`tests/compressed.rs`).
 
 use serde::{Deserialize, Serialize};
 use vslam_ekf::{Area, BlockEstimate, BlockKind, Ekf};
@@ -113,7 +112,8 @@ impl<const R: usize> MapState<R> {
     /// plane from its block's mean, `None` without one). Returns whether an area closed.
     ///
     /// # Errors
-    /// Those of [`close_area`](Self::close_area) and of opening one; nothing changes.
+    /// Those of [`close_area`](Self::close_area) (nothing changes) and of opening one (an
+    /// area closed just before stays closed: the same estimate, the full filter).
     pub(crate) fn sync_area(
         &mut self,
         config: Option<&CompressedConfig>,
