@@ -143,7 +143,8 @@ where
     /// Only when the prediction cannot be made — `control` or `dt` unusable, the motion
     /// model refusing to linearize, a predicted covariance that is not finite — or, in
     /// compressed mode, when the estimator refuses the global update that leaving an area
-    /// makes; the pipeline is then unchanged. Problems with single observations are reported in
+    /// makes; the estimate is then unchanged (an area closed before a refused prediction
+    /// stays closed). Problems with single observations are reported in
     /// [`StepReport::rejected`] and leave everything else untouched.
     pub fn step(
         &mut self,
