@@ -24,7 +24,7 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
 
-use crate::compressed::{next_revision, passive_correction};
+use crate::compressed::{next_revision, passive_correction, passive_terms};
 use crate::error::{EkfError, Result};
 use crate::filter::{Ekf, Slot, check_finite_mat};
 use crate::kernel::sym_rank_update;
@@ -309,27 +309,8 @@ impl Ekf {
         check_finite_mat("area ψ", psi.as_ref())?;
         check_finite_slice("area η", eta)?;
 
-        let p = self.p.sym();
-        // M = P[:, A0] (n × n_a0), read before anything is written.
-        let m = Mat::from_fn(n, na0, |i, j| p[(i, area.a0[j])]);
-        // X = M Φᵀ: rows B are P_{B,A}(t) for every local component.
-        let mut x_cross = Mat::<f64>::zeros(n, nl);
-        matmul(
-            x_cross.as_mut(),
-            Accum::Replace,
-            m.as_ref(),
-            phi.transpose(),
-            1.0,
-            Par::Seq,
-        );
-        check_finite_mat("global update P_BA", x_cross.as_ref())?;
-        let mut dx = vec![0.0; n];
-        for (j, &e) in eta.iter().enumerate() {
-            for (i, d) in dx.iter_mut().enumerate() {
-                *d += m[(i, j)] * e;
-            }
-        }
-        check_finite_slice("global update correction", &dx)?;
+        // M = P[:, A0], X = M Φᵀ, M η: read before anything is written.
+        let (m, x_cross, dx) = passive_terms(self, &area.a0, phi.as_ref(), eta)?;
         let (u, signs) = passive_correction(self, m.as_ref(), psi.as_ref(), &in_a0)?;
         let d_added: usize = added_slots.iter().map(|s| s.dim).sum();
         self.p.reserve(n + d_added, false)?;

@@ -375,28 +375,8 @@ impl Ekf {
             in_area[i] = true;
         }
 
-        let p = self.p.sym();
-        // M = P[:, A0] (n × n_a0), read before anything is written.
-        let m = Mat::from_fn(n, na0, |i, j| p[(i, a0[j])]);
-        // X = M Φᵀ: rows B are P_B,A(t) (the A rows are replaced by the area's).
-        let mut x_cross = Mat::<f64>::zeros(n, na);
-        matmul(
-            x_cross.as_mut(),
-            Accum::Replace,
-            m.as_ref(),
-            area.phi.transpose(),
-            1.0,
-            Par::Seq,
-        );
-        check_finite_mat("global update P_BA", x_cross.as_ref())?;
-        // dx_B = M η.
-        let mut dx = vec![0.0; n];
-        for (j, &e) in area.eta.iter().enumerate() {
-            for (i, d) in dx.iter_mut().enumerate() {
-                *d += m[(i, j)] * e;
-            }
-        }
-        check_finite_slice("global update correction", &dx)?;
+        // M = P[:, A0], X = M Φᵀ, M η: read before anything is written.
+        let (m, x_cross, dx) = passive_terms(self, a0, area.phi.as_ref(), &area.eta)?;
         let (u, signs) = passive_correction(self, m.as_ref(), area.psi.as_ref(), &in_area)?;
         let added: usize = na - na0;
         self.p.reserve(n + added, false)?;
@@ -480,6 +460,37 @@ impl Ekf {
         area.revision = self.revision;
         Ok(())
     }
+}
+
+/// The global update's reads of the full filter, before anything is written:
+/// M = P[:, A0] (n × n_a0), X = M Φᵀ (rows B: P_{B,A}(t) for every row of Φ) and the
+/// correction M η of the means.
+pub(crate) fn passive_terms(
+    ekf: &Ekf,
+    a0: &[usize],
+    phi: MatRef<'_, f64>,
+    eta: &[f64],
+) -> Result<(Mat<f64>, Mat<f64>, Vec<f64>)> {
+    let (p, n) = (ekf.p.sym(), ekf.dim());
+    let m = Mat::from_fn(n, a0.len(), |i, j| p[(i, a0[j])]);
+    let mut x_cross = Mat::<f64>::zeros(n, phi.nrows());
+    matmul(
+        x_cross.as_mut(),
+        Accum::Replace,
+        m.as_ref(),
+        phi.transpose(),
+        1.0,
+        Par::Seq,
+    );
+    check_finite_mat("global update P_BA", x_cross.as_ref())?;
+    let mut dx = vec![0.0; n];
+    for (j, &e) in eta.iter().enumerate() {
+        for (i, d) in dx.iter_mut().enumerate() {
+            *d += m[(i, j)] * e;
+        }
+    }
+    check_finite_slice("global update correction", &dx)?;
+    Ok((m, x_cross, dx))
 }
 
 /// The global update's correction of P_BB, P ← P − U Uᵀ, from M = P[:, A0] and ψ:
