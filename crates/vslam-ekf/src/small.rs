@@ -3,11 +3,30 @@
 //! Cholesky factor of a positive semidefinite matrix that the compressed EKF's global
 //! update needs.
 
-use faer::{Mat, MatRef};
+use faer::{Mat, MatMut, MatRef, Par};
+
+/// From this dimension on, [`cholesky_into`] uses faer's blocked factorization
+/// (measured 2026-12-18 on this machine: 0.17 → 0.04 ms at k = 96, 104 → 6.8 ms at
+/// k = 770, where the loop below reads the factor with a stride of k). Below it the
+/// loop is kept: a few microseconds either way, and the figures recorded with it (every
+/// update of the default room stacks at most 48 rows) stay bit for bit.
+pub(crate) const BLOCKED_CHOLESKY_MIN_DIM: usize = 64;
 
 /// Cholesky factor L (lower; the upper part is zeroed) of the symmetric k×k `a` into `l`
 /// (resized to k²); `Err(pivot)` at the first pivot that is not positive and finite.
+/// Only the lower triangle of `a` is read. From [`BLOCKED_CHOLESKY_MIN_DIM`] on, faer's
+/// blocked left-looking factorization (the same arithmetic reordered into matrix
+/// products: equal up to rounding, tested against the loop).
 pub(crate) fn cholesky_into(a: MatRef<'_, f64>, l: &mut Vec<f64>) -> Result<(), usize> {
+    let k = a.nrows();
+    if k >= BLOCKED_CHOLESKY_MIN_DIM {
+        return blocked_cholesky_into(a, l);
+    }
+    scalar_cholesky_into(a, l)
+}
+
+/// The plain loop (the reference the blocked path is tested against).
+pub(crate) fn scalar_cholesky_into(a: MatRef<'_, f64>, l: &mut Vec<f64>) -> Result<(), usize> {
     let k = a.nrows();
     l.clear();
     l.resize(k * k, 0.0);
@@ -28,6 +47,46 @@ pub(crate) fn cholesky_into(a: MatRef<'_, f64>, l: &mut Vec<f64>) -> Result<(), 
             }
             l[j * k + i] = s / ljj;
         }
+    }
+    Ok(())
+}
+
+/// faer's blocked factorization of the lower triangle of `a`, into `l`.
+fn blocked_cholesky_into(a: MatRef<'_, f64>, l: &mut Vec<f64>) -> Result<(), usize> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::cholesky::llt::factor::{
+        LltError, LltRegularization, cholesky_in_place, cholesky_in_place_scratch,
+    };
+    let k = a.nrows();
+    l.clear();
+    l.resize(k * k, 0.0);
+    for j in 0..k {
+        for i in j..k {
+            l[j * k + i] = a[(i, j)];
+        }
+    }
+    let mut m = MatMut::from_column_major_slice_mut(l, k, k);
+    let mut buf = MemBuffer::new(cholesky_in_place_scratch::<f64>(
+        k,
+        Par::Seq,
+        Default::default(),
+    ));
+    let stack = MemStack::new(&mut buf);
+    let regularization = LltRegularization::default();
+    // faer refuses a pivot that is not positive or not finite (its index in `a`), as the
+    // loop does; it uses the upper triangle as scratch, zeroed after.
+    match cholesky_in_place(
+        m.as_mut(),
+        regularization,
+        Par::Seq,
+        stack,
+        Default::default(),
+    ) {
+        Ok(_) => {}
+        Err(LltError::NonPositivePivot { index }) => return Err(index),
+    }
+    for j in 1..k {
+        l[j * k..j * k + j].fill(0.0);
     }
     Ok(())
 }
@@ -173,6 +232,67 @@ mod tests {
             cholesky_into(mat![[1.0, 2.0], [2.0, 1.0]].as_ref(), &mut l),
             Err(1)
         );
+    }
+
+    /// The blocked path against the loop: the same factor up to rounding (relative to the
+    /// diagonal), the upper triangle zero, the same failing pivot; the dispatch by size.
+    #[test]
+    fn blocked_cholesky_equals_the_loop() {
+        let mut seed = 11u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for k in [BLOCKED_CHOLESKY_MIN_DIM, 97, 300] {
+            let b = Mat::from_fn(k, k, |_, _| next());
+            // Scales over six orders of magnitude, as a stacked S of pixels and metres.
+            let sc: Vec<f64> = (0..k).map(|i| 10f64.powi((i % 7) as i32 - 3)).collect();
+            let a = Mat::from_fn(k, k, |i, j| {
+                let g: f64 = (0..k).map(|c| b[(i, c)] * b[(j, c)]).sum();
+                sc[i] * sc[j] * (g + if i == j { 0.1 } else { 0.0 })
+            });
+            let (mut fast, mut slow) = (Vec::new(), Vec::new());
+            cholesky_into(a.as_ref(), &mut fast).unwrap();
+            scalar_cholesky_into(a.as_ref(), &mut slow).unwrap();
+            for j in 0..k {
+                for i in 0..k {
+                    let (f, s) = (fast[j * k + i], slow[j * k + i]);
+                    if i < j {
+                        assert_eq!(f, 0.0, "k = {k}: upper ({i},{j})");
+                    } else {
+                        let tol = 1e-10 * (a[(i, i)] * a[(j, j)]).sqrt() / slow[j * k + j];
+                        assert!((f - s).abs() <= tol, "k = {k} ({i},{j}): {f} vs {s}");
+                    }
+                }
+            }
+            // A failure at row 40 (or k/2): the same pivot from both, a clear error.
+            let bad = 40.min(k / 2);
+            let mut c = a.clone();
+            c[(bad, bad)] = -1.0;
+            assert_eq!(cholesky_into(c.as_ref(), &mut fast), Err(bad), "k = {k}");
+            assert_eq!(scalar_cholesky_into(c.as_ref(), &mut slow), Err(bad));
+            c[(bad, bad)] = f64::NAN;
+            assert_eq!(
+                cholesky_into(c.as_ref(), &mut fast),
+                Err(bad),
+                "k = {k}: NaN"
+            );
+        }
+        // Below the threshold the loop itself (bit for bit).
+        let k = BLOCKED_CHOLESKY_MIN_DIM - 1;
+        let a = Mat::from_fn(k, k, |i, j| {
+            if i == j {
+                2.0
+            } else {
+                1.0 / (1 + i + j) as f64
+            }
+        });
+        let (mut x, mut y) = (Vec::new(), Vec::new());
+        cholesky_into(a.as_ref(), &mut x).unwrap();
+        scalar_cholesky_into(a.as_ref(), &mut y).unwrap();
+        assert_eq!(x, y);
     }
 
     /// F Fᵀ against A itself for positive semidefinite matrices of every rank, with
