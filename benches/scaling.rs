@@ -8,8 +8,11 @@
 //! Setting: the default scenario with its room replaced by a random field of
 //! `SCALING_COUNT` (default 3 000) landmarks in the box x ∈ [−3, 9], y ∈ [−3, 7],
 //! z ∈ [0, 3] around the path, run for `SCALING_DURATION` (default 120) simulated
-//! seconds, three ways: the full EKF on one thread, on two (`slam.threads = 2`), and the
-//! bounded map (`slam.retire.map_limit`, 200 landmarks, least recently seen removed). Each
+//! seconds, four ways: the full EKF on one thread, on two (`slam.threads = 2`), the
+//! bounded map (`slam.retire.map_limit`, 200 landmarks, least recently seen removed) and
+//! the compressed mode with the library's defaults (`[slam.compressed]`, radius 10 m,
+//! leave 1 m: in this box, within the camera's 9 m range, the area is nearly the whole
+//! map, so it measures what the mode costs where it cannot pay). Each
 //! step's wall time comes from the runner's records (the machine should be otherwise
 //! idle; the summary's CPU time per step is reported beside it). Steps are grouped by the
 //! number of landmarks mapped (bins of 100: 0–99, 100–199, …; steps without an update,
@@ -25,6 +28,9 @@
 //! mode (`slam.compressed`, radius 8 m, leave 1.5 m: wider than the range plus the leave,
 //! so both give the same estimate), one thread each (`SCALING_STRIP=0` skips it). The
 //! strip's steps are binned and bounded as above (the bound is the full filter's).
+//!
+//! Memory: each run's peak resident size (`VmHWM`, reset before the run), against one n×n
+//! matrix at its final map size.
 //!
 //! Writes `target/bench/scaling.json`, `target/bench/scaling.svg` and
 //! `target/bench/scaling-strip.svg` (time per step against landmarks mapped, with the
@@ -57,9 +63,18 @@ struct Run {
     ms_per_step: f64,
     cpu_ms_per_step: Option<f64>,
     mapped: usize,
+    /// The process's peak resident memory during the run \[bytes\] (`VmHWM`, reset before
+    /// it through `/proc/self/clear_refs`; `None` where that is not available).
+    peak_rss: Option<f64>,
 }
 
-fn scenario(count: usize, duration: f64, threads: usize, limit: Option<usize>) -> Scenario {
+fn scenario(
+    count: usize,
+    duration: f64,
+    threads: usize,
+    limit: Option<usize>,
+    compressed: bool,
+) -> Scenario {
     let mut t: toml::Table = toml::from_str(Scenario::default_toml()).expect("default scenario");
     t.insert("duration".into(), toml::Value::Float(duration));
     let world: toml::Table = toml::from_str(&format!(
@@ -84,6 +99,10 @@ fn scenario(count: usize, duration: f64, threads: usize, limit: Option<usize>) -
         ))
         .expect("retire");
         slam.insert("retire".into(), toml::Value::Table(retire));
+    }
+    if compressed {
+        // The library's defaults (radius 10 m, leave 1 m).
+        slam.insert("compressed".into(), toml::Value::Table(toml::Table::new()));
     }
     // The default's faults are at 30 s and 75 s: inside any duration ≥ 80 s.
     Scenario::from_toml_str(&toml::to_string(&t).expect("toml")).expect("scenario")
@@ -116,7 +135,18 @@ fn strip(compressed: bool) -> Scenario {
     Scenario::from_toml_str(&toml::to_string(&t).expect("toml")).expect("scenario")
 }
 
+/// A line of `/proc/self/status` in bytes (`None` off Linux).
+fn vm_status(key: &str) -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with(key))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
 fn run(name: &'static str, s: &Scenario, threads: usize) -> Run {
+    // Resets the peak resident size to the current one (Linux ≥ 4.0), so that VmHWM after
+    // the run is this run's peak.
+    let reset = std::fs::write("/proc/self/clear_refs", "5").is_ok();
     let t = std::time::Instant::now();
     let r = vslam::simulation::run(s, |_| {}).expect("run");
     eprintln!("scaling bench: {name}: {:.0} s", t.elapsed().as_secs_f64());
@@ -131,6 +161,7 @@ fn run(name: &'static str, s: &Scenario, threads: usize) -> Run {
         ms_per_step: r.summary.ms_per_step,
         cpu_ms_per_step: r.summary.cpu_ms_per_step,
         mapped: r.summary.landmarks_mapped,
+        peak_rss: vm_status("VmHWM:").filter(|_| reset),
     }
 }
 
@@ -204,7 +235,7 @@ fn plot(path: &PathBuf, title: &str, series: &[(&str, Vec<Bin>)]) {
         .y_desc("ms per step (median per 100 landmarks)")
         .draw()
         .expect("mesh");
-    let colours = [BLUE, RED, GREEN];
+    let colours = [BLUE, RED, GREEN, MAGENTA];
     for ((name, b), colour) in series.iter().zip(colours) {
         let mid = |x: &Bin| (x.from + BIN / 2) as f64;
         let pts: Vec<(f64, f64)> = b.iter().map(|x| (mid(x), x.median_s * 1e3)).collect();
@@ -238,19 +269,32 @@ fn table<'a>(
     mc2: Machine,
     world: &str,
     json: &mut Vec<serde_json::Value>,
+    runs_json: &mut Vec<serde_json::Value>,
 ) -> Vec<(&'a str, Vec<Bin>)> {
     let mut series = Vec::new();
     for r in runs {
         let mc = if r.threads > 1 { mc2 } else { mc1 };
         let b = bins(r, mc);
+        // One n×n matrix at the final map size, beside the run's peak resident memory.
+        let n = 3 + 3 * r.mapped;
+        let matrix = 8.0 * (n * n) as f64;
         println!(
-            "{}: {} landmarks mapped at the end, {:.1} ms/step ({} ms CPU)",
+            "{}: {} landmarks mapped at the end, {:.1} ms/step ({} ms CPU), peak RSS {} (one n×n matrix at the end: {:.0} MB)",
             r.name,
             r.mapped,
             r.ms_per_step,
             r.cpu_ms_per_step
-                .map_or("n/a".into(), |c| format!("{c:.1}"))
+                .map_or("n/a".into(), |c| format!("{c:.1}")),
+            r.peak_rss
+                .map_or("n/a".into(), |b| format!("{:.0} MB", b / 1e6)),
+            matrix / 1e6
         );
+        runs_json.push(serde_json::json!({
+            "world": world, "run": r.name, "threads": r.threads,
+            "landmarks_mapped": r.mapped, "ms_per_step": r.ms_per_step,
+            "cpu_ms_per_step": r.cpu_ms_per_step, "peak_rss_bytes": r.peak_rss,
+            "matrix_bytes_at_end": matrix,
+        }));
         println!("  mapped ≥   steps   median ms   bound ms   ratio");
         for &Bin {
             from: c,
@@ -286,15 +330,24 @@ fn main() {
     let duration = env("SCALING_DURATION", 120.0);
     let (mc1, mc2) = (Machine::measure(1), Machine::measure(2));
     let runs = [
-        run("full EKF, 1 thread", &scenario(count, duration, 1, None), 1),
+        run(
+            "full EKF, 1 thread",
+            &scenario(count, duration, 1, None, false),
+            1,
+        ),
         run(
             "full EKF, 2 threads",
-            &scenario(count, duration, 2, None),
+            &scenario(count, duration, 2, None, false),
             2,
         ),
         run(
             "bounded map (200), 1 thread",
-            &scenario(count, duration, 1, Some(LIMIT)),
+            &scenario(count, duration, 1, Some(LIMIT), false),
+            1,
+        ),
+        run(
+            "compressed (10 m, 1 m), 1 thread",
+            &scenario(count, duration, 1, None, true),
             1,
         ),
     ];
@@ -306,8 +359,8 @@ fn main() {
         mc2.bandwidth / 1e9,
         mc2.flops / 1e9
     );
-    let mut json = Vec::new();
-    let series = table(&runs, mc1, mc2, "box", &mut json);
+    let (mut json, mut runs_json) = (Vec::new(), Vec::new());
+    let series = table(&runs, mc1, mc2, "box", &mut json, &mut runs_json);
     let strip_runs = if env("SCALING_STRIP", 1.0) > 0.0 {
         vec![
             run("strip, full EKF", &strip(false), 1),
@@ -316,7 +369,7 @@ fn main() {
     } else {
         Vec::new()
     };
-    let strip_series = table(&strip_runs, mc1, mc2, "strip", &mut json);
+    let strip_series = table(&strip_runs, mc1, mc2, "strip", &mut json, &mut runs_json);
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench");
     std::fs::create_dir_all(&dir).expect("target/bench");
     let doc = serde_json::json!({
@@ -325,7 +378,7 @@ fn main() {
             "triad_bandwidth_2threads_bytes_per_s": mc2.bandwidth,
             "matmul_2threads_flops_per_s": mc2.flops,
         },
-        "world_landmarks": count, "duration_s": duration, "bins": json,
+        "world_landmarks": count, "duration_s": duration, "bins": json, "runs": runs_json,
     });
     std::fs::write(
         dir.join("scaling.json"),

@@ -21,6 +21,10 @@ use crate::{LandmarkId, MapError};
 
 /// The compressed mode's options (off unless given: `SlamConfig::compressed`).
 ///
+/// An area opens only where it can pay: when it holds less than half of the state (its
+/// local filter carries a tracker as large as itself, so one of half the state or more
+/// costs at least the full filter's step); until then the steps run on the full filter.
+///
 /// Keep `radius_m` above the sensor's range plus `leave_m`: a landmark outside the area
 /// that comes into view is not used until the next area, and a front end that does not
 /// label its features (images) then maps it again. The default room from rendered images
@@ -134,6 +138,7 @@ impl<const R: usize> MapState<R> {
         let closed = leaving && self.close_area()?;
         if self.parked.is_none() {
             let mut blocks = Vec::new();
+            let mut area_dim = self.ekf.robot_dim();
             for (id, kind) in self.ekf.blocks() {
                 let near = match kind {
                     BlockKind::Clone => true,
@@ -144,7 +149,15 @@ impl<const R: usize> MapState<R> {
                 };
                 if near {
                     blocks.push(id);
+                    area_dim += self.ekf.block_dim(id)?;
                 }
+            }
+            // The local filter carries a tracker as large as the area (`Ekf::open_area`):
+            // its step costs ∝ (2 n_a)², the full filter's ∝ n². An area of half the
+            // state or more cannot be cheaper (nor can one that leaves nothing out):
+            // this step runs on the full filter, and the next one tries again.
+            if 2 * area_dim >= self.ekf.dim() {
+                return Ok(closed);
             }
             let (local, area) = self.ekf.open_area(&blocks)?;
             let full = std::mem::replace(&mut self.ekf, local);

@@ -81,8 +81,8 @@ fn close(a: f64, b: f64, scale: f64) -> bool {
 /// Runs `area` and a plain pipeline side by side, the plain one without the
 /// observations the compressed one found outside its area; checks every step and the
 /// final map; returns (global updates, observations outside, the landmarks in the last
-/// area and in the map).
-fn compare(area: CompressedConfig) -> (usize, usize, (usize, usize)) {
+/// area and in the map, whether an area was open at the end).
+fn compare(area: CompressedConfig) -> (usize, usize, (usize, usize), bool) {
     let (mut compressed, mut plain) = (slam(Some(area)), slam(None));
     let (mut globals, mut outside) = (0, 0);
     for (t, (u, dt, z)) in steps().iter().enumerate() {
@@ -110,9 +110,10 @@ fn compare(area: CompressedConfig) -> (usize, usize, (usize, usize)) {
     }
     let last = (compressed.ekf().num_landmarks(), compressed.num_landmarks());
     // The map, read exactly inside and outside the last area, then after closing it.
+    let mut open_at_end = false;
     for synchronized in [false, true] {
         if synchronized {
-            assert!(compressed.synchronize().unwrap());
+            open_at_end = compressed.synchronize().unwrap();
             assert!(!compressed.synchronize().unwrap(), "closed twice");
         }
         let (la, lb) = (compressed.landmarks(), plain.landmarks());
@@ -129,7 +130,7 @@ fn compare(area: CompressedConfig) -> (usize, usize, (usize, usize)) {
         }
     }
     assert_eq!(compressed.ekf().dim(), plain.ekf().dim());
-    (globals, outside, last)
+    (globals, outside, last, open_at_end)
 }
 
 #[test]
@@ -138,12 +139,30 @@ fn areas_wider_than_the_sensor_equal_the_full_filter() {
         radius_m: 6.0,
         leave_m: 1.5,
     };
-    let (globals, outside, (in_area, of)) = compare(area);
+    let (globals, outside, (in_area, of), open) = compare(area);
     assert_eq!(outside, 0);
+    assert!(open, "no area open at the end");
     assert!(globals >= 40, "{globals} global updates");
     assert!(
         of >= 100 && in_area * 3 < of,
         "an area of {in_area} in a map of {of}"
+    );
+}
+
+/// An area of half the state or more cannot be cheaper than the full filter (its local
+/// filter carries a tracker as large as itself): with a radius covering the whole map
+/// no area ever opens, and every step is the full filter's own.
+#[test]
+fn areas_of_half_the_state_or_more_do_not_open() {
+    let area = CompressedConfig {
+        radius_m: 100.0,
+        leave_m: 1.0,
+    };
+    let (globals, outside, (in_area, of), open) = compare(area);
+    assert_eq!((globals, outside, open), (0, 0, false));
+    assert!(
+        of >= 100 && in_area == of,
+        "{in_area} of {of} landmarks in the filter"
     );
 }
 
@@ -153,7 +172,8 @@ fn smaller_areas_equal_the_full_filter_without_what_they_leave_out() {
         radius_m: 3.0,
         leave_m: 1.0,
     };
-    let (globals, outside, _) = compare(area);
+    let (globals, outside, _, open) = compare(area);
+    assert!(open, "no area open at the end");
     assert!(outside > 100, "{outside} observations outside");
     assert!(globals >= 60, "{globals} global updates");
 }
