@@ -47,6 +47,9 @@ pub(crate) struct Workspace {
     /// Per Jacobian entry of the batch being applied: (first state index, length).
     pub(crate) ranges: Vec<(usize, usize)>,
     pub(crate) kernel: KernelWorkspace,
+    /// The update's L⁻¹ (k×k) and |L⁻¹| f (k), for the precision guard's bound.
+    pub(crate) l_inv: Vec<f64>,
+    pub(crate) z: Vec<f64>,
 }
 
 /// An n×k zeroed panel over `buf` with leading dimension `ld` ≥ n.

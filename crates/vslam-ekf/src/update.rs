@@ -3,6 +3,7 @@
 
 use core::ops::Range;
 use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_inverse::invert_lower_triangular;
 use faer::linalg::triangular_solve::{
     solve_lower_triangular_in_place, solve_upper_triangular_in_place,
 };
@@ -35,6 +36,8 @@ use crate::validate::{check_finite_slice, wrap_angle};
 /// 2 γ_{K+1} (Pᵢᵢ + ‖Uᵢ‖²) between this preview and the kernel's result, so every stored
 /// variance is positive or an exact zero).
 /// O(n·k) besides K.
+///
+/// `kf` gives |K| f: exactly from K, or bounded from above without K (see [`KTerm`]).
 #[allow(clippy::too_many_arguments)]
 fn check_posterior_variances(
     obs: &Observations,
@@ -42,14 +45,14 @@ fn check_posterior_variances(
     p: MatRef<'_, f64>,
     u: MatRef<'_, f64>,
     signs: &[f64],
-    kg: MatRef<'_, f64>,
+    kf: KTerm<'_>,
     fs: &mut Vec<f64>,
     post: &mut Vec<f64>,
     g: &mut Vec<f64>,
     tolerance: f64,
     skip: Range<usize>,
 ) -> Result<()> {
-    let (n, k) = (u.nrows(), kg.ncols());
+    let (n, k) = (u.nrows(), obs.dim());
     // The measurement rows' envelope.
     fs.clear();
     fs.resize(k, 0.0);
@@ -91,12 +94,7 @@ fn check_posterior_variances(
     for (i, gi) in g.iter_mut().enumerate() {
         *gi = p[(i, i)].max(0.0).sqrt() + gi.sqrt();
     }
-    for (s, &f) in fs.iter().enumerate() {
-        let col = kg.col(s);
-        for i in 0..n {
-            g[i] += col[i].abs() * f;
-        }
-    }
+    add_k_term(kf, fs, g);
     // C or S, the Cholesky factor and the solves (k each), the final pass (K + 1).
     let gm = 4.0 * gamma(dims + 2 * k + signs.len() + 2);
     for i in (0..n).filter(|i| !skip.contains(i)) {
@@ -104,6 +102,48 @@ fn check_posterior_variances(
         check_bound("updated covariance", i, post[i], bound, tolerance)?;
     }
     Ok(())
+}
+
+/// g += |K| f (exactly or bounded from above, as `kf` says); `f` has k entries, `g` n.
+fn add_k_term(kf: KTerm<'_>, f: &[f64], g: &mut [f64]) {
+    let add = |g: &mut [f64], col: faer::ColRef<'_, f64>, c: f64| {
+        for (gi, x) in g.iter_mut().zip(col.iter()) {
+            *gi += x.abs() * c;
+        }
+    };
+    match kf {
+        KTerm::Exact(kg) => {
+            for (s, &fs) in f.iter().enumerate() {
+                add(g, kg.col(s), fs);
+            }
+        }
+        KTerm::Bound { w, l_inv, z } => {
+            // z = 2 |L⁻¹| f (L⁻¹ lower triangular), then g += |W| z.
+            z.clear();
+            z.extend(
+                (0..f.len())
+                    .map(|t| 2.0 * (0..=t).map(|s| l_inv[(t, s)].abs() * f[s]).sum::<f64>()),
+            );
+            for (t, &zt) in z.iter().enumerate() {
+                add(g, w.col(t), zt);
+            }
+        }
+    }
+}
+
+/// The guard's |K| f term (f ≥ 0, the measurement rows' envelope).
+enum KTerm<'a> {
+    /// From the gain K = C S⁻¹ itself (n × k).
+    Exact(MatRef<'a, f64>),
+    /// From above without K: K = W L⁻¹ (W = C L⁻ᵀ, S = L Lᵀ), so |K| f ≤ |W| (|L⁻¹| f)
+    /// entrywise; doubled, so that the rounding of the computed L⁻¹ cannot bring it
+    /// below the exact term. O(k² + n·k) against K's n·k² solve: a guard that passes
+    /// with it passes with K, and only one that fails needs K (`z`: scratch, k).
+    Bound {
+        w: MatRef<'a, f64>,
+        l_inv: MatRef<'a, f64>,
+        z: &'a mut Vec<f64>,
+    },
 }
 
 impl Ekf {
@@ -182,6 +222,8 @@ impl Ekf {
             gp,
             ranges,
             kernel,
+            l_inv: l_inv_buf,
+            z,
             ..
         } = &mut self.ws;
         // C = P Hᵀ from the non-zero column blocks of each observation's H.
@@ -264,8 +306,6 @@ impl Ekf {
             }
             check_finite_mat("update factor W", w)?;
             signs.resize(k, 1.0);
-            let mut u = panel(ubuf, n, k);
-            u.copy_from(w);
         } else {
             // K = C S⁻¹: Kᵀ = L⁻ᵀ Wᵀ.
             let mut kg = panel(kbuf, n, k);
@@ -312,19 +352,52 @@ impl Ekf {
             *d += *x;
         }
         check_finite_slice("updated mean", dx)?;
-        let u = MatRef::from_column_major_slice(ubuf, n, signs.len());
-        if !joseph {
-            // The guard needs K = C S⁻¹ (Kᵀ = L⁻ᵀ Wᵀ), which the Joseph form has already.
-            let mut kg = panel(kbuf, n, k);
-            kg.copy_from(w);
-            solve_upper_triangular_in_place(l.transpose(), kg.as_mut().transpose_mut(), Par::Seq);
-        }
-        let kg = MatRef::from_column_major_slice(kbuf, n, k);
+        // The standard form's factor is W itself; the Joseph form's is its 2k columns.
+        let u = if joseph {
+            MatRef::from_column_major_slice(ubuf, n, signs.len())
+        } else {
+            w
+        };
         // (`gp` is predict's scratch, free here.)
         let tol = self.variance_accuracy;
         let skip = tracker_range(&self.slots, self.tracker);
         let (pl, a) = (p.lower(), abuf);
-        check_posterior_variances(obs, ranges, pl, u, signs, kg, gp, a, ksbuf, tol, skip)?;
+        if joseph {
+            let kg = MatRef::from_column_major_slice(kbuf, n, k);
+            let kf = KTerm::Exact(kg);
+            check_posterior_variances(obs, ranges, pl, u, signs, kf, gp, a, ksbuf, tol, skip)?;
+        } else {
+            // The guard's bound without K first (O(k³ + n·k)); K = C S⁻¹ (Kᵀ = L⁻ᵀ Wᵀ, an
+            // n·k² solve) only if that does not pass, and then its verdict is the guard's.
+            let mut l_inv = panel(l_inv_buf, k, k);
+            invert_lower_triangular(l_inv.as_mut(), l, Par::Seq);
+            let l_inv = MatRef::from_column_major_slice(l_inv_buf, k, k);
+            let kf = KTerm::Bound { w, l_inv, z };
+            let cheap = check_posterior_variances(
+                obs,
+                ranges,
+                pl,
+                u,
+                signs,
+                kf,
+                gp,
+                a,
+                ksbuf,
+                tol,
+                skip.clone(),
+            );
+            if cheap.is_err() {
+                let mut kg = panel(kbuf, n, k);
+                kg.copy_from(w);
+                solve_upper_triangular_in_place(
+                    l.transpose(),
+                    kg.as_mut().transpose_mut(),
+                    Par::Seq,
+                );
+                let kf = KTerm::Exact(kg.as_ref());
+                check_posterior_variances(obs, ranges, pl, u, signs, kf, gp, a, ksbuf, tol, skip)?;
+            }
+        }
         // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
         sym_rank_update(data, ld, np, u, signs, threads, kernel);
@@ -519,5 +592,62 @@ impl Ekf {
         report.cost = Some((plain, cost));
         *self = kept;
         Ok(report)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::Mat;
+
+    /// The guard's bound on |K| f without K is never below the exact term computed from K
+    /// (and the exact term is |K| f as written), on random gains with S's scales over six
+    /// orders of magnitude and ill-conditioned S.
+    #[test]
+    fn k_term_bound_is_above_the_exact_term() {
+        let mut seed = 5u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for (n, k, ridge) in [(7, 1, 1.0), (30, 6, 1e-3), (50, 20, 1e-8), (40, 40, 1e-6)] {
+            let c = Mat::from_fn(n, k, |_, _| next());
+            let b = Mat::from_fn(k, k, |_, _| next());
+            let sc: Vec<f64> = (0..k).map(|i| 10f64.powi((i % 7) as i32 - 3)).collect();
+            let s = Mat::from_fn(k, k, |i, j| {
+                let g: f64 = (0..k).map(|q| b[(i, q)] * b[(j, q)]).sum();
+                sc[i] * sc[j] * (g + if i == j { ridge } else { 0.0 })
+            });
+            let mut lbuf = Vec::new();
+            cholesky_into(s.as_ref(), &mut lbuf).unwrap();
+            let l = MatRef::from_column_major_slice(&lbuf, k, k);
+            let mut w = c.clone();
+            solve_lower_triangular_in_place(l, w.as_mut().transpose_mut(), Par::Seq);
+            let mut kg = w.clone();
+            solve_upper_triangular_in_place(l.transpose(), kg.as_mut().transpose_mut(), Par::Seq);
+            let mut l_inv = Mat::zeros(k, k);
+            invert_lower_triangular(l_inv.as_mut(), l, Par::Seq);
+            let f: Vec<f64> = (0..k).map(|_| next().abs() + 0.1).collect();
+            let (mut exact, mut bound, mut z) = (vec![0.0; n], vec![0.0; n], Vec::new());
+            add_k_term(KTerm::Exact(kg.as_ref()), &f, &mut exact);
+            let kf = KTerm::Bound {
+                w: w.as_ref(),
+                l_inv: l_inv.as_ref(),
+                z: &mut z,
+            };
+            add_k_term(kf, &f, &mut bound);
+            for i in 0..n {
+                let naive: f64 = (0..k).map(|s| kg[(i, s)].abs() * f[s]).sum();
+                assert!((exact[i] - naive).abs() <= 1e-12 * naive, "n = {n} row {i}");
+                assert!(
+                    bound[i] >= exact[i],
+                    "n = {n}, k = {k}, row {i}: {} < {}",
+                    bound[i],
+                    exact[i]
+                );
+            }
+        }
     }
 }
