@@ -69,6 +69,27 @@ fn predict_errors_leave_filter_unchanged() {
     assert!(matches!(err, EkfError::NonFinite { .. }));
 }
 
+/// An update that fails on an overflowing intermediate leaves non-finite numbers in the
+/// filter's reused buffers (P Hᵀ, W): the next update overwrites them entirely and gives
+/// exactly what a filter that never saw the failing one gives.
+#[test]
+fn an_update_after_an_overflow_is_not_affected_by_it() {
+    let (mut e, ids) = filter();
+    let mut twin = e.clone();
+    let mut rng = Rng(3);
+    let good = random_obs(&mut rng, ids[1], 3, 3, 2);
+    let mut huge = good.clone();
+    huge.jacobians[1].1 = Mat::from_fn(2, 3, |_, _| 1e300);
+    assert!(matches!(
+        assert_unchanged(&mut e, |e| e.update(&batch(core::slice::from_ref(&huge)))),
+        EkfError::NonFinite { .. }
+    ));
+    let b = batch(core::slice::from_ref(&good));
+    e.update(&b).unwrap();
+    twin.update(&b).unwrap();
+    assert_eq!(snapshot(&e), snapshot(&twin));
+}
+
 #[test]
 fn update_errors_leave_filter_unchanged() {
     let (mut e, ids) = filter();
