@@ -67,9 +67,10 @@ pub struct UpdateOptions {
     pub joseph: bool,
     /// Pieces of work the O(n²) covariance kernel of an update is split into, run by
     /// rayon's global pool (its size is rayon's: the machine's cores unless
-    /// `RAYON_NUM_THREADS` or the application sets it). 0 and 1 both mean the calling
-    /// thread alone. Below a state dimension of 512 the kernel always runs on the
-    /// calling thread. The result is bit-for-bit the same for any value.
+    /// `RAYON_NUM_THREADS` or the application sets it); the update's n×k triangular
+    /// solve runs on that many of the pool's threads too. 0 and 1 both mean the calling
+    /// thread alone. Below a state dimension of 512 both always run on the calling
+    /// thread. The result is bit-for-bit the same for any value.
     pub threads: usize,
 }
 

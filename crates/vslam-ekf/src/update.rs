@@ -13,7 +13,7 @@ use faer::{Accum, MatRef, Par};
 use crate::area::tracker_range;
 use crate::error::{EkfError, Result};
 use crate::filter::{Ekf, Workspace, check_finite_mat, panel};
-use crate::kernel::sym_rank_update;
+use crate::kernel::{PAR_MIN_DIM, sym_rank_update};
 use crate::observations::Observations;
 use crate::precision::{check_bound, gamma};
 use crate::small::{
@@ -102,6 +102,19 @@ fn check_posterior_variances(
         check_bound("updated covariance", i, post[i], bound, tolerance)?;
     }
     Ok(())
+}
+
+/// The parallelism of the update's n×k triangular solve (W = C L⁻ᵀ, n·k² flops): faer's
+/// on rayon's pool with `threads` > 1 and n ≥ [`PAR_MIN_DIM`], as the kernel. Each of the
+/// n right-hand sides is solved by the same operations whoever computes it (faer splits
+/// the work over them and over the blocks of its products), so the result is the same
+/// bit for bit (`tests/threads.rs`, k = 400).
+fn solve_par(n: usize, threads: usize) -> Par {
+    if threads > 1 && n >= PAR_MIN_DIM {
+        Par::rayon(threads)
+    } else {
+        Par::Seq
+    }
 }
 
 /// g += |K| f (exactly or bounded from above, as `kf` says); `f` has k entries, `g` n.
@@ -292,7 +305,7 @@ impl Ekf {
         // W = C L⁻ᵀ, i.e. Wᵀ = L⁻¹ Cᵀ.
         let mut w = panel(wbuf, n, k);
         w.copy_from(c);
-        solve_lower_triangular_in_place(l, w.as_mut().transpose_mut(), Par::Seq);
+        solve_lower_triangular_in_place(l, w.as_mut().transpose_mut(), solve_par(n, threads));
         let w = MatRef::from_column_major_slice(wbuf, n, k);
         dx.clear();
         dx.resize(n, 0.0);

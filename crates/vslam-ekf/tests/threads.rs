@@ -1,7 +1,8 @@
 //! The thread count of [`UpdateOptions`] changes how an update's covariance kernel is run,
 //! never its result: updates on one and on several threads give the same mean and
 //! covariance bit for bit, for the streaming kernel (one observation, rank 2) and the
-//! tiled one (twenty observations, rank 40), in a state large enough to be split.
+//! tiled one (twenty observations, rank 40; two hundred, rank 400, whose triangular solve
+//! for W runs in parallel too), in a state large enough to be split.
 
 mod common;
 mod reference;
@@ -41,7 +42,7 @@ fn updates_on_several_threads_equal_the_single_threaded_ones_bit_for_bit() {
     let mut rng = Rng(7);
     // 300 landmarks: state dimension 903, above the parallel threshold.
     let (ekf0, ids) = correlated_map(&mut rng, 300);
-    for m in [1, 20] {
+    for m in [1, 20, 200] {
         let obs = batch(&ids, m, &mut rng);
         for joseph in [false, true] {
             let run = |threads| {
