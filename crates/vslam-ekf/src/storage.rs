@@ -352,9 +352,10 @@ impl SymStorage {
                 self.data[(n + c) * ld + n + i] = at(&self.data, start + i, start + c);
             }
         }
-        // The new rows (lower triangle): row n + c of column j is P(start + c, j).
-        for c in 0..d {
-            for j in 0..n {
+        // The new rows (lower triangle): row n + c of column j is P(start + c, j), written
+        // column by column (one short run per column: one pass over the columns, not d).
+        for j in 0..n {
+            for c in 0..d {
                 self.data[j * ld + n + c] = at(&self.data, start + c, j);
             }
         }

@@ -14,7 +14,10 @@
 //!
 //! Whole steps (`step`, `step-2threads`, [`Stepper`]): predict, a block update of m = 20,
 //! a clone of the robot's pose, a landmark inserted from the robot, the previous step's
-//! clone marginalized — at every N, and three samples of each at N = 10,000.
+//! clone marginalized — at every N, and three samples of each at N = 10,000. The one-thread
+//! step's layout operations are also timed inside it and recorded on their own
+//! (`clone`, `insert`, `marginalize`, `m_obs` = 0), each against the bytes it must move
+//! (`steps::layout_bytes`) over the triad bandwidth.
 //!
 //! The compressed EKF ([`Local`], `compressed-local` and `compressed-global`): a local
 //! area of the robot and the 20 observed landmarks; a local step is predict, the block
@@ -91,7 +94,10 @@ mod steps;
 
 use machine::{Machine, matmul_throughput};
 use report::report;
-use steps::{Local, Stepper, bound_global, bound_step, compressed_difference, two_threads};
+use steps::{
+    LAYOUT_OPS, Local, Stepper, bound_global, bound_step, compressed_difference, layout_bytes,
+    two_threads,
+};
 
 /// Counts every heap allocation of the bench (for the allocations per update).
 #[global_allocator]
@@ -609,6 +615,24 @@ fn main() {
             let mut stepper = Stepper::new(&ekf0, threads, &obs20);
             let r = run_timed_case(&mut group, method, || stepper.step(&g, &q));
             record(20, method, r, bound_step(n, machine));
+            if threads == 1 {
+                // The step's layout operations, timed inside it (the last SAMPLES × 8
+                // steps), each against its byte model at the dimension it ran at.
+                for (op, name) in LAYOUT_OPS.iter().enumerate() {
+                    let v = &stepper.layout[op];
+                    let tail = &v[v.len().saturating_sub(8 * SAMPLES)..];
+                    if tail.is_empty() {
+                        continue;
+                    }
+                    let mut t: Vec<f64> = tail.iter().map(|x| x.0).collect();
+                    let mut b: Vec<f64> = tail
+                        .iter()
+                        .map(|x| layout_bytes(op, x.1) / mc.bandwidth)
+                        .collect();
+                    let r = Some((median(&mut t), t.len()));
+                    record(0, name, r, median(&mut b));
+                }
+            }
         }
         if n_lm <= 1000 {
             let mut naive = reference::NaiveEkf::from_filter(&ekf0);

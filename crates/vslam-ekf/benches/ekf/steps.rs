@@ -43,6 +43,32 @@ pub(crate) struct Stepper<'a> {
     pub(crate) steps: usize,
     pub(crate) source: Mat<f64>,
     pub(crate) added: Mat<f64>,
+    /// Each timed step's clone, insertion and marginalization times \[s\] (in that
+    /// order), with the state dimension before each.
+    pub(crate) layout: [Vec<(f64, usize)>; 3],
+}
+
+/// The layout operations of a step, their record names and byte models (see
+/// [`layout_bytes`]).
+pub(crate) const LAYOUT_OPS: [&str; 3] = ["clone", "insert", "marginalize"];
+
+/// Bytes a layout operation must move at state dimension n, counted as STREAM does
+/// (read and written bytes, no write-allocate), in whole 64-byte cache lines where the
+/// access is one short run per column (the storage keeps the lower triangle, so a block's
+/// rows are one short run in each earlier column):
+/// - clone of the robot (r = 3): its r columns read (8 r n) and r entries written in
+///   every column (one line each, 64 n);
+/// - insertion from the robot: the robot's columns read for the cross-covariances
+///   (8 r n) and the new block's rows written (64 n);
+/// - marginalizing the previous step's clone, a few blocks from the end: in every
+///   earlier column the short run below it moved up (one line read, one written:
+///   128 n).
+pub(crate) fn layout_bytes(op: usize, n: usize) -> f64 {
+    let n = n as f64;
+    match op {
+        0 | 1 => 8.0 * R as f64 * n + 64.0 * n,
+        _ => 128.0 * n,
+    }
 }
 
 impl<'a> Stepper<'a> {
@@ -68,6 +94,7 @@ impl<'a> Stepper<'a> {
             steps: 0,
             source: Mat::from_fn(D, R, |i, j| if i == j { 1.0 } else { 0.1 }),
             added: Mat::from_fn(D, D, |i, j| if i == j { 0.5 } else { 0.0 }),
+            layout: Default::default(),
         }
     }
 
@@ -93,7 +120,9 @@ impl<'a> Stepper<'a> {
         ekf.predict(&mean, g.as_ref(), q.as_ref()).expect("predict");
         refill(&mut self.batch, self.obs);
         black_box(ekf.update(&self.batch).expect("update"));
+        let (t1, n1) = (Instant::now(), ekf.dim());
         let clone = ekf.clone_block(Block::Robot, 0..R).expect("clone");
+        let (t2, n2) = (Instant::now(), ekf.dim());
         let mean = [self.steps as f64, -1.0, 0.5];
         ekf.insert_landmark(
             &mean,
@@ -102,10 +131,21 @@ impl<'a> Stepper<'a> {
             self.added.as_ref(),
         )
         .expect("insert");
-        if let Some(old) = self.last_clone.replace(clone) {
-            ekf.marginalize(old).expect("marginalize");
+        let (t3, n3) = (Instant::now(), ekf.dim());
+        let marginalized = match self.last_clone.replace(clone) {
+            Some(old) => {
+                ekf.marginalize(old).expect("marginalize");
+                true
+            }
+            None => false,
+        };
+        let t4 = Instant::now();
+        self.layout[0].push(((t2 - t1).as_secs_f64(), n1));
+        self.layout[1].push(((t3 - t2).as_secs_f64(), n2));
+        if marginalized {
+            self.layout[2].push(((t4 - t3).as_secs_f64(), n3));
         }
-        t.elapsed()
+        t4 - t
     }
 }
 
