@@ -28,8 +28,9 @@ use crate::{LandmarkId, MapError};
 /// Keep `radius_m` above the sensor's range plus `leave_m`: a landmark outside the area
 /// that comes into view is not used until the next area, and a front end that does not
 /// label its features (images) then maps it again. The default room from rendered images
-/// with `radius_m = 4, leave_m = 1` (the camera sees 9 m) ended with 91 duplicate
-/// landmarks instead of 4.
+/// with `radius_m = 4, leave_m = 1` (the camera sees 9 m) ended with 82 duplicate
+/// landmarks of 180 instead of 4 (2026-12-18; 91 before areas of half the state stopped
+/// opening).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CompressedConfig {
