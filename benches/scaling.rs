@@ -47,7 +47,7 @@ use vslam::sim::Scenario;
 #[path = "../crates/vslam-ekf/benches/ekf/machine.rs"]
 mod machine;
 
-use machine::Machine;
+use machine::{Machine, vm_status};
 
 /// Landmarks per bin of the table.
 const BIN: usize = 100;
@@ -133,14 +133,6 @@ fn strip(compressed: bool) -> Scenario {
             .insert("compressed".into(), toml::Value::Table(area));
     }
     Scenario::from_toml_str(&toml::to_string(&t).expect("toml")).expect("scenario")
-}
-
-/// A line of `/proc/self/status` in bytes (`None` off Linux).
-fn vm_status(key: &str) -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with(key))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024.0)
 }
 
 fn run(name: &'static str, s: &Scenario, threads: usize) -> Run {

@@ -317,10 +317,8 @@ impl Ekf {
 
         // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
-        let mut ws = core::mem::take(&mut self.ws.kernel);
-        let threads = self.options.threads;
-        sym_rank_update(data, ld, np, u.as_ref(), &signs, threads, &mut ws);
-        self.ws.kernel = ws;
+        let (threads, ws) = (self.options.threads, &mut self.ws.kernel);
+        sym_rank_update(data, ld, np, u.as_ref(), &signs, threads, ws);
         // The local position of each full index in the area (usize::MAX: B or removed).
         let mut local_of = vec![usize::MAX; n];
         for (a, f) in full_of.iter().enumerate() {

@@ -382,17 +382,8 @@ impl Ekf {
         self.p.reserve(n + added, false)?;
         // Validation is over: mutate.
         let (data, ld, np) = self.p.raw_mut();
-        let mut ws = core::mem::take(&mut self.ws.kernel);
-        sym_rank_update(
-            data,
-            ld,
-            np,
-            u.as_ref(),
-            &signs,
-            self.options.threads,
-            &mut ws,
-        );
-        self.ws.kernel = ws;
+        let (threads, ws) = (self.options.threads, &mut self.ws.kernel);
+        sym_rank_update(data, ld, np, u.as_ref(), &signs, threads, ws);
         let q = area.inner.covariance();
         // The area's index of each full index (usize::MAX: outside the area).
         let mut area_index = vec![usize::MAX; n];

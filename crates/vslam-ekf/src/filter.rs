@@ -50,6 +50,8 @@ pub(crate) struct Workspace {
     /// The update's L⁻¹ (k×k) and |L⁻¹| f (k), for the precision guard's bound.
     pub(crate) l_inv: Vec<f64>,
     pub(crate) z: Vec<f64>,
+    /// faer's workspace for the blocked Cholesky of S (k ≥ 64).
+    pub(crate) chol: Vec<core::mem::MaybeUninit<u8>>,
 }
 
 /// An n×k zeroed panel over `buf` with leading dimension `ld` ≥ n.

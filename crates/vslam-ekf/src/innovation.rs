@@ -228,13 +228,7 @@ mod tests {
     /// observations over one to three blocks, and is not taken beyond its limits.
     #[test]
     fn the_small_nis_equals_the_general_one() {
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rnd = crate::test_rng::lcg(7);
         let p0 = Mat::<f64>::from_fn(3, 3, |i, j| if i == j { 0.2 } else { 0.01 });
         let mut ekf = Ekf::new(&[0.1, 0.2, 0.3], p0.as_ref(), &[2]).unwrap();
         let mut ids = Vec::new();

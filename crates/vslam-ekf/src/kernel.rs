@@ -383,13 +383,7 @@ mod tests {
 
     fn sample(n: usize, k: usize, ld: usize) -> (Vec<f64>, Mat<f64>, Vec<f64>) {
         let mut p = vec![0.0; ld * ld];
-        let mut seed = 12345u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
+        let mut rnd = crate::test_rng::lcg(12345);
         for j in 0..n {
             for i in 0..=j {
                 let x = rnd();

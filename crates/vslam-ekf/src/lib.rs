@@ -170,6 +170,8 @@ mod observations;
 mod precision;
 mod small;
 mod storage;
+#[cfg(test)]
+mod test_rng;
 mod types;
 mod update;
 #[cfg(test)]

@@ -3,6 +3,8 @@
 //! Cholesky factor of a positive semidefinite matrix that the compressed EKF's global
 //! update needs.
 
+use core::mem::MaybeUninit;
+
 use faer::{Mat, MatMut, MatRef, Par};
 
 /// From this dimension on, [`cholesky_into`] uses faer's blocked factorization
@@ -18,9 +20,19 @@ pub(crate) const BLOCKED_CHOLESKY_MIN_DIM: usize = 64;
 /// blocked left-looking factorization (the same arithmetic reordered into matrix
 /// products: equal up to rounding, tested against the loop).
 pub(crate) fn cholesky_into(a: MatRef<'_, f64>, l: &mut Vec<f64>) -> Result<(), usize> {
+    cholesky_reusing(a, l, &mut Vec::new())
+}
+
+/// [`cholesky_into`] with the blocked path's workspace in `scratch`, which the caller
+/// keeps (the update's workspace: a warmed-up update allocates nothing at any k).
+pub(crate) fn cholesky_reusing(
+    a: MatRef<'_, f64>,
+    l: &mut Vec<f64>,
+    scratch: &mut Vec<MaybeUninit<u8>>,
+) -> Result<(), usize> {
     let k = a.nrows();
     if k >= BLOCKED_CHOLESKY_MIN_DIM {
-        return blocked_cholesky_into(a, l);
+        return blocked_cholesky_into(a, l, scratch);
     }
     scalar_cholesky_into(a, l)
 }
@@ -51,9 +63,14 @@ pub(crate) fn scalar_cholesky_into(a: MatRef<'_, f64>, l: &mut Vec<f64>) -> Resu
     Ok(())
 }
 
-/// faer's blocked factorization of the lower triangle of `a`, into `l`.
-fn blocked_cholesky_into(a: MatRef<'_, f64>, l: &mut Vec<f64>) -> Result<(), usize> {
-    use faer::dyn_stack::{MemBuffer, MemStack};
+/// faer's blocked factorization of the lower triangle of `a`, into `l` (its workspace in
+/// `scratch`, grown when too small).
+fn blocked_cholesky_into(
+    a: MatRef<'_, f64>,
+    l: &mut Vec<f64>,
+    scratch: &mut Vec<MaybeUninit<u8>>,
+) -> Result<(), usize> {
+    use faer::dyn_stack::MemStack;
     use faer::linalg::cholesky::llt::factor::{
         LltError, LltRegularization, cholesky_in_place, cholesky_in_place_scratch,
     };
@@ -66,12 +83,9 @@ fn blocked_cholesky_into(a: MatRef<'_, f64>, l: &mut Vec<f64>) -> Result<(), usi
         }
     }
     let mut m = MatMut::from_column_major_slice_mut(l, k, k);
-    let mut buf = MemBuffer::new(cholesky_in_place_scratch::<f64>(
-        k,
-        Par::Seq,
-        Default::default(),
-    ));
-    let stack = MemStack::new(&mut buf);
+    let req = cholesky_in_place_scratch::<f64>(k, Par::Seq, Default::default());
+    scratch.resize(req.unaligned_bytes_required(), MaybeUninit::uninit());
+    let stack = MemStack::new(scratch);
     let regularization = LltRegularization::default();
     // faer refuses a pivot that is not positive or not finite (its index in `a`), as the
     // loop does; it uses the upper triangle as scratch, zeroed after.
@@ -238,21 +252,9 @@ mod tests {
     /// diagonal), the upper triangle zero, the same failing pivot; the dispatch by size.
     #[test]
     fn blocked_cholesky_equals_the_loop() {
-        let mut seed = 11u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::test_rng::lcg(11);
         for k in [BLOCKED_CHOLESKY_MIN_DIM, 97, 300] {
-            let b = Mat::from_fn(k, k, |_, _| next());
-            // Scales over six orders of magnitude, as a stacked S of pixels and metres.
-            let sc: Vec<f64> = (0..k).map(|i| 10f64.powi((i % 7) as i32 - 3)).collect();
-            let a = Mat::from_fn(k, k, |i, j| {
-                let g: f64 = (0..k).map(|c| b[(i, c)] * b[(j, c)]).sum();
-                sc[i] * sc[j] * (g + if i == j { 0.1 } else { 0.0 })
-            });
+            let a = crate::test_rng::scaled_spd(k, 0.1, &mut next);
             let (mut fast, mut slow) = (Vec::new(), Vec::new());
             cholesky_into(a.as_ref(), &mut fast).unwrap();
             scalar_cholesky_into(a.as_ref(), &mut slow).unwrap();
@@ -299,13 +301,7 @@ mod tests {
     /// column scales over 12 orders of magnitude; the rank is found; zero gives nothing.
     #[test]
     fn pivoted_cholesky_reproduces_positive_semidefinite_matrices() {
-        let mut seed = 7u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::test_rng::lcg(7);
         for (n, rank) in [(1, 1), (6, 6), (12, 5), (30, 1), (30, 29)] {
             let g = Mat::from_fn(n, rank, |_, _| next());
             let scale: Vec<f64> = (0..n)

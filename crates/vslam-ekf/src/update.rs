@@ -17,7 +17,7 @@ use crate::kernel::{PAR_MIN_DIM, sym_rank_update};
 use crate::observations::Observations;
 use crate::precision::{check_bound, gamma};
 use crate::small::{
-    backward_solve_in_place, cholesky_into, forward_solve_into, quadratic_form_inverse,
+    backward_solve_in_place, cholesky_reusing, forward_solve_into, quadratic_form_inverse,
 };
 use crate::types::{IteratedReport, IterationStop, UpdateReport};
 use crate::validate::{check_finite_slice, wrap_angle};
@@ -237,6 +237,7 @@ impl Ekf {
             kernel,
             l_inv: l_inv_buf,
             z,
+            chol,
             ..
         } = &mut self.ws;
         // C = P Hᵀ from the non-zero column blocks of each observation's H.
@@ -294,7 +295,7 @@ impl Ekf {
         }
         let s = MatRef::from_column_major_slice(sbuf, k, k);
         check_finite_mat("innovation covariance S", s)?;
-        cholesky_into(s, lbuf).map_err(|pivot| EkfError::NotPositiveDefinite {
+        cholesky_reusing(s, lbuf, chol).map_err(|pivot| EkfError::NotPositiveDefinite {
             what: "innovation covariance S".into(),
             pivot,
         })?;
@@ -611,6 +612,7 @@ impl Ekf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::small::cholesky_into;
     use faer::Mat;
 
     /// The guard's bound on |K| f without K is never below the exact term computed from K
@@ -618,21 +620,10 @@ mod tests {
     /// orders of magnitude and ill-conditioned S.
     #[test]
     fn k_term_bound_is_above_the_exact_term() {
-        let mut seed = 5u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut next = crate::test_rng::lcg(5);
         for (n, k, ridge) in [(7, 1, 1.0), (30, 6, 1e-3), (50, 20, 1e-8), (40, 40, 1e-6)] {
             let c = Mat::from_fn(n, k, |_, _| next());
-            let b = Mat::from_fn(k, k, |_, _| next());
-            let sc: Vec<f64> = (0..k).map(|i| 10f64.powi((i % 7) as i32 - 3)).collect();
-            let s = Mat::from_fn(k, k, |i, j| {
-                let g: f64 = (0..k).map(|q| b[(i, q)] * b[(j, q)]).sum();
-                sc[i] * sc[j] * (g + if i == j { ridge } else { 0.0 })
-            });
+            let s = crate::test_rng::scaled_spd(k, ridge, &mut next);
             let mut lbuf = Vec::new();
             cholesky_into(s.as_ref(), &mut lbuf).unwrap();
             let l = MatRef::from_column_major_slice(&lbuf, k, k);

@@ -312,10 +312,7 @@ where
             .get(&id)
             .ok_or(MapError::UnknownLandmark(id))?;
         // Exact outside an open area too (compressed mode): see `area.rs`.
-        let e = self.state.landmark_estimate(id)?;
-        let mean = SVector::<f64, L>::from_column_slice(&e.mean);
-        let cov = SMatrix::<f64, L, L>::from_fn(|i, j| e.cov[(i, j)]);
-        Ok(MappedLandmark { info, mean, cov })
+        Ok(mapped(info, &self.state.landmark_estimate(id)?))
     }
 
     /// Every landmark's estimate, in id order.
@@ -335,9 +332,7 @@ where
                     Some(e) => e,
                     None => state.landmark_estimate(id).ok()?,
                 };
-                let mean = SVector::<f64, L>::from_column_slice(&e.mean);
-                let cov = SMatrix::<f64, L, L>::from_fn(|i, j| e.cov[(i, j)]);
-                Some(MappedLandmark { info, mean, cov })
+                Some(mapped(info, &e))
             })
             .collect()
     }
@@ -426,4 +421,13 @@ fn plane_point<O: InverseModel<Z, L>, const Z: usize, const L: usize>(
         .then(|| SVector::<f64, L>::from_column_slice(mean))
         .and_then(|l| sensor.landmark_point(&l))
         .map(|(p, _)| [p[0], p[1]])
+}
+
+/// A landmark's estimate as the pipeline reports it (`e` has the landmark's dimension L).
+fn mapped<const L: usize>(info: LandmarkInfo, e: &vslam_ekf::BlockEstimate) -> MappedLandmark<L> {
+    MappedLandmark {
+        info,
+        mean: SVector::<f64, L>::from_column_slice(&e.mean),
+        cov: SMatrix::<f64, L, L>::from_fn(|i, j| e.cov[(i, j)]),
+    }
 }

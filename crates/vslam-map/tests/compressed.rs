@@ -78,11 +78,24 @@ fn close(a: f64, b: f64, scale: f64) -> bool {
     (a - b).abs() <= 1e-8 * scale
 }
 
+/// What a compressed run did beside the plain one.
+struct Comparison {
+    /// Global updates (areas closed) during the run.
+    globals: usize,
+    /// Observations of mapped landmarks outside the open area.
+    outside: usize,
+    /// Landmarks in the filter at the end (the last area's, or the map's without one).
+    in_filter: usize,
+    /// Landmarks mapped.
+    mapped: usize,
+    /// Whether an area was open at the end.
+    open_at_end: bool,
+}
+
 /// Runs `area` and a plain pipeline side by side, the plain one without the
 /// observations the compressed one found outside its area; checks every step and the
-/// final map; returns (global updates, observations outside, the landmarks in the last
-/// area and in the map, whether an area was open at the end).
-fn compare(area: CompressedConfig) -> (usize, usize, (usize, usize), bool) {
+/// final map.
+fn compare(area: CompressedConfig) -> Comparison {
     let (mut compressed, mut plain) = (slam(Some(area)), slam(None));
     let (mut globals, mut outside) = (0, 0);
     for (t, (u, dt, z)) in steps().iter().enumerate() {
@@ -108,7 +121,7 @@ fn compare(area: CompressedConfig) -> (usize, usize, (usize, usize), bool) {
             }
         }
     }
-    let last = (compressed.ekf().num_landmarks(), compressed.num_landmarks());
+    let (in_filter, mapped) = (compressed.ekf().num_landmarks(), compressed.num_landmarks());
     // The map, read exactly inside and outside the last area, then after closing it.
     let mut open_at_end = false;
     for synchronized in [false, true] {
@@ -130,7 +143,13 @@ fn compare(area: CompressedConfig) -> (usize, usize, (usize, usize), bool) {
         }
     }
     assert_eq!(compressed.ekf().dim(), plain.ekf().dim());
-    (globals, outside, last, open_at_end)
+    Comparison {
+        globals,
+        outside,
+        in_filter,
+        mapped,
+        open_at_end,
+    }
 }
 
 #[test]
@@ -139,13 +158,15 @@ fn areas_wider_than_the_sensor_equal_the_full_filter() {
         radius_m: 6.0,
         leave_m: 1.5,
     };
-    let (globals, outside, (in_area, of), open) = compare(area);
-    assert_eq!(outside, 0);
-    assert!(open, "no area open at the end");
-    assert!(globals >= 40, "{globals} global updates");
+    let c = compare(area);
+    assert_eq!(c.outside, 0);
+    assert!(c.open_at_end, "no area open at the end");
+    assert!(c.globals >= 40, "{} global updates", c.globals);
     assert!(
-        of >= 100 && in_area * 3 < of,
-        "an area of {in_area} in a map of {of}"
+        c.mapped >= 100 && c.in_filter * 3 < c.mapped,
+        "an area of {} in a map of {}",
+        c.in_filter,
+        c.mapped
     );
 }
 
@@ -158,11 +179,13 @@ fn areas_of_half_the_state_or_more_do_not_open() {
         radius_m: 100.0,
         leave_m: 1.0,
     };
-    let (globals, outside, (in_area, of), open) = compare(area);
-    assert_eq!((globals, outside, open), (0, 0, false));
+    let c = compare(area);
+    assert_eq!((c.globals, c.outside, c.open_at_end), (0, 0, false));
     assert!(
-        of >= 100 && in_area == of,
-        "{in_area} of {of} landmarks in the filter"
+        c.mapped >= 100 && c.in_filter == c.mapped,
+        "{} of {} landmarks in the filter",
+        c.in_filter,
+        c.mapped
     );
 }
 
@@ -172,10 +195,10 @@ fn smaller_areas_equal_the_full_filter_without_what_they_leave_out() {
         radius_m: 3.0,
         leave_m: 1.0,
     };
-    let (globals, outside, _, open) = compare(area);
-    assert!(open, "no area open at the end");
-    assert!(outside > 100, "{outside} observations outside");
-    assert!(globals >= 60, "{globals} global updates");
+    let c = compare(area);
+    assert!(c.open_at_end, "no area open at the end");
+    assert!(c.outside > 100, "{} observations outside", c.outside);
+    assert!(c.globals >= 60, "{} global updates", c.globals);
 }
 
 #[test]

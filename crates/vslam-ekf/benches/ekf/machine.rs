@@ -1,5 +1,6 @@
 //! This machine's measured limits: memory bandwidth (a STREAM triad) and matmul throughput,
-//! on one core and on two (rayon's pool), in the same run as the cases they bound.
+//! on one core and on two (rayon's pool), in the same run as the cases they bound; and the
+//! process's memory as Linux reports it (`vm_status`).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -102,4 +103,12 @@ pub(crate) fn matmul_throughput(size: usize, threads: usize) -> f64 {
         }
     }
     2.0 * (size as f64).powi(3) / best
+}
+
+/// A line of `/proc/self/status` (`VmRSS:`, `VmHWM:`, …) in bytes; `None` off Linux.
+pub(crate) fn vm_status(key: &str) -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with(key))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
 }

@@ -92,7 +92,7 @@ mod machine;
 mod report;
 mod steps;
 
-use machine::{Machine, matmul_throughput};
+use machine::{Machine, matmul_throughput, vm_status};
 use report::report;
 use steps::{
     LAYOUT_OPS, Local, Stepper, bound_global, bound_step, compressed_difference, layout_bytes,
@@ -335,13 +335,6 @@ fn run_timed_case(
     let start = per_call.len().saturating_sub(SAMPLES);
     let samples = &mut per_call[start..];
     Some((median(samples), samples.len()))
-}
-
-fn vm_status(key: &str) -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = s.lines().find(|l| l.starts_with(key))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024.0)
 }
 
 struct BigCase {
