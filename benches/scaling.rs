@@ -29,11 +29,22 @@
 //! so both give the same estimate), one thread each (`SCALING_STRIP=0` skips it). The
 //! strip's steps are binned and bounded as above (the bound is the full filter's).
 //!
+//! A third world, the **big strip** (`SCALING_BIG=0` skips it), is where the map grows to
+//! thousands of landmarks: the strip with `BIG_COUNT` (10 000, the most an unbounded map
+//! may hold) landmarks, the robot at 1 m/s out along it and back in 200 s, the camera's
+//! range 9 m, a buffer of 1 000 views, and a budget of 20 matched observations per update
+//! (`slam.max_updates`, the most uncertain first: k ≤ 40 rows, the estimator bench's
+//! m = 20); the full EKF on one and two threads and the bounded map (200), binned by 500
+//! landmarks; the compressed mode (radius 11 m, leave 1.5 m) only with
+//! `SCALING_BIG_COMPRESSED=1` (its area holds a fifth of this map: see `main`).
+//! `SCALING_BOX=0` skips the box world.
+//!
 //! Memory: each run's peak resident size (`VmHWM`, reset before the run), against one n×n
 //! matrix at its final map size.
 //!
-//! Writes `target/bench/scaling.json`, `target/bench/scaling.svg` and
-//! `target/bench/scaling-strip.svg` (time per step against landmarks mapped, with the
+//! Writes `target/bench/scaling.json`, `target/bench/scaling.svg`,
+//! `target/bench/scaling-strip.svg` and `target/bench/scaling-big.svg` (time per step
+//! against landmarks mapped, with the
 //! bounds), and prints the tables.
 
 #![allow(clippy::print_stdout, clippy::print_stderr, missing_docs)]
@@ -49,8 +60,16 @@ mod machine;
 
 use machine::{Machine, vm_status};
 
-/// Landmarks per bin of the table.
+/// Landmarks per bin of the table (the box and the strip).
 const BIN: usize = 100;
+/// Landmarks per bin of the big strip's table.
+const BIG_BIN: usize = 500;
+/// The big strip's landmarks (the most an unbounded map may hold).
+const BIG_COUNT: usize = 10_000;
+/// The big strip's run \[s\]: out along the strip at 1 m/s and back.
+const BIG_DURATION_S: f64 = 200.0;
+/// The big strip's budget of matched observations per update (`slam.max_updates`).
+const BIG_BUDGET: usize = 20;
 /// The bounded map's limit.
 const LIMIT: usize = 200;
 
@@ -93,13 +112,7 @@ fn scenario(
         .and_then(|v| v.as_table_mut())
         .expect("slam");
     slam.insert("threads".into(), toml::Value::Integer(threads as i64));
-    if let Some(n) = limit {
-        let retire: toml::Table = toml::from_str(&format!(
-            "map_limit = {{ max_landmarks = {n}, rule = \"least_recently_seen\" }}\n"
-        ))
-        .expect("retire");
-        slam.insert("retire".into(), toml::Value::Table(retire));
-    }
+    bound_map(slam, limit);
     if compressed {
         // The library's defaults (radius 10 m, leave 1 m).
         slam.insert("compressed".into(), toml::Value::Table(toml::Table::new()));
@@ -108,8 +121,26 @@ fn scenario(
     Scenario::from_toml_str(&toml::to_string(&t).expect("toml")).expect("scenario")
 }
 
+/// Bounds the map of a scenario's `[slam]` table to `limit` landmarks (least recently seen
+/// removed first); `None` leaves it unbounded.
+fn bound_map(slam: &mut toml::Table, limit: Option<usize>) {
+    if let Some(n) = limit {
+        let retire: toml::Table = toml::from_str(&format!(
+            "map_limit = {{ max_landmarks = {n}, rule = \"least_recently_seen\" }}\n"
+        ))
+        .expect("retire");
+        slam.insert("retire".into(), toml::Value::Table(retire));
+    }
+}
+
 /// The strip world (see the file's documentation), with or without compressed mode.
 fn strip(compressed: bool) -> Scenario {
+    let t = strip_table(compressed);
+    Scenario::from_toml_str(&toml::to_string(&t).expect("toml")).expect("scenario")
+}
+
+/// The strip world's scenario as a TOML table.
+fn strip_table(compressed: bool) -> toml::Table {
     let mut t: toml::Table = toml::from_str(Scenario::default_toml()).expect("default scenario");
     t.insert("duration".into(), toml::Value::Float(150.0));
     let world: toml::Table = toml::from_str(
@@ -131,6 +162,44 @@ fn strip(compressed: bool) -> Scenario {
         let area: toml::Table = toml::from_str("radius_m = 8.0\nleave_m = 1.5").expect("area");
         slam.expect("slam")
             .insert("compressed".into(), toml::Value::Table(area));
+    }
+    t
+}
+
+/// The big strip (see the file's documentation): 10 000 landmarks, the robot at 1 m/s,
+/// a budget of 20 updates a step; `threads`, the bounded map's `limit`, compressed mode.
+fn big_strip(threads: usize, limit: Option<usize>, compressed: bool) -> Scenario {
+    let mut t = strip_table(false);
+    t.insert("duration".into(), toml::Value::Float(BIG_DURATION_S));
+    let world: toml::Table = toml::from_str(&format!(
+        "kind = \"random\"\ncount = {BIG_COUNT}\nx = [-4.0, 94.0]\ny = [-4.0, 8.0]\nz = [0.0, 3.0]\n"
+    ))
+    .expect("world");
+    t.insert("world".into(), toml::Value::Table(world));
+    let traj = t.get_mut("trajectory").and_then(|v| v.as_table_mut());
+    let traj = traj.expect("trajectory");
+    traj.insert("max_v".into(), toml::Value::Float(1.0));
+    traj.insert("max_accel".into(), toml::Value::Float(1.0));
+    let camera = t.get_mut("camera").and_then(|v| v.as_table_mut());
+    camera
+        .expect("camera")
+        .insert("max_range".into(), toml::Value::Float(9.0));
+    let slam = t.get_mut("slam").and_then(|v| v.as_table_mut());
+    let slam = slam.expect("slam");
+    slam.insert(
+        "max_updates".into(),
+        toml::Value::Integer(BIG_BUDGET as i64),
+    );
+    slam.insert("threads".into(), toml::Value::Integer(threads as i64));
+    let init = slam.get_mut("init").and_then(|v| v.as_table_mut());
+    let buffer: toml::Table =
+        toml::from_str("max_age_s = 30.0\nmax_entries = 1000").expect("buffer");
+    init.expect("init")
+        .insert("buffer".into(), toml::Value::Table(buffer));
+    bound_map(slam, limit);
+    if compressed {
+        let area: toml::Table = toml::from_str("radius_m = 11.0\nleave_m = 1.5").expect("area");
+        slam.insert("compressed".into(), toml::Value::Table(area));
     }
     Scenario::from_toml_str(&toml::to_string(&t).expect("toml")).expect("scenario")
 }
@@ -166,8 +235,10 @@ fn bound(mapped: usize, k: usize, mc: Machine) -> f64 {
 
 /// One bin of landmarks mapped.
 struct Bin {
-    /// Its first count (the bin holds `from..from + BIN`).
+    /// Its first count (the bin holds `from..from + width`).
     from: usize,
+    /// Its width \[landmarks\].
+    width: usize,
     /// Median step time \[s\].
     median_s: f64,
     /// Median bound of those steps \[s\].
@@ -177,10 +248,10 @@ struct Bin {
 }
 
 /// Per bin of landmarks mapped, over the steps with an update (k > 0).
-fn bins(run: &Run, mc: Machine) -> Vec<Bin> {
+fn bins(run: &Run, mc: Machine, width: usize) -> Vec<Bin> {
     let mut by: BTreeMap<usize, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
     for &(mapped, secs, k) in run.steps.iter().filter(|s| s.2 > 0) {
-        let e = by.entry(mapped / BIN).or_default();
+        let e = by.entry(mapped / width).or_default();
         e.0.push(secs);
         e.1.push(bound(mapped, k, mc));
     }
@@ -188,7 +259,8 @@ fn bins(run: &Run, mc: Machine) -> Vec<Bin> {
         .map(|(b, (mut t, mut bd))| {
             let c = t.len();
             Bin {
-                from: b * BIN,
+                from: b * width,
+                width,
                 median_s: median(&mut t),
                 bound_s: median(&mut bd),
                 steps: c,
@@ -205,7 +277,7 @@ fn median(v: &mut [f64]) -> f64 {
 fn plot(path: &PathBuf, title: &str, series: &[(&str, Vec<Bin>)]) {
     let xmax = series
         .iter()
-        .flat_map(|(_, b)| b.iter().map(|x| x.from + BIN))
+        .flat_map(|(_, b)| b.iter().map(|x| x.from + x.width))
         .max()
         .unwrap_or(100) as f64;
     let ymax = series
@@ -224,12 +296,12 @@ fn plot(path: &PathBuf, title: &str, series: &[(&str, Vec<Bin>)]) {
     chart
         .configure_mesh()
         .x_desc("landmarks mapped")
-        .y_desc("ms per step (median per 100 landmarks)")
+        .y_desc("ms per step (median per bin of landmarks)")
         .draw()
         .expect("mesh");
     let colours = [BLUE, RED, GREEN, MAGENTA];
     for ((name, b), colour) in series.iter().zip(colours) {
-        let mid = |x: &Bin| (x.from + BIN / 2) as f64;
+        let mid = |x: &Bin| (x.from + x.width / 2) as f64;
         let pts: Vec<(f64, f64)> = b.iter().map(|x| (mid(x), x.median_s * 1e3)).collect();
         chart
             .draw_series(LineSeries::new(pts, colour.stroke_width(2)))
@@ -260,13 +332,14 @@ fn table<'a>(
     mc1: Machine,
     mc2: Machine,
     world: &str,
+    width: usize,
     json: &mut Vec<serde_json::Value>,
     runs_json: &mut Vec<serde_json::Value>,
 ) -> Vec<(&'a str, Vec<Bin>)> {
     let mut series = Vec::new();
     for r in runs {
         let mc = if r.threads > 1 { mc2 } else { mc1 };
-        let b = bins(r, mc);
+        let b = bins(r, mc, width);
         // One n×n matrix at the final map size, beside the run's peak resident memory.
         let n = 3 + 3 * r.mapped;
         let matrix = 8.0 * (n * n) as f64;
@@ -293,6 +366,7 @@ fn table<'a>(
             median_s: t,
             bound_s: bd,
             steps: k,
+            ..
         } in &b
         {
             println!(
@@ -321,28 +395,33 @@ fn main() {
     let count = env("SCALING_COUNT", 3000.0) as usize;
     let duration = env("SCALING_DURATION", 120.0);
     let (mc1, mc2) = (Machine::measure(1), Machine::measure(2));
-    let runs = [
-        run(
-            "full EKF, 1 thread",
-            &scenario(count, duration, 1, None, false),
-            1,
-        ),
-        run(
-            "full EKF, 2 threads",
-            &scenario(count, duration, 2, None, false),
-            2,
-        ),
-        run(
-            "bounded map (200), 1 thread",
-            &scenario(count, duration, 1, Some(LIMIT), false),
-            1,
-        ),
-        run(
-            "compressed (10 m, 1 m), 1 thread",
-            &scenario(count, duration, 1, None, true),
-            1,
-        ),
-    ];
+    let box_runs = env("SCALING_BOX", 1.0) > 0.0;
+    let runs = if box_runs {
+        vec![
+            run(
+                "full EKF, 1 thread",
+                &scenario(count, duration, 1, None, false),
+                1,
+            ),
+            run(
+                "full EKF, 2 threads",
+                &scenario(count, duration, 2, None, false),
+                2,
+            ),
+            run(
+                "bounded map (200), 1 thread",
+                &scenario(count, duration, 1, Some(LIMIT), false),
+                1,
+            ),
+            run(
+                "compressed (10 m, 1 m), 1 thread",
+                &scenario(count, duration, 1, None, true),
+                1,
+            ),
+        ]
+    } else {
+        Vec::new()
+    };
     let (mc1, mc2) = (mc1.max(Machine::measure(1)), mc2.max(Machine::measure(2)));
     println!(
         "machine: triad {:.1} GB/s, matmul {:.1} GFlop/s; two threads {:.1} GB/s, {:.1} GFlop/s",
@@ -352,7 +431,7 @@ fn main() {
         mc2.flops / 1e9
     );
     let (mut json, mut runs_json) = (Vec::new(), Vec::new());
-    let series = table(&runs, mc1, mc2, "box", &mut json, &mut runs_json);
+    let series = table(&runs, mc1, mc2, "box", BIN, &mut json, &mut runs_json);
     let strip_runs = if env("SCALING_STRIP", 1.0) > 0.0 {
         vec![
             run("strip, full EKF", &strip(false), 1),
@@ -361,7 +440,54 @@ fn main() {
     } else {
         Vec::new()
     };
-    let strip_series = table(&strip_runs, mc1, mc2, "strip", &mut json, &mut runs_json);
+    let strip_series = table(
+        &strip_runs,
+        mc1,
+        mc2,
+        "strip",
+        BIN,
+        &mut json,
+        &mut runs_json,
+    );
+    let big_runs = if env("SCALING_BIG", 1.0) > 0.0 {
+        vec![
+            run(
+                "big strip, full EKF, 1 thread",
+                &big_strip(1, None, false),
+                1,
+            ),
+            run(
+                "big strip, full EKF, 2 threads",
+                &big_strip(2, None, false),
+                2,
+            ),
+            run(
+                "big strip, bounded map (200)",
+                &big_strip(1, Some(LIMIT), false),
+                1,
+            ),
+        ]
+    } else {
+        Vec::new()
+    };
+    // Compressed mode in the big strip is opt-in: its area (radius 11 m in a 12 m wide
+    // field of 10 000 landmarks) covers about a fifth of the field, and each global update is a
+    // rank update of that size over all of P (measured 2026-12-18: still running after
+    // 21 minutes, 90 % of its time in faer's gemm, where the full EKF took 552 s).
+    let mut big_runs = big_runs;
+    if env("SCALING_BIG", 1.0) > 0.0 && env("SCALING_BIG_COMPRESSED", 0.0) > 0.0 {
+        let s = big_strip(1, None, true);
+        big_runs.push(run("big strip, compressed (11 m, 1.5 m)", &s, 1));
+    }
+    let big_series = table(
+        &big_runs,
+        mc1,
+        mc2,
+        "big_strip",
+        BIG_BIN,
+        &mut json,
+        &mut runs_json,
+    );
     let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench");
     std::fs::create_dir_all(&dir).expect("target/bench");
     let doc = serde_json::json!({
@@ -377,16 +503,25 @@ fn main() {
         serde_json::to_string_pretty(&doc).expect("json"),
     )
     .expect("scaling.json");
-    plot(
-        &dir.join("scaling.svg"),
-        "Pipeline step time against landmarks mapped",
-        &series,
-    );
+    if !series.is_empty() {
+        plot(
+            &dir.join("scaling.svg"),
+            "Pipeline step time against landmarks mapped",
+            &series,
+        );
+    }
     if !strip_series.is_empty() {
         plot(
             &dir.join("scaling-strip.svg"),
             "The strip: full EKF and compressed mode",
             &strip_series,
+        );
+    }
+    if !big_series.is_empty() {
+        plot(
+            &dir.join("scaling-big.svg"),
+            "The big strip (10 000 landmarks, 20 updates a step)",
+            &big_series,
         );
     }
     eprintln!(

@@ -223,6 +223,7 @@ impl MrclamOptions {
                 association: Association::Known,
                 recovery: Recovery::Off,
                 update: UpdateConfig::block(if inverse_two_view { 3 } else { 1 }),
+                max_updates: None,
                 retire: RetireConfig {
                     drop_after_gated: bearing_only
                         .then_some(std::num::NonZeroU32::new(5))

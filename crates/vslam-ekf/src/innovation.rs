@@ -82,6 +82,25 @@ impl Ekf {
         self.small_innovation_covariance(obs, &all)
     }
 
+    /// The innovation covariance Sᵢ = Hᵢ P Hᵢᵀ + Rᵢ of observation `i` alone (mᵢ square;
+    /// the diagonal block of [`innovation_covariance`](Self::innovation_covariance)):
+    /// O(1) in n. A pipeline that measures only some of what it sees picks by it (the
+    /// observations it can predict least well tell it most).
+    ///
+    /// # Errors
+    /// [`EkfError::UnknownBlock`], [`EkfError::DimensionMismatch`] (a Jacobian's columns
+    /// against its block, or `i` not below the batch's length).
+    pub fn observation_covariance(&self, obs: &Observations, i: usize) -> Result<Mat<f64>> {
+        if i >= obs.len() {
+            return Err(EkfError::DimensionMismatch {
+                what: format!("observation {i}: observations in the batch, more than"),
+                expected: i + 1,
+                got: obs.len(),
+            });
+        }
+        self.small_innovation_covariance(obs, &[i])
+    }
+
     /// The normalized innovation squared yᵢᵀ Sᵢ⁻¹ yᵢ of observation `i` alone, without
     /// changing anything (for gating against [`crate::chi2_quantile`] with mᵢ degrees of
     /// freedom). O(1) in n.
@@ -295,5 +314,65 @@ mod tests {
                 fast.unwrap_or(general).to_bits()
             );
         }
+    }
+
+    /// One observation's S is the diagonal block of the batch's stacked S, and an index
+    /// past the batch is an error.
+    #[test]
+    fn one_observations_covariance_is_the_batchs_diagonal_block() {
+        let mut rnd = crate::test_rng::lcg(11);
+        let p0 = crate::test_rng::scaled_spd(3, 1.0, &mut rnd);
+        let mut ekf = Ekf::new(&[0.1, 0.2, 0.3], p0.as_ref(), &[2]).unwrap();
+        let j = Mat::<f64>::from_fn(3, 3, |_, _| rnd());
+        let added = Mat::<f64>::from_fn(3, 3, |i, k| if i == k { 0.5 } else { 0.0 });
+        let id = ekf
+            .insert_landmark(
+                &[1.0, 2.0, 0.5],
+                &[],
+                &[(Block::Robot, j.as_ref())],
+                added.as_ref(),
+            )
+            .unwrap();
+        let mut obs = Observations::new();
+        for blocks in [
+            vec![Block::Robot, Block::Id(id)],
+            vec![Block::Id(id)],
+            vec![Block::Robot],
+        ] {
+            let hs: Vec<Mat<f64>> = blocks
+                .iter()
+                .map(|b| Mat::from_fn(2, ekf.block_dim(*b).unwrap(), |_, _| rnd()))
+                .collect();
+            let jac: Vec<(Block, faer::MatRef<'_, f64>)> = blocks
+                .iter()
+                .zip(&hs)
+                .map(|(b, h)| (*b, h.as_ref()))
+                .collect();
+            let r = Mat::<f64>::from_fn(2, 2, |i, k| if i == k { 0.3 } else { 0.0 });
+            obs.push(&[rnd(), rnd()], &jac, r.as_ref()).unwrap();
+        }
+        let all = ekf.innovation_covariance(&obs).unwrap();
+        for i in 0..obs.len() {
+            let s = ekf.observation_covariance(&obs, i).unwrap();
+            for (a, b) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                assert_eq!(
+                    s[(a, b)],
+                    all[(2 * i + a, 2 * i + b)],
+                    "observation {i} ({a}, {b})"
+                );
+            }
+        }
+        let err = ekf.observation_covariance(&obs, 3).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                EkfError::DimensionMismatch {
+                    expected: 4,
+                    got: 3,
+                    ..
+                }
+            ),
+            "{err}"
+        );
     }
 }

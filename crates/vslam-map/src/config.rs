@@ -67,6 +67,15 @@ pub struct SlamConfig {
     pub recovery: Recovery,
     /// How the matched observations update the filter.
     pub update: UpdateConfig,
+    /// The most matched observations one step's update may use (`None`, the default: all
+    /// of them). Over it, the step keeps those with the largest innovation covariance
+    /// (trace of S: the landmarks it predicts least well, whose measurement tells it most,
+    /// as MonoSLAM picks the features to measure — Davison et al., IEEE T-PAMI 2007); the
+    /// others are neither applied nor gated nor buffered (the step's report lists them in
+    /// [`over_budget`](crate::StepReport::over_budget)). An update costs O(n² k) in its
+    /// k rows: in a dense world, where a camera sees hundreds of mapped landmarks, this
+    /// bounds k.
+    pub max_updates: Option<NonZeroUsize>,
     /// When landmarks leave the map.
     pub retire: RetireConfig,
     /// How new landmarks enter the map.
@@ -95,6 +104,7 @@ impl Default for SlamConfig {
             association: Association::Known,
             recovery: Recovery::InflatePose(FaultRecovery::default()),
             update: UpdateConfig::default(),
+            max_updates: None,
             retire: RetireConfig::default(),
             init: InitConfig::default(),
             threads: 1,

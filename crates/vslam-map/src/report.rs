@@ -139,6 +139,10 @@ pub struct StepReport {
     /// Observations (indices) of mapped landmarks outside the open local area (compressed
     /// mode, [`CompressedConfig`](crate::CompressedConfig)): not used, not buffered.
     pub outside_area: Vec<usize>,
+    /// Observations (indices) of mapped landmarks that passed the gate but were left out
+    /// by the step's budget ([`SlamConfig::max_updates`](crate::SlamConfig::max_updates)):
+    /// not used, not buffered.
+    pub over_budget: Vec<usize>,
     /// Whether the step began with a global update (compressed mode: the robot had left
     /// its area).
     pub global_update: bool,

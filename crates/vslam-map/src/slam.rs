@@ -11,7 +11,7 @@ use crate::config::{Jacobians, SlamConfig};
 use crate::prediction::StepPredictor;
 use crate::report::{LandmarkInfo, MappedLandmark, Measurement, StepReport};
 use crate::stages::initialize::Initialized;
-use crate::stages::{Context, associate, consensus, initialize, predict, recover, retire, update};
+use crate::stages::{Context, associate, initialize, predict, recover, retire, select, update};
 use crate::state::MapState;
 use crate::{FeatureId, LandmarkId, MapError};
 
@@ -164,8 +164,8 @@ where
             matches = associate::run(ctx, state, observations, &usable, lin, r.at.as_ref());
             matches.exclude(lin, &r.outliers);
         }
-        let (test, fault_suspected) = (ctx.config.consensus.as_ref(), recovered.is_some());
-        let held_out = consensus::screen(test, &state.ekf, &mut matches, lin, fault_suspected);
+        let fault_suspected = recovered.is_some();
+        let held_out = select::run(ctx.config, &state.ekf, &mut matches, lin, fault_suspected);
         let updated = update::run(ctx, state, observations, &matches.matched, lin, &held_out);
         let gated = [matches.gated.as_slice(), &updated.gated].concat();
         let retired = retire::run(state, &ctx.config.retire, &updated.applied, &gated);
@@ -406,6 +406,7 @@ impl StepReport {
             consensus_hypotheses: s.matches.hypotheses,
             consensus_held_out: s.matches.held_out.len(),
             outside_area: s.matches.outside_area,
+            over_budget: s.matches.over_budget,
             global_update: state.area_closed_at == Some(state.step),
             consensus_rescued: updated.rescued,
         }

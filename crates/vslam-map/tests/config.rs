@@ -36,6 +36,7 @@ fn everything_changed() -> SlamConfig {
             iterations: NonZeroUsize::new(5).unwrap(),
             joseph: true,
         },
+        max_updates: NonZeroUsize::new(12),
         retire: RetireConfig {
             drop_after_gated: NonZeroU32::new(3),
             map_limit: Some(MapLimit {

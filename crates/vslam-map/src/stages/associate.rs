@@ -45,6 +45,10 @@ pub(crate) struct Matches {
     /// Observations of mapped landmarks outside the open area (compressed mode): not
     /// used, and not buffered either.
     pub(crate) outside_area: Vec<usize>,
+    /// Matched observations left out by the step's budget
+    /// ([`SlamConfig::max_updates`](crate::SlamConfig::max_updates)): not used, not
+    /// buffered.
+    pub(crate) over_budget: Vec<usize>,
 }
 
 impl Matches {
@@ -76,7 +80,7 @@ impl Matches {
     /// Keeps the matched observations marked in `keep` (and their rows of `lin`, the batch
     /// of `matched` in the same order); returns the others. Nothing is copied when all
     /// are kept.
-    fn retain(&mut self, lin: &mut Observations, keep: &[bool]) -> Vec<Matched> {
+    pub(crate) fn retain(&mut self, lin: &mut Observations, keep: &[bool]) -> Vec<Matched> {
         if keep.iter().all(|k| *k) {
             return Vec::new();
         }
@@ -104,6 +108,7 @@ impl Matches {
         let indices = indices.chain(self.gated.iter().map(|g| g.0));
         let indices = indices.chain(self.held_out.iter().copied());
         let indices = indices.chain(self.outside_area.iter().copied());
+        let indices = indices.chain(self.over_budget.iter().copied());
         for i in indices.chain(self.rejected.iter().map(|r| r.index)) {
             if let Some(t) = taken.get_mut(i) {
                 *t = true;

@@ -1,5 +1,6 @@
 //! The stages of a step, in the order [`Slam::step`](crate::Slam::step) runs them:
-//! predict → associate → recover → update → retire → initialize. Each takes what it
+//! predict → associate → recover → select (the budget, then the consensus test) → update
+//! → retire → initialize. Each takes what it
 //! reads and the parts of the state it changes, and returns a typed result; the step's
 //! report is assembled from those results.
 
@@ -9,6 +10,7 @@ pub(crate) mod initialize;
 pub(crate) mod predict;
 pub(crate) mod recover;
 pub(crate) mod retire;
+pub(crate) mod select;
 pub(crate) mod update;
 
 use crate::config::SlamConfig;
