@@ -40,7 +40,8 @@
 //! `SCALING_BOX=0` skips the box world.
 //!
 //! Memory: each run's peak resident size (`VmHWM`, reset before the run), against one n×n
-//! matrix at its final map size.
+//! matrix at its final map size, and per bin the largest resident size (`VmRSS`) after
+//! any of its steps.
 //!
 //! Writes `target/bench/scaling.json`, `target/bench/scaling.svg`,
 //! `target/bench/scaling-strip.svg` and `target/bench/scaling-big.svg` (time per step
@@ -77,14 +78,27 @@ const LIMIT: usize = 200;
 struct Run {
     name: &'static str,
     threads: usize,
-    /// (landmarks mapped, seconds, stacked rows) per step.
-    steps: Vec<(usize, f64, usize)>,
+    /// One sample per recorded step.
+    steps: Vec<StepSample>,
     ms_per_step: f64,
     cpu_ms_per_step: Option<f64>,
     mapped: usize,
     /// The process's peak resident memory during the run \[bytes\] (`VmHWM`, reset before
     /// it through `/proc/self/clear_refs`; `None` where that is not available).
     peak_rss: Option<f64>,
+}
+
+/// One recorded step of a run.
+struct StepSample {
+    /// Landmarks mapped after it.
+    mapped: usize,
+    /// Its wall time \[s\].
+    seconds: f64,
+    /// The rows its update stacked.
+    rows: usize,
+    /// The process's resident memory after it (`VmRSS`) \[bytes\]; `None` where that is
+    /// not available or the run recorded a step less often than it ran one.
+    rss: Option<f64>,
 }
 
 fn scenario(
@@ -209,15 +223,24 @@ fn run(name: &'static str, s: &Scenario, threads: usize) -> Run {
     // the run is this run's peak.
     let reset = std::fs::write("/proc/self/clear_refs", "5").is_ok();
     let t = std::time::Instant::now();
-    let r = vslam::simulation::run(s, |_| {}).expect("run");
+    // The resident size after every step (the progress callback runs once per step).
+    let mut rss = Vec::new();
+    let r = vslam::simulation::run(s, |_| rss.push(vm_status("VmRSS:"))).expect("run");
     eprintln!("scaling bench: {name}: {:.0} s", t.elapsed().as_secs_f64());
+    let aligned = rss.len() == r.records.len();
     Run {
         name,
         threads,
         steps: r
             .records
             .iter()
-            .map(|x| (x.landmarks_mapped, x.step_seconds, x.nis_dof))
+            .enumerate()
+            .map(|(i, x)| StepSample {
+                mapped: x.landmarks_mapped,
+                seconds: x.step_seconds,
+                rows: x.nis_dof,
+                rss: rss.get(i).copied().flatten().filter(|_| aligned),
+            })
             .collect(),
         ms_per_step: r.summary.ms_per_step,
         cpu_ms_per_step: r.summary.cpu_ms_per_step,
@@ -245,18 +268,25 @@ struct Bin {
     bound_s: f64,
     /// Steps in the bin.
     steps: usize,
+    /// The largest resident size after any of them \[bytes\].
+    rss_max: Option<f64>,
 }
 
 /// Per bin of landmarks mapped, over the steps with an update (k > 0).
 fn bins(run: &Run, mc: Machine, width: usize) -> Vec<Bin> {
-    let mut by: BTreeMap<usize, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
-    for &(mapped, secs, k) in run.steps.iter().filter(|s| s.2 > 0) {
-        let e = by.entry(mapped / width).or_default();
-        e.0.push(secs);
-        e.1.push(bound(mapped, k, mc));
+    type Samples = (Vec<f64>, Vec<f64>, Option<f64>);
+    let mut by: BTreeMap<usize, Samples> = BTreeMap::new();
+    for s in run.steps.iter().filter(|s| s.rows > 0) {
+        let e = by.entry(s.mapped / width).or_default();
+        e.0.push(s.seconds);
+        e.1.push(bound(s.mapped, s.rows, mc));
+        e.2 = match (e.2, s.rss) {
+            (Some(a), Some(b)) => Some(a.max(b)),
+            (a, b) => a.or(b),
+        };
     }
     by.into_iter()
-        .map(|(b, (mut t, mut bd))| {
+        .map(|(b, (mut t, mut bd, rss_max))| {
             let c = t.len();
             Bin {
                 from: b * width,
@@ -264,6 +294,7 @@ fn bins(run: &Run, mc: Machine, width: usize) -> Vec<Bin> {
                 median_s: median(&mut t),
                 bound_s: median(&mut bd),
                 steps: c,
+                rss_max,
             }
         })
         .collect()
@@ -360,24 +391,26 @@ fn table<'a>(
             "cpu_ms_per_step": r.cpu_ms_per_step, "peak_rss_bytes": r.peak_rss,
             "matrix_bytes_at_end": matrix,
         }));
-        println!("  mapped ≥   steps   median ms   bound ms   ratio");
+        println!("  mapped ≥   steps   median ms   bound ms   ratio   RSS max MB");
         for &Bin {
             from: c,
             median_s: t,
             bound_s: bd,
             steps: k,
+            rss_max,
             ..
         } in &b
         {
             println!(
-                "  {c:>8} {k:>7} {:>11.2} {:>10.2} {:>7.2}",
+                "  {c:>8} {k:>7} {:>11.2} {:>10.2} {:>7.2} {:>12}",
                 t * 1e3,
                 bd * 1e3,
-                t / bd
+                t / bd,
+                rss_max.map_or("n/a".into(), |m| format!("{:.0}", m / 1e6))
             );
             json.push(serde_json::json!({
                 "world": world, "run": r.name, "threads": r.threads, "landmarks_mapped": c, "steps": k,
-                "median_s": t, "bound_s": bd,
+                "median_s": t, "bound_s": bd, "rss_max_bytes": rss_max,
             }));
         }
         series.push((r.name, b));
