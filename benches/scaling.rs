@@ -36,7 +36,7 @@
 //! (`slam.max_updates`, the most uncertain first: k ≤ 40 rows, the estimator bench's
 //! m = 20); the full EKF on one and two threads and the bounded map (200), binned by 500
 //! landmarks; the compressed mode (radius 11 m, leave 1.5 m) only with
-//! `SCALING_BIG_COMPRESSED=1` (its area holds a fifth of this map: see `main`).
+//! `SCALING_BIG_COMPRESSED=1` (its area covers about a fifth of the field: see `main`).
 //! `SCALING_BOX=0` skips the box world.
 //!
 //! Memory: each run's peak resident size (`VmHWM`, reset before the run), against one n×n
@@ -45,8 +45,7 @@
 //!
 //! Writes `target/bench/scaling.json`, `target/bench/scaling.svg`,
 //! `target/bench/scaling-strip.svg` and `target/bench/scaling-big.svg` (time per step
-//! against landmarks mapped, with the
-//! bounds), and prints the tables.
+//! against landmarks mapped, with the bounds), and prints the tables.
 
 #![allow(clippy::print_stdout, clippy::print_stderr, missing_docs)]
 
@@ -482,7 +481,8 @@ fn main() {
         &mut json,
         &mut runs_json,
     );
-    let big_runs = if env("SCALING_BIG", 1.0) > 0.0 {
+    let big = env("SCALING_BIG", 1.0) > 0.0;
+    let mut big_runs = if big {
         vec![
             run(
                 "big strip, full EKF, 1 thread",
@@ -504,11 +504,10 @@ fn main() {
         Vec::new()
     };
     // Compressed mode in the big strip is opt-in: its area (radius 11 m in a 12 m wide
-    // field of 10 000 landmarks) covers about a fifth of the field, and each global update is a
-    // rank update of that size over all of P (measured 2026-12-18: still running after
-    // 21 minutes, 90 % of its time in faer's gemm, where the full EKF took 552 s).
-    let mut big_runs = big_runs;
-    if env("SCALING_BIG", 1.0) > 0.0 && env("SCALING_BIG_COMPRESSED", 0.0) > 0.0 {
+    // field of 10 000 landmarks) covers about a fifth of the field, and each global update
+    // is a rank update of that size over all of P (measured 2026-12-18: still running
+    // after 21 minutes, 90 % of its time in faer's gemm, where the full EKF took 552 s).
+    if big && env("SCALING_BIG_COMPRESSED", 0.0) > 0.0 {
         let s = big_strip(1, None, true);
         big_runs.push(run("big strip, compressed (11 m, 1.5 m)", &s, 1));
     }
@@ -529,7 +528,9 @@ fn main() {
             "triad_bandwidth_2threads_bytes_per_s": mc2.bandwidth,
             "matmul_2threads_flops_per_s": mc2.flops,
         },
-        "world_landmarks": count, "duration_s": duration, "bins": json, "runs": runs_json,
+        "world_landmarks": count, "duration_s": duration,
+        "big_world_landmarks": BIG_COUNT, "big_duration_s": BIG_DURATION_S,
+        "bins": json, "runs": runs_json,
     });
     std::fs::write(
         dir.join("scaling.json"),

@@ -243,6 +243,30 @@ mod tests {
     use crate::types::Block;
     use faer::Mat;
 
+    /// Pushes an observation of `m` rows over `blocks` with random Jacobians and
+    /// innovation (from `rnd`) and noise 0.3 I; its innovation and its Jacobian's columns.
+    fn push_random(
+        ekf: &Ekf,
+        obs: &mut Observations,
+        blocks: &[Block],
+        m: usize,
+        rnd: &mut impl FnMut() -> f64,
+    ) -> (Vec<f64>, usize) {
+        let hs: Vec<Mat<f64>> = blocks
+            .iter()
+            .map(|b| Mat::from_fn(m, ekf.block_dim(*b).unwrap(), |_, _| rnd()))
+            .collect();
+        let jac: Vec<(Block, faer::MatRef<'_, f64>)> = blocks
+            .iter()
+            .zip(&hs)
+            .map(|(b, h)| (*b, h.as_ref()))
+            .collect();
+        let r = Mat::<f64>::from_fn(m, m, |i, k| if i == k { 0.3 } else { 0.0 });
+        let y: Vec<f64> = (0..m).map(|_| rnd()).collect();
+        obs.push(&y, &jac, r.as_ref()).unwrap();
+        (y, hs.iter().map(|h| h.ncols()).sum())
+    }
+
     /// The allocation-free NIS equals the general one (from the faer products) on random
     /// observations over one to three blocks, and is not taken beyond its limits.
     #[test]
@@ -282,19 +306,7 @@ mod tests {
             ),
         ] {
             obs.clear();
-            let hs: Vec<Mat<f64>> = blocks
-                .iter()
-                .map(|b| Mat::from_fn(m, ekf.block_dim(*b).unwrap(), |_, _| rnd()))
-                .collect();
-            let jac: Vec<(Block, faer::MatRef<'_, f64>)> = blocks
-                .iter()
-                .zip(&hs)
-                .map(|(b, h)| (*b, h.as_ref()))
-                .collect();
-            let r = Mat::<f64>::from_fn(m, m, |i, k| if i == k { 0.3 } else { 0.0 });
-            let y: Vec<f64> = (0..m).map(|_| rnd()).collect();
-            obs.push(&y, &jac, r.as_ref()).unwrap();
-            let cols: usize = hs.iter().map(|h| h.ncols()).sum();
+            let (y, cols) = push_random(&ekf, &mut obs, &blocks, m, &mut rnd);
             let fast = ekf.nis_small(&obs, 0).map(|f| f.unwrap());
             assert_eq!(
                 fast.is_some(),
@@ -339,17 +351,7 @@ mod tests {
             vec![Block::Id(id)],
             vec![Block::Robot],
         ] {
-            let hs: Vec<Mat<f64>> = blocks
-                .iter()
-                .map(|b| Mat::from_fn(2, ekf.block_dim(*b).unwrap(), |_, _| rnd()))
-                .collect();
-            let jac: Vec<(Block, faer::MatRef<'_, f64>)> = blocks
-                .iter()
-                .zip(&hs)
-                .map(|(b, h)| (*b, h.as_ref()))
-                .collect();
-            let r = Mat::<f64>::from_fn(2, 2, |i, k| if i == k { 0.3 } else { 0.0 });
-            obs.push(&[rnd(), rnd()], &jac, r.as_ref()).unwrap();
+            push_random(&ekf, &mut obs, &blocks, 2, &mut rnd);
         }
         let all = ekf.innovation_covariance(&obs).unwrap();
         for i in 0..obs.len() {

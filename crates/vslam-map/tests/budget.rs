@@ -66,6 +66,9 @@ fn a_budget_bounds_every_update_and_leaves_the_rest_unused() {
                 "step {}: {i} gated",
                 r.step
             );
+            // (The initialization would not buffer a mapped feature's view either; the
+            // unit test `select::tests` is the one that fails if the budget handed its
+            // observations to the buffer.)
             assert!(!r.buffered.contains(i), "step {}: {i} buffered", r.step);
         }
         // Over budget only when the budget is full.

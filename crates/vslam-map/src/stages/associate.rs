@@ -77,10 +77,17 @@ impl Matches {
         out
     }
 
+    /// Keeps in the batch only the matched observations marked in `keep`; the others are
+    /// left out by the step's budget (see [`over_budget`](Self::over_budget)).
+    pub(crate) fn leave_over_budget(&mut self, lin: &mut Observations, keep: &[bool]) {
+        let out = self.retain(lin, keep);
+        self.over_budget.extend(out.iter().map(|m| m.index));
+    }
+
     /// Keeps the matched observations marked in `keep` (and their rows of `lin`, the batch
     /// of `matched` in the same order); returns the others. Nothing is copied when all
     /// are kept.
-    pub(crate) fn retain(&mut self, lin: &mut Observations, keep: &[bool]) -> Vec<Matched> {
+    fn retain(&mut self, lin: &mut Observations, keep: &[bool]) -> Vec<Matched> {
         if keep.iter().all(|k| *k) {
             return Vec::new();
         }

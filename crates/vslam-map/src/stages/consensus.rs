@@ -1,5 +1,6 @@
-//! Stage 3b, second part (after the budget, see `select`): the consensus test on the matched observations (one-point RANSAC; see
-//! [`crate::ConsensusConfig`] for the method). Runs on the batch the association left, at
+//! Stage 3b, second part (after the budget, see `select`): the consensus test on the
+//! matched observations (one-point RANSAC; see [`crate::ConsensusConfig`] for the
+//! method). Runs on the batch the association left, at
 //! the prior, with the filter's joint covariance of the blocks the batch touches (a few
 //! dozen rows: O(m · dim²) per hypothesis, nothing of size n). The observations outside
 //! the winning consensus leave the batch; the update stage gives them their second chance.

@@ -1,8 +1,7 @@
 //! The stages of a step, in the order [`Slam::step`](crate::Slam::step) runs them:
 //! predict → associate → recover → select (the budget, then the consensus test) → update
-//! → retire → initialize. Each takes what it
-//! reads and the parts of the state it changes, and returns a typed result; the step's
-//! report is assembled from those results.
+//! → retire → initialize. Each takes what it reads and the parts of the state it changes,
+//! and returns a typed result; the step's report is assembled from those results.
 
 pub(crate) mod associate;
 pub(crate) mod consensus;

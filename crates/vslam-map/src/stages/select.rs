@@ -1,9 +1,7 @@
 //! Stage 3b: which matched observations the update uses. First the step's budget
 //! ([`SlamConfig::max_updates`]): over it, the observations with the largest innovation
-//! covariance (trace of S) are kept; then the consensus test
-//! ([`consensus::screen`]) on what is left.
-
-use std::cmp::Ordering;
+//! covariance (trace of S) are kept; then the consensus test ([`consensus::screen`]) on
+//! what is left.
 
 use vslam_ekf::{Ekf, Observations};
 
@@ -41,27 +39,23 @@ fn budget(max: usize, ekf: &Ekf, matches: &mut Matches, lin: &mut Observations) 
     if n <= max || lin.len() != n {
         return;
     }
+    // An S the filter cannot form ranks last.
     let trace = |i: usize| {
         ekf.observation_covariance(lin, i)
             .ok()
             .map(|s| (0..s.nrows()).map(|d| s[(d, d)]).sum::<f64>())
             .filter(|t| t.is_finite())
+            .unwrap_or(f64::NEG_INFINITY)
     };
-    let traces: Vec<Option<f64>> = (0..n).map(trace).collect();
+    let traces: Vec<f64> = (0..n).map(trace).collect();
     let mut order: Vec<usize> = (0..n).collect();
-    // Descending trace, unknown last; the sort is stable, so ties keep their order.
-    order.sort_by(|&a, &b| match (traces[a], traces[b]) {
-        (Some(x), Some(y)) => y.total_cmp(&x),
-        (Some(_), None) => Ordering::Less,
-        (None, Some(_)) => Ordering::Greater,
-        (None, None) => Ordering::Equal,
-    });
+    // Descending trace; the sort is stable, so ties keep their order.
+    order.sort_by(|&a, &b| traces[b].total_cmp(&traces[a]));
     let mut keep = vec![false; n];
     for &i in &order[..max] {
         keep[i] = true;
     }
-    let left = matches.retain(lin, &keep);
-    matches.over_budget.extend(left.iter().map(|m| m.index));
+    matches.leave_over_budget(lin, &keep);
 }
 
 #[cfg(test)]
