@@ -7,8 +7,8 @@ use serde::Serialize;
 use vslam_eval::{MonteCarloResult, RunOptions, RunResult};
 use vslam_geometry::PanTilt;
 use vslam_map::{Slam, StepSource};
-use vslam_sensors::{CalibratedUnicycle, PtzCamera, Unicycle};
-use vslam_sim::scenario::OdometryNoiseConfig;
+use vslam_sensors::{CalibratedUnicycle, InverseModel, PtzCamera, PtzInverseDepth, Unicycle};
+use vslam_sim::scenario::{LandmarkModel, OdometryNoiseConfig};
 use vslam_sim::{FrontEndStats, ImageSource, Overlay, Scenario, SimSource, Simulator};
 use vslam_vision::FrontEndOptions;
 
@@ -77,7 +77,8 @@ pub struct SimRun {
 
 /// Runs the PTZ pipeline over `source` with the scenario's `[slam]` configuration, the
 /// simulator's odometry model and camera, from the exactly known start; with
-/// `[calibration]` the robot state carries the odometry's scales and bias.
+/// `[calibration]` the robot state carries the odometry's scales and bias, and
+/// `landmark_model` chooses the landmarks' form.
 fn run_source<S>(
     scenario: &Scenario,
     motion: Unicycle,
@@ -88,17 +89,33 @@ fn run_source<S>(
 where
     S: StepSource<PanTilt, 2, 2>,
 {
+    match scenario.landmark_model {
+        LandmarkModel::Point => run_sensor(scenario, motion, camera, source, progress),
+        LandmarkModel::InverseDepth => {
+            let sensor = PtzInverseDepth::new(camera);
+            run_sensor(scenario, motion, sensor, source, progress)
+        }
+    }
+}
+
+/// [`run_source`] with the observation model `sensor` (its landmark of `L` states).
+fn run_sensor<O, S, const L: usize>(
+    scenario: &Scenario,
+    motion: Unicycle,
+    sensor: O,
+    source: &mut S,
+    progress: impl FnMut(u64),
+) -> Result<SimRun, Error>
+where
+    O: InverseModel<2, L, Setting = PanTilt>,
+    S: StepSource<PanTilt, 2, 2>,
+{
     let start = source.start();
     let options = RunOptions::default();
     match &scenario.calibration {
         None => {
-            let mut slam = Slam::new(
-                motion,
-                camera,
-                scenario.slam.clone(),
-                start,
-                Matrix3::zeros(),
-            )?;
+            let config = scenario.slam.clone();
+            let mut slam = Slam::new(motion, sensor, config, start, Matrix3::zeros())?;
             let result = vslam_eval::run(&mut slam, source, &options, progress)?;
             Ok(SimRun {
                 result,
@@ -108,7 +125,7 @@ where
         Some(c) => {
             let model = CalibratedUnicycle::new(motion, c.walk)?;
             let (x0, p0) = c.prior.start(&start)?;
-            let mut slam = Slam::new(model, camera, scenario.slam.clone(), x0, p0)?;
+            let mut slam = Slam::new(model, sensor, scenario.slam.clone(), x0, p0)?;
             let result = vslam_eval::run(&mut slam, source, &options, progress)?;
             let calibration = Some(LearnedCalibration::of(
                 &slam.robot_state(),
@@ -180,13 +197,19 @@ pub fn run_images(scenario: &Scenario, progress: impl FnMut(u64)) -> Result<Imag
 ///
 /// # Errors
 /// The scenario's and the pipeline's validation errors; [`Error::Unsupported`] for a
-/// scenario with a `[calibration]` table (its robot state is larger: [`run_calibrated`]
-/// runs it).
+/// scenario with a `[calibration]` table (its robot state is larger) or inverse-depth
+/// landmarks (`landmark_model`): [`run_calibrated`] runs those.
 pub fn setup(scenario: &Scenario) -> Result<(PtzSlam, SimSource<vslam_sim::PtzSensing, 2>), Error> {
     if scenario.calibration.is_some() {
         return Err(Error::Unsupported(
             "simulation::setup builds the pose-only pipeline; a scenario with [calibration] \
              runs through simulation::run or run_calibrated",
+        ));
+    }
+    if scenario.landmark_model != LandmarkModel::Point {
+        return Err(Error::Unsupported(
+            "simulation::setup builds the pipeline over Euclidean points; a scenario with \
+             landmark_model = \"inverse_depth\" runs through simulation::run or run_calibrated",
         ));
     }
     let source = SimSource::new(Simulator::ptz(scenario)?);

@@ -66,6 +66,9 @@ pub struct Scenario {
     /// Number of motion steps (alternative to `duration`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub steps: Option<u64>,
+    /// How the estimator represents a landmark (absent: a Euclidean point).
+    #[serde(default, skip_serializing_if = "LandmarkModel::is_point")]
+    pub landmark_model: LandmarkModel,
     /// Start pose and the still initialization phase.
     #[serde(default)]
     pub start: StartConfig,
@@ -94,6 +97,54 @@ pub struct Scenario {
     /// pose alone, the odometry taken as exact but for its noise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub calibration: Option<CalibrationConfig>,
+}
+
+/// How the estimator represents a landmark: the top-level key `landmark_model`. The
+/// simulated world is the same either way (3-D points); this chooses the filter's state.
+///
+/// ```
+/// use vslam_sim::scenario::{LandmarkModel, Scenario};
+/// let text = format!("landmark_model = \"inverse_depth\"\n{}", Scenario::default_toml());
+/// let scenario = Scenario::from_toml_str(&text)?;
+/// assert_eq!(scenario.landmark_model, LandmarkModel::InverseDepth);
+/// assert_eq!(LandmarkModel::InverseDepth.max_mapped(), 5_000);
+/// # Ok::<(), vslam_sim::SimError>(())
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LandmarkModel {
+    /// A Euclidean 3-D point (`vslam_sensors::PtzCamera`), the reference paper's form: three
+    /// states, initialized from two views at least `slam.init.min_parallax_deg` apart
+    /// with the first-order covariance of the triangulation.
+    #[default]
+    Point,
+    /// An inverse-depth point (`vslam_sensors::PtzInverseDepth`; Civera, Davison &
+    /// Montiel, IEEE T-RO 2008): the first view's camera centre, the ray's azimuth and
+    /// elevation and the inverse of the depth along it, six states. The same two-view
+    /// initialization; the measurement is far closer to linear in the inverse depth than
+    /// in the point when the views are a few degrees apart, which is where a point's
+    /// first-order covariance is over-confident (see `docs/simulation-notes.md`).
+    InverseDepth,
+}
+
+impl LandmarkModel {
+    /// The states one landmark takes.
+    pub const fn dim(self) -> usize {
+        match self {
+            Self::Point => 3,
+            Self::InverseDepth => 6,
+        }
+    }
+
+    /// The most landmarks an unbounded map of this model may come to hold: as many as
+    /// fill the state that [`MAX_MAPPED_LANDMARKS`] points fill.
+    pub const fn max_mapped(self) -> u64 {
+        MAX_MAPPED_LANDMARKS * 3 / self.dim() as u64
+    }
+
+    fn is_point(&self) -> bool {
+        *self == Self::Point
+    }
 }
 
 /// The `[calibration]` table: the calibration states' prior and random walk (absent keys

@@ -3,10 +3,7 @@
 
 use crate::SimError;
 
-use super::{
-    FaultConfig, MAX_MAPPED_LANDMARKS, MAX_STEPS, MAX_WORLD_LANDMARKS, PanTiltConfig, Scenario,
-    WorldConfig,
-};
+use super::{FaultConfig, MAX_STEPS, MAX_WORLD_LANDMARKS, PanTiltConfig, Scenario, WorldConfig};
 
 impl Scenario {
     /// Checks every value is in range; the error names the first offending key.
@@ -100,25 +97,32 @@ impl Scenario {
         self.validate_path()
     }
 
-    /// The map cannot come to hold more than [`MAX_MAPPED_LANDMARKS`].
+    /// The map cannot come to hold more than its landmark model's
+    /// [`LandmarkModel::max_mapped`](super::LandmarkModel::max_mapped)
+    /// ([`MAX_MAPPED_LANDMARKS`](super::MAX_MAPPED_LANDMARKS) points).
     fn validate_map_size(&self) -> Result<(), SimError> {
         let world = world_landmarks(&self.world);
         let limit = self.slam.retire.map_limit.map(|l| l.max_landmarks.get());
         let mapped = limit.map_or(world, |l| world.min(l as f64));
-        if mapped > MAX_MAPPED_LANDMARKS as f64 {
+        let most = self.landmark_model.max_mapped();
+        let model = match self.landmark_model {
+            super::LandmarkModel::Point => "",
+            super::LandmarkModel::InverseDepth => " inverse-depth",
+        };
+        if mapped > most as f64 {
             return Err(match limit {
                 Some(l) => SimError::out_of_range(
                     "slam.retire.map_limit.max_landmarks",
                     l as f64,
                     format!(
-                        "the world has {world:.0} landmarks and at most {MAX_MAPPED_LANDMARKS} may be mapped (7.2 GB of covariance)"
+                        "the world has {world:.0} landmarks and at most {most}{model} landmarks may be mapped (7.2 GB of covariance)"
                     ),
                 ),
                 None => SimError::out_of_range(
                     "slam.retire.map_limit",
                     world,
                     format!(
-                        "the world has {world:.0} landmarks and the map is unbounded: at most {MAX_MAPPED_LANDMARKS} may be mapped (7.2 GB of covariance); set slam.retire.map_limit = {{ max_landmarks = N }} with N ≤ {MAX_MAPPED_LANDMARKS}"
+                        "the world has {world:.0} landmarks and the map is unbounded: at most {most}{model} landmarks may be mapped (7.2 GB of covariance); set slam.retire.map_limit = {{ max_landmarks = N }} with N ≤ {most}"
                     ),
                 ),
             });
