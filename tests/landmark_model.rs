@@ -106,3 +106,21 @@ fn an_inverse_depth_map_may_hold_half_as_many_landmarks() {
         "{e}"
     );
 }
+
+/// The active schedule points the camera at the landmark whose *point* is least certain.
+/// It used to rank inverse-depth landmarks by the trace of their own covariance (metres,
+/// radians and inverse metres added up); seeds 1, 9 and 11 of the active family then lost
+/// a slip for good (mean NEES 124, 105, 110; ATE 0.12–0.18 × odometry).
+#[test]
+fn the_active_camera_ranks_inverse_depth_landmarks_by_their_points() {
+    for seed in [1, 9, 11] {
+        let mut s = Scenario::family("active").unwrap();
+        s.landmark_model = LandmarkModel::InverseDepth;
+        s.seed = seed;
+        let summary = run(&s, |_| {}).unwrap().summary;
+        let nees = summary.mean_nees.unwrap();
+        let ratio = summary.ate_estimate_m / summary.ate_odometry_m;
+        assert!(nees < 6.0, "seed {seed}: mean NEES {nees}");
+        assert!(ratio < 0.05, "seed {seed}: ATE ratio {ratio}");
+    }
+}

@@ -74,7 +74,9 @@ pub struct RunResult {
 }
 
 /// The estimate the source may steer by: the pose and every landmark's point with the
-/// trace of its covariance.
+/// trace of that point's covariance, J P Jᵀ with J the point's Jacobian in the landmark's
+/// own parameters (for a point, P itself; an inverse-depth landmark's own covariance mixes
+/// metres, radians and inverse metres, and its trace would rank them by their units).
 fn feedback<M, O, const R: usize, const U: usize, const Z: usize, const L: usize>(
     slam: &Slam<M, O, R, U, Z, L>,
 ) -> Feedback
@@ -88,8 +90,8 @@ where
             .landmarks()
             .iter()
             .filter_map(|l| {
-                let (p, _) = slam.sensor().landmark_point(&l.mean)?;
-                Some((p, l.cov.trace()))
+                let (p, j) = slam.sensor().landmark_point(&l.mean)?;
+                Some((p, (j * l.cov * j.transpose()).trace()))
             })
             .collect(),
     }
