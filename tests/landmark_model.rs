@@ -51,7 +51,11 @@ fn the_inverse_depth_run_maps_the_room_as_accurately() {
     let r = run(&s, |_| {}).unwrap();
     let summary = &r.summary;
     // Every landmark is judged as a Euclidean point (the inverse-depth estimate's point).
-    assert!(summary.landmarks_mapped >= 40, "{}", summary.landmarks_mapped);
+    assert!(
+        summary.landmarks_mapped >= 40,
+        "{}",
+        summary.landmarks_mapped
+    );
     let ratio = summary.ate_estimate_m / summary.ate_odometry_m;
     assert!(ratio < 0.1, "ATE ratio {ratio}");
     let rmse = summary.landmark_rmse_m.unwrap();
@@ -67,7 +71,10 @@ fn the_key_is_read_printed_and_refused_where_it_cannot_apply() {
     let s = Scenario::from_toml_str(&text).unwrap();
     assert_eq!(s.landmark_model, LandmarkModel::InverseDepth);
     let printed = s.to_toml_string().unwrap();
-    assert!(printed.contains("landmark_model = \"inverse_depth\""), "{printed}");
+    assert!(
+        printed.contains("landmark_model = \"inverse_depth\""),
+        "{printed}"
+    );
     assert_eq!(Scenario::from_toml_str(&printed).unwrap(), s);
     // The default is the point, and it is not printed.
     let default = Scenario::default_scenario();

@@ -36,6 +36,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::MapError;
 
+mod recovery;
+pub use recovery::{FaultRecovery, NisAlarm, Recovery};
+
 /// Configuration of the pipeline ([`Slam`](crate::Slam)), one field per stage.
 ///
 /// ```
@@ -190,223 +193,6 @@ impl Association {
     pub fn jcbb() -> Self {
         Association::Jcbb {
             max_nodes: default_jcbb_nodes(),
-        }
-    }
-}
-
-/// Recovery from odometry failures.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", from = "RawRecovery")]
-pub enum Recovery {
-    /// No recovery: after a lift the gate may reject every observation for good.
-    Off,
-    /// Inflate the pose covariance when most observations of established landmarks fail
-    /// the gate, and associate again.
-    InflatePose(FaultRecovery),
-}
-
-/// What [`Recovery`] is read from (see [`RawAssociation`]).
-#[derive(Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-enum RawRecovery {
-    Off {},
-    InflatePose {
-        #[serde(default = "default_min_observations")]
-        min_observations: usize,
-        #[serde(default = "default_min_times_seen")]
-        min_times_seen: u64,
-        #[serde(default = "default_gated_fraction")]
-        gated_fraction: f64,
-        #[serde(default = "default_sigma_xy")]
-        sigma_xy: f64,
-        #[serde(default = "default_sigma_theta")]
-        sigma_theta: f64,
-        #[serde(default = "default_relocalize")]
-        relocalize: bool,
-        #[serde(default = "default_min_inlier_fraction")]
-        min_inlier_fraction: f64,
-        #[serde(default = "default_linearize_beyond")]
-        linearize_beyond: f64,
-        #[serde(default = "default_hold_s")]
-        hold_s: f64,
-        #[serde(default = "default_calibration_hold_s")]
-        calibration_hold_s: f64,
-    },
-}
-
-fn default_min_observations() -> usize {
-    FaultRecovery::default().min_observations
-}
-fn default_min_times_seen() -> u64 {
-    FaultRecovery::default().min_times_seen
-}
-fn default_gated_fraction() -> f64 {
-    FaultRecovery::default().gated_fraction
-}
-fn default_sigma_xy() -> f64 {
-    FaultRecovery::default().sigma_xy
-}
-fn default_sigma_theta() -> f64 {
-    FaultRecovery::default().sigma_theta
-}
-fn default_relocalize() -> bool {
-    FaultRecovery::default().relocalize
-}
-fn default_min_inlier_fraction() -> f64 {
-    FaultRecovery::default().min_inlier_fraction
-}
-fn default_linearize_beyond() -> f64 {
-    FaultRecovery::default().linearize_beyond
-}
-fn default_hold_s() -> f64 {
-    FaultRecovery::default().hold_s
-}
-fn default_calibration_hold_s() -> f64 {
-    FaultRecovery::default().calibration_hold_s
-}
-
-impl From<RawRecovery> for Recovery {
-    fn from(raw: RawRecovery) -> Self {
-        match raw {
-            RawRecovery::Off {} => Recovery::Off,
-            RawRecovery::InflatePose {
-                min_observations,
-                min_times_seen,
-                gated_fraction,
-                sigma_xy,
-                sigma_theta,
-                relocalize,
-                min_inlier_fraction,
-                linearize_beyond,
-                hold_s,
-                calibration_hold_s,
-            } => Recovery::InflatePose(FaultRecovery {
-                min_observations,
-                min_times_seen,
-                gated_fraction,
-                sigma_xy,
-                sigma_theta,
-                relocalize,
-                min_inlier_fraction,
-                linearize_beyond,
-                hold_s,
-                calibration_hold_s,
-            }),
-        }
-    }
-}
-
-impl Recovery {
-    /// The recovery's settings, if it is on.
-    pub fn settings(&self) -> Option<&FaultRecovery> {
-        match self {
-            Recovery::Off => None,
-            Recovery::InflatePose(f) => Some(f),
-        }
-    }
-}
-
-/// Recovery from odometry failures: when most observations of mapped landmarks in a step
-/// fail the gate, the odometry (not the map) is the likely culprit — the wheels slipped or
-/// the robot was lifted. The robot pose's covariance is then inflated, which lets the
-/// sensor pull the pose back, and the step's association is redone. In a sparse world a
-/// step may hold fewer than `min_observations` established landmarks: consecutive steps in
-/// which every one of them fails the gate add up, and reaching `min_observations` together
-/// triggers the recovery too.
-///
-/// A fault stays open after the step that triggered it, until a step has at least
-/// `min_observations` observations of established landmarks and does not trigger it, or
-/// `hold_s` after its last inflation. While it is open, a step with too few observations
-/// to decide, some of them gated, inflates again (the robot may still be carried, unseen),
-/// and no landmark is initialized (the unmatched observations are not used: a landmark
-/// triangulated from a pose the fault makes suspect would anchor the map to the error).
-/// Without it a lift along a corridor seen by two landmarks at a time went on unnoticed
-/// once fewer than `min_observations` were in view, and the landmarks mapped next held
-/// the error (20 seeds of the `corridor` family: worst estimate/odometry ATE 4.0 → 0.17).
-///
-/// With `relocalize`, the pose alone is first fitted to the step's observations of
-/// established landmarks (their means held fixed, each residual weighted by its noise plus
-/// its landmark's covariance; Levenberg–Marquardt from the predicted pose, then the
-/// observations outside the gate at the fit are dropped and the fit redone). If the fit
-/// explains at least `min_inlier_fraction` of them (and at least `min_observations`), let
-/// δ be the fitted pose minus the predicted one:
-/// - if δ is within `linearize_beyond` σ of the fixed inflation
-///   (δᵀ(P_pose + diag(σ_xy², σ_xy², σ_θ²))⁻¹δ ≤ `linearize_beyond`²), the fixed
-///   inflation is used and the filter linearizes at its prediction as usual — a slip's
-///   few centimetres; moving the linearization point there (or iterating the update)
-///   made the default scenario's slip recover in up to 25 s instead of ≤ 0.3 s over
-///   seeds 0–9;
-/// - otherwise the fault is sized from the data: the inflation is
-///   diag(σ_xy², σ_xy², σ_θ²) + δδᵀ (the displacement a one-σ event of the fault noise),
-///   and the step's observations are associated and applied linearized at the fitted
-///   pose (the iterated EKF's innovations about the prior), not metres away at the
-///   prediction. Over seeds 0–9 of the default scenario with a 3 m instantaneous lift
-///   this recovered within 0.6 s with the error ≤ 1.4 × 2σ per axis throughout; the fixed
-///   inflation alone took up to 33 s with errors up to 29 × 2σ, and δδᵀ without moving
-///   the linearization point recovered within 3.3 s but with errors up to 29 × 2σ.
-///
-/// Otherwise (no fit, or `relocalize` off) the inflation is the fixed
-/// diag(σ_xy², σ_xy², σ_θ²), and a later step that still fails the gate inflates again.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct FaultRecovery {
-    /// At least this many observations of established landmarks must be in the step.
-    pub min_observations: usize,
-    /// Only landmarks that have updated the filter at least this often count: young
-    /// landmarks may be the wrong ones, and inflating the pose against them would let a
-    /// few bad initializations drag the robot.
-    pub min_times_seen: u64,
-    /// Fraction of them failing the gate that triggers the recovery, in (0, 1].
-    pub gated_fraction: f64,
-    /// Position inflation σ \[m\].
-    pub sigma_xy: f64,
-    /// Heading inflation σ \[rad\].
-    pub sigma_theta: f64,
-    /// Relocalize the pose on the step's observations and size the inflation from the
-    /// implied displacement (see above); `false` inflates by the fixed σ's only.
-    pub relocalize: bool,
-    /// Fraction of the step's observations of established landmarks that the relocalized
-    /// pose must explain (NIS within the gate, landmark covariance included), in (0, 1].
-    /// The default 0.5 mirrors `gated_fraction`'s "at least half"; it was not tuned.
-    pub min_inlier_fraction: f64,
-    /// The Mahalanobis distance of the relocalized displacement under the fixed inflation
-    /// beyond which the inflation is sized from it and the observations are linearized at
-    /// the fitted pose (≥ 0; see above). The default 1 (δ outside the fixed inflation's
-    /// one-σ ellipsoid) was chosen on the default scenario, between its slip's
-    /// displacements (≤ 0.25) and a 2 m lift's (≈ 4); values in between were not tried.
-    pub linearize_beyond: f64,
-    /// How long a fault stays open after its last inflation without the evidence that
-    /// closes it \[s\] (≥ 0; see above). The default 3 s (a lift or a slip of a few
-    /// seconds) was not tuned.
-    pub hold_s: f64,
-    /// How long after each suspected fault the motion model's odometry parameters
-    /// ([`MotionModel::odometry_parameters`](vslam_sensors::MotionModel::odometry_parameters):
-    /// scale factors, a bias) are held \[s\] (≥ 0; 0 never holds them). While held, the
-    /// prediction does not couple them to the pose, and the updates leave their means and
-    /// covariance unchanged while updating everything else as usual (the Schmidt–Kalman
-    /// update, [`vslam_ekf::Held`]): a slip's or a lift's readings say nothing about the
-    /// wheels' scale, but a filter that learns the scale takes a slip that the camera
-    /// corrects for a scale error. Default room, odometry scale errors 5 % (v) and 3 % (ω),
-    /// the slip and the lift, seeds 0–19: s_v within 2σ of the truth in 12 → 15 of 20 runs
-    /// (encoder-like noise) and 5 → 14 (the default noise), the median ATE ratio to the
-    /// odometry 0.079 → 0.051 and 0.164 → 0.100. The default 3 s is `hold_s`'s, not tuned.
-    /// Nothing changes for a model without odometry parameters.
-    pub calibration_hold_s: f64,
-}
-
-impl Default for FaultRecovery {
-    fn default() -> Self {
-        Self {
-            min_observations: 3,
-            min_times_seen: 10,
-            gated_fraction: 0.5,
-            sigma_xy: 0.5,
-            sigma_theta: 0.3,
-            relocalize: true,
-            min_inlier_fraction: 0.5,
-            linearize_beyond: 1.0,
-            hold_s: 3.0,
-            calibration_hold_s: 3.0,
         }
     }
 }
@@ -619,7 +405,11 @@ impl Default for PastPose {
     }
 }
 
-fn invalid(name: &'static str, value: f64, reason: &'static str) -> Result<(), MapError> {
+pub(crate) fn invalid(
+    name: &'static str,
+    value: f64,
+    reason: &'static str,
+) -> Result<(), MapError> {
     Err(MapError::InvalidConfig {
         name,
         value,
@@ -648,33 +438,7 @@ impl SlamConfig {
                 "must be in (0, 1)",
             );
         }
-        if let Some(f) = self.recovery.settings() {
-            if !(f.gated_fraction > 0.0 && f.gated_fraction <= 1.0) {
-                return invalid(
-                    "recovery.gated_fraction",
-                    f.gated_fraction,
-                    "must be in (0, 1]",
-                );
-            }
-            if !(f.min_inlier_fraction > 0.0 && f.min_inlier_fraction <= 1.0) {
-                return invalid(
-                    "recovery.min_inlier_fraction",
-                    f.min_inlier_fraction,
-                    "must be in (0, 1]",
-                );
-            }
-            for (name, v) in [
-                ("recovery.sigma_xy", f.sigma_xy),
-                ("recovery.sigma_theta", f.sigma_theta),
-                ("recovery.linearize_beyond", f.linearize_beyond),
-                ("recovery.hold_s", f.hold_s),
-                ("recovery.calibration_hold_s", f.calibration_hold_s),
-            ] {
-                if !(v.is_finite() && v >= 0.0) {
-                    return invalid(name, v, "must be finite and ≥ 0");
-                }
-            }
-        }
+        self.recovery.validate()?;
         if let Some(c) = &self.consensus {
             c.validate()?;
         }

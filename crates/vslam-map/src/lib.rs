@@ -37,8 +37,8 @@ mod state;
 pub use area::CompressedConfig;
 pub use buffer::{BufferConfig, BufferedObservation, FeatureBuffer, LaterView};
 pub use config::{
-    Association, FaultRecovery, InitConfig, Jacobians, MAX_THREADS, MapLimit, PastPose, Recovery,
-    RemovalRule, RetireConfig, SlamConfig, UpdateConfig,
+    Association, FaultRecovery, InitConfig, Jacobians, MAX_THREADS, MapLimit, NisAlarm, PastPose,
+    Recovery, RemovalRule, RetireConfig, SlamConfig, UpdateConfig,
 };
 pub use consensus::ConsensusConfig;
 pub use error::MapError;

@@ -46,6 +46,9 @@ pub(crate) struct MapState<const R: usize> {
     /// Observations of established landmarks gated in the consecutive steps up to this
     /// one in which none matched (see `stages::recover`).
     pub(crate) gated_streak: usize,
+    /// The joint NIS and its degrees of freedom of the last steps that made an update,
+    /// kept only with `FaultRecovery::nis_alarm` (see `stages::recover`).
+    pub(crate) innovations: std::collections::VecDeque<(f64, usize)>,
     /// The motion model's odometry parameters (indices in the robot block).
     parameters: Vec<usize>,
     /// Until when (exclusive) they are held after a suspected fault (see
@@ -89,6 +92,7 @@ impl<const R: usize> MapState<R> {
             time: 0.0,
             fault_inflated_at: None,
             gated_streak: 0,
+            innovations: std::collections::VecDeque::new(),
             parameters: parameters.to_vec(),
             parameters_held_until: None,
             parked: None,

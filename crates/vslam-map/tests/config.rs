@@ -8,7 +8,8 @@ use nalgebra::Matrix3;
 use vslam_geometry::Pose2;
 use vslam_map::{
     Association, BufferConfig, ConsensusConfig, FaultRecovery, InitConfig, Jacobians, MapError,
-    MapLimit, PastPose, Recovery, RemovalRule, RetireConfig, Slam, SlamConfig, UpdateConfig,
+    MapLimit, NisAlarm, PastPose, Recovery, RemovalRule, RetireConfig, Slam, SlamConfig,
+    UpdateConfig,
 };
 use vslam_sensors::{BearingOnly, Unicycle};
 
@@ -31,6 +32,10 @@ fn everything_changed() -> SlamConfig {
             linearize_beyond: 2.0,
             hold_s: 1.5,
             calibration_hold_s: 0.5,
+            nis_alarm: Some(NisAlarm {
+                steps: 3,
+                probability: 0.99,
+            }),
         }),
         update: UpdateConfig::Block {
             iterations: NonZeroUsize::new(5).unwrap(),

@@ -1,5 +1,6 @@
 //! Stage 3: recovery from odometry failures. When at least a fraction of the observations
-//! of established landmarks in a step fail the gate, the odometry is the suspect (slip,
+//! of established landmarks in a step fail the gate (or, with `nis_alarm`, when the joint
+//! NIS of the last updates is beyond its χ² quantile), the odometry is the suspect (slip,
 //! lift), not the map: the pose covariance is inflated, and the caller associates again.
 //!
 //! How much to inflate is read from the data when it can be: the pose alone is fitted to
@@ -77,7 +78,15 @@ where
         f.sigma_xy.powi(2),
         f.sigma_theta.powi(2),
     );
-    let triggered = streak || enough && gated.len() as f64 >= f.gated_fraction * seen as f64;
+    // The innovations of the last steps, jointly (`FaultRecovery::nis_alarm`).
+    let nis_alarm = f
+        .nis_alarm
+        .is_some_and(|a| a.alarms(state.innovations.iter()));
+    let triggered =
+        nis_alarm || streak || enough && gated.len() as f64 >= f.gated_fraction * seen as f64;
+    if triggered {
+        state.innovations.clear();
+    }
     if !triggered {
         // Not a fault by this step's evidence. An open fault closes when enough
         // established landmarks agree with the pose, or `hold_s` after its last inflation;
