@@ -1,5 +1,5 @@
-//! `[slam.recovery] nis_alarm`: the joint NIS of the last update beyond its χ² quantile
-//! triggers the fault recovery. The corridor family with inverse-depth landmarks, seed 17
+//! `[slam.recovery] nis_alarm`: the joint NIS of a step's matched observations at the
+//! prior, beyond its χ² quantile, triggers the fault recovery before the update. The corridor family with inverse-depth landmarks, seed 17
 //! (README, "Consistency on every kind of world"): the slip at 30 s, along the corridor,
 //! moves every landmark ahead by a little in the image, so no observation fails its own
 //! gate and the per-observation trigger never fires; the estimate ends the slip 0.69 m
@@ -34,7 +34,7 @@ fn the_nis_alarm_catches_the_slip_that_no_single_observation_shows() {
     };
     let (without, nees_without) = slip_peak(&corridor(None));
     let (with, nees_with) = slip_peak(&corridor(Some(alarm)));
-    // Measured: 0.69 m and a mean NEES of 16.8 without, 0.20 m and 6.5 with.
+    // Measured: 0.69 m and a mean NEES of 16.8 without, 0.18 m and 5.4 with.
     assert!(without > 0.5, "without the alarm: {without} m");
     assert!(with < 0.3, "with the alarm: {with} m");
     assert!(

@@ -159,7 +159,7 @@ where
         let expired = predict::expire(state, buffer);
         let (usable, invalid) = associate::validate(ctx.sensor, observations);
         let mut matches = associate::run(ctx, state, observations, &usable, lin, None);
-        let recovered = recover::run(ctx, state, observations, &matches);
+        let recovered = recover::run(ctx, state, observations, &matches, lin);
         if let Some(r) = &recovered {
             matches = associate::run(ctx, state, observations, &usable, lin, r.at.as_ref());
             matches.exclude(lin, &r.outliers);

@@ -46,8 +46,9 @@ pub(crate) struct MapState<const R: usize> {
     /// Observations of established landmarks gated in the consecutive steps up to this
     /// one in which none matched (see `stages::recover`).
     pub(crate) gated_streak: usize,
-    /// The joint NIS and its degrees of freedom of the last steps that made an update,
-    /// kept only with `FaultRecovery::nis_alarm` (see `stages::recover`).
+    /// The joint NIS at the prior and its degrees of freedom of the last steps that
+    /// matched observations, kept only with `FaultRecovery::nis_alarm` (see
+    /// `stages::recover`).
     pub(crate) innovations: std::collections::VecDeque<(f64, usize)>,
     /// The motion model's odometry parameters (indices in the robot block).
     parameters: Vec<usize>,

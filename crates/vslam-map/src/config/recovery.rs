@@ -129,8 +129,8 @@ impl Recovery {
 /// sensor pull the pose back, and the step's association is redone. In a sparse world a
 /// step may hold fewer than `min_observations` established landmarks: consecutive steps in
 /// which every one of them fails the gate add up, and reaching `min_observations` together
-/// triggers the recovery too. With `nis_alarm`, so does a joint NIS of the last updates
-/// beyond its χ² quantile ([`NisAlarm`]).
+/// triggers the recovery too. With `nis_alarm`, so does a joint NIS of the step's matched
+/// observations beyond its χ² quantile ([`NisAlarm`]).
 ///
 /// A fault stays open after the step that triggered it, until a step has at least
 /// `min_observations` observations of established landmarks and does not trigger it, or
@@ -233,21 +233,25 @@ impl Default for FaultRecovery {
     }
 }
 
-/// The innovation test of [`FaultRecovery::nis_alarm`]: the joint NIS of the last `steps`
-/// steps that made an update, summed, against the χ² quantile at `probability` of their
-/// summed degrees of freedom. A consistent filter's innovations are white, so the sum is
-/// χ²-distributed and the alarm is a false one with probability 1 − `probability` per
-/// test; an odometry fault that the per-observation gate lets through (each observation a
-/// little off, all of them the same way: a slip along a corridor, whose landmarks ahead
-/// show little parallax) makes the joint NIS of the whole update large. An alarm
-/// triggers the recovery in the next step (the update it judges is already applied) and
-/// starts the window afresh.
+/// The innovation test of [`FaultRecovery::nis_alarm`]: the joint NIS of each step's
+/// matched observations at its prior (yᵀ S⁻¹ y with the full S of the batch, before the
+/// update), summed over the last `steps` steps that matched any, against the χ² quantile
+/// at `probability` of their summed degrees of freedom. A consistent filter's innovations
+/// are white, so the sum is χ²-distributed and the alarm is a false one with probability
+/// 1 − `probability` per test; an odometry fault that the per-observation gate lets
+/// through (each observation a little off, all of them the same way: a slip along a
+/// corridor, whose landmarks ahead show little parallax) makes the joint NIS large. An
+/// alarm triggers the recovery in the same step, before the update that the fault would
+/// have corrupted, and starts the window afresh. It costs one joint NIS per step
+/// (O(k³) in the step's k rows, O(1) in the map).
 ///
 /// Off by default. Measured on the scenario families with inverse-depth landmarks
-/// (`docs/simulation-notes.md`), where it helps; with Euclidean points, whose two-view
-/// initializations are themselves over-confident, the alarm misfires (the corridor:
-/// 46.1 % of steps in the NEES band without it, 59.0 % with one step at 0.999, 3.9 % with
-/// two at 0.9999).
+/// (`docs/simulation-notes.md`), where it helps (one step at 0.999: the corridor's steps
+/// in the NEES band 25.5 → 68.9 %); with Euclidean points, whose two-view
+/// initializations are themselves over-confident, it misfires (an earlier form judging the
+/// applied update: the corridor 46.1 % without it, 59.0 % with one step at 0.999, 3.9 %
+/// with two at 0.9999). Too low a probability is worse than none: each false alarm
+/// inflates a well-localized pose (0.99: the default room 6.3 %).
 ///
 /// ```
 /// use vslam_map::SlamConfig;

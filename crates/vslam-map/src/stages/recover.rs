@@ -1,6 +1,6 @@
 //! Stage 3: recovery from odometry failures. When at least a fraction of the observations
 //! of established landmarks in a step fail the gate (or, with `nis_alarm`, when the joint
-//! NIS of the last updates is beyond its χ² quantile), the odometry is the suspect (slip,
+//! NIS of the step's matched observations is beyond its χ² quantile), the odometry is the suspect (slip,
 //! lift), not the map: the pose covariance is inflated, and the caller associates again.
 //!
 //! How much to inflate is read from the data when it can be: the pose alone is fitted to
@@ -13,6 +13,8 @@
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 use vslam_geometry::{Pose2, wrap_angle};
 use vslam_sensors::ObservationModel;
+
+use vslam_ekf::Observations;
 
 use crate::LandmarkId;
 use crate::report::Measurement;
@@ -41,6 +43,7 @@ pub(crate) fn run<O, const R: usize, const Z: usize, const L: usize>(
     state: &mut MapState<R>,
     observations: &[Measurement<O::Setting, Z>],
     matches: &Matches,
+    lin: &Observations,
 ) -> Option<Recovered<R>>
 where
     O: ObservationModel<Z, L>,
@@ -78,10 +81,20 @@ where
         f.sigma_xy.powi(2),
         f.sigma_theta.powi(2),
     );
-    // The innovations of the last steps, jointly (`FaultRecovery::nis_alarm`).
-    let nis_alarm = f
-        .nis_alarm
-        .is_some_and(|a| a.alarms(state.innovations.iter()));
+    // The innovations of the last steps and this one, jointly, at their priors
+    // (`FaultRecovery::nis_alarm`): this step's before its update is applied.
+    let nis_alarm = f.nis_alarm.is_some_and(|a| {
+        if let Some(nis) = (!lin.is_empty())
+            .then(|| state.ekf.joint_nis(lin).ok())
+            .flatten()
+        {
+            state.innovations.push_back((nis, lin.dim()));
+            while state.innovations.len() > a.steps.max(1) {
+                state.innovations.pop_front();
+            }
+        }
+        a.alarms(state.innovations.iter())
+    });
     let triggered =
         nis_alarm || streak || enough && gated.len() as f64 >= f.gated_fraction * seen as f64;
     if triggered {

@@ -90,13 +90,6 @@ where
             out.error.get_or_insert(e.into());
         }
     }
-    let alarm = ctx.config.recovery.settings().and_then(|f| f.nis_alarm);
-    if let (Some(a), Some(nis)) = (alarm, out.step_nis.filter(|s| s.1 > 0)) {
-        state.innovations.push_back(nis);
-        while state.innovations.len() > a.steps.max(1) {
-            state.innovations.pop_front();
-        }
-    }
     out
 }
 
