@@ -250,6 +250,36 @@ fn a_scenario_family_prints_runs_and_an_unknown_one_is_named() {
 }
 
 #[test]
+fn landmark_model_flag_overrides_the_scenario() {
+    let dir = temp_dir("landmark-model");
+    let scenario = short_scenario(&dir);
+    let run = |model: &str| {
+        let out = dir.join(model);
+        let o = bin()
+            .args(["sim", "--scenario"])
+            .arg(&scenario)
+            .args(["--landmark-model", model, "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        std::fs::read_to_string(out.join("steps.csv")).unwrap()
+    };
+    // The flag reaches the filter: the two models' estimates differ.
+    assert_ne!(run("point"), run("inverse-depth"));
+    let o = bin()
+        .args(["montecarlo", "--runs", "2", "--landmark-model", "plucker"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8(o.stderr).unwrap();
+    assert!(
+        err.contains("plucker") && err.contains("inverse-depth"),
+        "{err}"
+    );
+}
+
+#[test]
 fn bad_input_fails_with_one_line_naming_the_problem() {
     let dir = temp_dir("bad");
     // Runs `vslam sim` on the default scenario with one text replacement.

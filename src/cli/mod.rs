@@ -29,6 +29,18 @@ pub struct ScenarioArgs {
     /// dense_bounded (`vslam scenario --family NAME` prints it).
     #[arg(long, value_name = "NAME")]
     family: Option<String>,
+    /// Override the scenario's `landmark_model`: how the filter represents a landmark.
+    #[arg(long, value_enum, value_name = "MODEL")]
+    landmark_model: Option<LandmarkModelArg>,
+}
+
+/// The scenario's `landmark_model` on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum LandmarkModelArg {
+    /// A Euclidean 3-D point (the default scenario's).
+    Point,
+    /// An inverse-depth point (anchor, azimuth, elevation, inverse depth).
+    InverseDepth,
 }
 
 #[derive(Debug, Subcommand)]

@@ -7,16 +7,27 @@ use vslam::eval::{MonteCarloSummary, figures, write_json, write_run_outputs};
 use vslam::simulation::SimInfo;
 use vslam_sim::Scenario;
 
-use super::ScenarioArgs;
+use vslam_sim::scenario::LandmarkModel;
+
 use super::progress::bar;
 use super::table::{UNDEFINED, num, opt, opt_unit, per_step, reasons};
+use super::{LandmarkModelArg, ScenarioArgs};
 
 fn load(which: &ScenarioArgs) -> Result<Scenario> {
-    match (&which.scenario, &which.family) {
-        (Some(p), _) => Scenario::load(p).with_context(|| format!("scenario {}", p.display())),
-        (None, Some(name)) => Ok(Scenario::family(name)?),
-        (None, None) => Ok(Scenario::default_scenario()),
+    let mut s = match (&which.scenario, &which.family) {
+        (Some(p), _) => Scenario::load(p).with_context(|| format!("scenario {}", p.display()))?,
+        (None, Some(name)) => Scenario::family(name)?,
+        (None, None) => Scenario::default_scenario(),
+    };
+    if let Some(model) = which.landmark_model {
+        s.landmark_model = match model {
+            LandmarkModelArg::Point => LandmarkModel::Point,
+            LandmarkModelArg::InverseDepth => LandmarkModel::InverseDepth,
+        };
+        // The map's size limit depends on the model.
+        s.validate().context("--landmark-model")?;
     }
+    Ok(s)
 }
 
 /// `vslam sim`: one run, every output file, a short table; with `images` (or the
