@@ -263,10 +263,22 @@ fn landmark_model_flag_overrides_the_scenario() {
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        std::fs::read_to_string(out.join("steps.csv")).unwrap()
+        let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+        (
+            std::fs::read_to_string(out.join("steps.csv")).unwrap(),
+            summary,
+        )
     };
-    // The flag reaches the filter: the two models' estimates differ.
-    assert_ne!(run("point"), run("inverse-depth"));
+    // The flag reaches the filter: the two models' estimates differ, and the summary
+    // names the model that is not the default.
+    let (point, point_summary) = run("point");
+    let (inverse, inverse_summary) = run("inverse-depth");
+    assert_ne!(point, inverse);
+    assert!(!point_summary.contains("landmark_model"), "{point_summary}");
+    assert!(
+        inverse_summary.contains("\"landmark_model\": \"inverse_depth\""),
+        "{inverse_summary}"
+    );
     let o = bin()
         .args(["montecarlo", "--runs", "2", "--landmark-model", "plucker"])
         .output()

@@ -1,10 +1,11 @@
 //! `[slam.recovery] nis_alarm`: the joint NIS of a step's matched observations at the
-//! prior, beyond its χ² quantile, triggers the fault recovery before the update. The corridor family with inverse-depth landmarks, seed 17
-//! (README, "Consistency on every kind of world"): the slip at 30 s, along the corridor,
-//! moves every landmark ahead by a little in the image, so no observation fails its own
-//! gate and the per-observation trigger never fires; the estimate ends the slip 0.69 m
-//! off with a σ of 0.05 m. The joint NIS of the step's update (77 for 20 degrees of
-//! freedom in its first step) sees it.
+//! prior, beyond its χ² quantile, triggers the fault recovery before the update. The
+//! corridor family with inverse-depth landmarks, seed 17 (README, "Consistency on every
+//! kind of world"): the slip at 30 s, along the corridor, moves every landmark ahead by a
+//! little in the image, so no observation fails its own gate and the per-observation
+//! trigger never fires; the error peaks at 0.69 m and stays near 0.35 m with σ_x about
+//! 0.05 m. The joint NIS of the first slip step's matched observations (77 for 20 degrees
+//! of freedom) sees it.
 
 use vslam::map::NisAlarm;
 use vslam::sim::Scenario;
@@ -15,9 +16,10 @@ fn corridor(alarm: Option<NisAlarm>) -> Scenario {
     let mut s = Scenario::family("corridor").unwrap();
     s.landmark_model = LandmarkModel::InverseDepth;
     s.seed = 17;
-    if let vslam::map::Recovery::InflatePose(f) = &mut s.slam.recovery {
-        f.nis_alarm = alarm;
-    }
+    let vslam::map::Recovery::InflatePose(f) = &mut s.slam.recovery else {
+        panic!("the corridor family recovers from faults");
+    };
+    f.nis_alarm = alarm;
     s
 }
 
@@ -57,6 +59,7 @@ fn the_alarm_is_read_and_checked_with_the_scenario() {
     for (bad, key) in [
         ("{ steps = 1, probability = 1.0 }", "nis_alarm.probability"),
         ("{ steps = 0, probability = 0.99 }", "nis_alarm.steps"),
+        ("{ steps = 20000, probability = 0.99 }", "nis_alarm.steps"),
         ("{ steps = 1 }", "probability"),
         ("{ steps = 1, probability = 0.99, window = 3 }", "window"),
     ] {

@@ -29,7 +29,8 @@ pub struct ScenarioArgs {
     /// dense_bounded (`vslam scenario --family NAME` prints it).
     #[arg(long, value_name = "NAME")]
     family: Option<String>,
-    /// Override the scenario's `landmark_model`: how the filter represents a landmark.
+    /// Override the scenario's `landmark_model`: how the filter represents a landmark
+    /// (`sim` and `montecarlo`).
     #[arg(long, value_enum, value_name = "MODEL")]
     landmark_model: Option<LandmarkModelArg>,
 }

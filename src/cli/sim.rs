@@ -57,6 +57,7 @@ pub fn run_sim(scenario: &ScenarioArgs, seed: Option<u64>, images: bool, out: &P
             seed: s.seed,
             front_end,
             calibration,
+            landmark_model: (s.landmark_model != LandmarkModel::Point).then_some(s.landmark_model),
         },
     )
     .with_context(|| format!("writing the outputs to {}", out.display()))?;
@@ -248,6 +249,12 @@ pub fn print_scenario(default: bool, family: Option<&str>) -> Result<()> {
 
 /// `vslam generate-mrclam`: the scenario as an MRCLAM-format data set.
 pub fn generate_mrclam(scenario: &ScenarioArgs, seed: Option<u64>, out: &Path) -> Result<()> {
+    if scenario.landmark_model.is_some() {
+        bail!(
+            "--landmark-model chooses the filter's landmarks for vslam sim and vslam montecarlo; \
+             generate-mrclam writes data, not an estimate"
+        );
+    }
     let mut s = load(scenario)?;
     if let Some(seed) = seed {
         s.seed = seed;

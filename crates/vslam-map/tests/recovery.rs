@@ -15,7 +15,7 @@ use nalgebra::Vector2;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use vslam_geometry::Pose2;
-use vslam_map::{FaultRecovery, Recovery, SlamConfig};
+use vslam_map::{FaultRecovery, NisAlarm, Recovery, SlamConfig};
 use vslam_sensors::RangeBearing;
 
 /// What a run with a lift of `lift` at step `at` shows from the lift on: (the position
@@ -138,4 +138,58 @@ fn a_block_the_precision_guard_refuses_whole_is_applied_in_parts() {
         }
     }
     assert!(parts_at_lift > 1, "the lift's update was applied whole");
+}
+
+/// A small jump (0.1 m, the robot put down a little off its path): every landmark's
+/// range and bearing move by less than its own gate lets through, so no observation is
+/// gated and the per-observation trigger does not fire, but all of them move the same
+/// way. With `nis_alarm` the joint NIS of the jump's own step, tested before its update,
+/// triggers the recovery in that step; without it nothing is suspected.
+#[test]
+fn the_nis_alarm_fires_in_the_step_of_a_jump_no_observation_shows() {
+    let jumped = |alarm: Option<NisAlarm>| {
+        let sensor = RangeBearing::new(0.05, 0.01);
+        let world = ring2(24, 6.0);
+        let config = SlamConfig {
+            recovery: Recovery::InflatePose(FaultRecovery {
+                nis_alarm: alarm,
+                ..FaultRecovery::default()
+            }),
+            ..SlamConfig::default()
+        };
+        let noise = per_step_noise(0.02, 0.02);
+        let mut slam = slam_at_origin(noise, sensor, config);
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (at, jump) = (300, Vector2::new(0.1, 0.0));
+        let mut suspected = Vec::new();
+        for (k, s) in circle(at + 1, 0.1, 0.5, 3.0, noise, 4).iter().enumerate() {
+            let truth = if k >= at {
+                Pose2::new(s.truth.x + jump.x, s.truth.y + jump.y, s.truth.theta)
+            } else {
+                s.truth
+            };
+            let obs = observe(&sensor, (), &truth, &world, &[0.05, 0.01], &mut rng);
+            let report = slam.step(&s.control, s.dt, &obs).unwrap();
+            if k == at {
+                assert!(
+                    report.gated_out.len() < report.matched.len() / 4,
+                    "{report:?}"
+                );
+            }
+            suspected.push(report.fault_suspected);
+        }
+        suspected
+    };
+    let alarm = NisAlarm {
+        steps: 1,
+        probability: 0.999,
+    };
+    let without = jumped(None);
+    let with = jumped(Some(alarm));
+    assert!(!without[300], "the gate trigger saw the jump");
+    assert!(with[300], "the alarm missed the jump");
+    // Before the jump, the alarm did not fire more often than its false-alarm rate lets
+    // one expect (0.1 % of 300 tests).
+    let false_alarms = with[..300].iter().filter(|&&s| s).count();
+    assert!(false_alarms <= 2, "{false_alarms} false alarms");
 }

@@ -14,11 +14,11 @@ pub enum Recovery {
     /// No recovery: after a lift the gate may reject every observation for good.
     Off,
     /// Inflate the pose covariance when most observations of established landmarks fail
-    /// the gate, and associate again.
+    /// the gate (or the [`NisAlarm`] fires), and associate again.
     InflatePose(FaultRecovery),
 }
 
-/// What [`Recovery`] is read from (see [`RawAssociation`]).
+/// What [`Recovery`] is read from (see `RawAssociation` in the parent module).
 #[derive(Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 enum RawRecovery {
@@ -243,7 +243,11 @@ impl Default for FaultRecovery {
 /// corridor, whose landmarks ahead show little parallax) makes the joint NIS large. An
 /// alarm triggers the recovery in the same step, before the update that the fault would
 /// have corrupted, and starts the window afresh. It costs one joint NIS per step
-/// (O(k³) in the step's k rows, O(1) in the map).
+/// (O(k³) in the step's k matched rows, O(1) in the map; it runs before
+/// [`SlamConfig::max_updates`](crate::SlamConfig::max_updates) leaves rows out, so that
+/// budget does not bound it). With JCBB association (which accepts only a batch whose
+/// joint NIS is within the `gate_probability` quantile) one step at a probability of
+/// `gate_probability` or more cannot fire.
 ///
 /// Off by default. Measured on the scenario families with inverse-depth landmarks
 /// (`docs/simulation-notes.md`), where it helps (one step at 0.999: the corridor's steps
@@ -251,7 +255,8 @@ impl Default for FaultRecovery {
 /// initializations are themselves over-confident, it misfires (an earlier form judging the
 /// applied update: the corridor 46.1 % without it, 59.0 % with one step at 0.999, 3.9 %
 /// with two at 0.9999). Too low a probability is worse than none: each false alarm
-/// inflates a well-localized pose (0.99: the default room 6.3 %).
+/// inflates a well-localized pose (0.99: the default room 6.3 %); below 0.5 nearly every
+/// step alarms.
 ///
 /// ```
 /// use vslam_map::SlamConfig;
@@ -265,13 +270,17 @@ impl Default for FaultRecovery {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NisAlarm {
-    /// Steps with an update in the window (≥ 1).
+    /// Steps that matched observations in the window, in 1..=[`NisAlarm::MAX_STEPS`].
     pub steps: usize,
     /// The test's probability, in (0, 1): 1 − the false-alarm rate per test.
     pub probability: f64,
 }
 
 impl NisAlarm {
+    /// The longest window (1 000 s of steps at 0.1 s): a longer one would hardly ever be
+    /// full, and the alarm would be off in all but name.
+    pub const MAX_STEPS: usize = 10_000;
+
     /// Whether the NIS sum over `window` ((NIS, degrees of freedom) per step, the last
     /// `steps` of them) exceeds the quantile; `false` until the window is full.
     pub(crate) fn alarms<'a>(
@@ -318,8 +327,12 @@ impl Recovery {
             }
         }
         if let Some(a) = f.nis_alarm {
-            if a.steps == 0 {
-                return invalid("recovery.nis_alarm.steps", 0.0, "must be at least 1");
+            if !(1..=NisAlarm::MAX_STEPS).contains(&a.steps) {
+                return invalid(
+                    "recovery.nis_alarm.steps",
+                    a.steps as f64,
+                    "must be in 1..=10000 (NisAlarm::MAX_STEPS)",
+                );
             }
             if !(a.probability > 0.0 && a.probability < 1.0) {
                 return invalid(

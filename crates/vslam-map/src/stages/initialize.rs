@@ -5,7 +5,7 @@
 //! views it kept. A full map first makes room under its limit.
 
 use faer::Mat;
-use nalgebra::{DMatrix, SMatrix};
+use nalgebra::{DMatrix, SMatrix, SVector};
 use vslam_ekf::{Block, BlockId, Observations};
 use vslam_geometry::Pose2;
 use vslam_sensors::{Initialization, InverseModel, SensorError, View};
@@ -364,13 +364,27 @@ where
                 .min_by_key(|l| (l.last_seen_step, l.id))
                 .map(|l| l.id),
             RemovalRule::LeastInformative => {
+                // The trace of the landmark's point's covariance J P Jᵀ (for a point, P
+                // itself): the landmark's own parameters may mix units (inverse depth:
+                // metres, radians, inverse metres). One without a point (an inverse
+                // depth ≤ 0) is the least informative.
                 let c = self.state.ekf.covariance();
                 self.state
                     .landmarks
                     .keys()
                     .filter_map(|&id| {
                         let r = self.state.ekf.block_range(id).ok()?;
-                        Some((r.map(|k| c[(k, k)]).sum::<f64>(), id))
+                        let mean = self.state.ekf.block_mean(id).ok()?;
+                        if mean.len() != L {
+                            return None;
+                        }
+                        let point = self
+                            .sensor
+                            .landmark_point(&SVector::from_column_slice(mean));
+                        let p = SMatrix::<f64, L, L>::from_fn(|a, b| c[(r.start + a, r.start + b)]);
+                        let spread =
+                            point.map_or(f64::INFINITY, |(_, j)| (j * p * j.transpose()).trace());
+                        Some((spread, id))
                     })
                     .max_by(|a, b| a.0.total_cmp(&b.0))
                     .map(|x| x.1)

@@ -1,7 +1,8 @@
 //! Stage 3: recovery from odometry failures. When at least a fraction of the observations
 //! of established landmarks in a step fail the gate (or, with `nis_alarm`, when the joint
-//! NIS of the step's matched observations is beyond its χ² quantile), the odometry is the suspect (slip,
-//! lift), not the map: the pose covariance is inflated, and the caller associates again.
+//! NIS of the step's matched observations is beyond its χ² quantile), the odometry is the
+//! suspect (slip, lift), not the map: the pose covariance is inflated, and the caller
+//! associates again.
 //!
 //! How much to inflate is read from the data when it can be: the pose alone is fitted to
 //! the step's observations of established landmarks (their means fixed), and the
@@ -82,12 +83,13 @@ where
         f.sigma_theta.powi(2),
     );
     // The innovations of the last steps and this one, jointly, at their priors
-    // (`FaultRecovery::nis_alarm`): this step's before its update is applied.
+    // (`FaultRecovery::nis_alarm`): this step's before its update is applied. All its
+    // matched observations, young landmarks' too: where few established landmarks are in
+    // view they carry the fault's signal (established ones only: the corridor family with
+    // inverse depth 68.9 → 49.8 % of steps in the NEES band, the sparse loop 32.8 → 24.8 %).
     let nis_alarm = f.nis_alarm.is_some_and(|a| {
-        if let Some(nis) = (!lin.is_empty())
-            .then(|| state.ekf.joint_nis(lin).ok())
-            .flatten()
-        {
+        let nis = (!lin.is_empty()).then(|| state.ekf.joint_nis(lin).ok());
+        if let Some(nis) = nis.flatten().filter(|n| n.is_finite()) {
             state.innovations.push_back((nis, lin.dim()));
             while state.innovations.len() > a.steps.max(1) {
                 state.innovations.pop_front();
