@@ -311,7 +311,9 @@ pub enum RemovalRule {
     /// The one seen longest ago.
     #[default]
     LeastRecentlySeen,
-    /// The one with the largest covariance trace (the least information lost).
+    /// The one whose point has the largest covariance trace (the least information lost;
+    /// the point's J P Jᵀ, so that a parameterization mixing units, as inverse depth does,
+    /// is ranked by metres).
     LeastInformative,
 }
 

@@ -363,32 +363,78 @@ where
                 .values()
                 .min_by_key(|l| (l.last_seen_step, l.id))
                 .map(|l| l.id),
-            RemovalRule::LeastInformative => {
-                // The trace of the landmark's point's covariance J P Jᵀ (for a point, P
-                // itself): the landmark's own parameters may mix units (inverse depth:
-                // metres, radians, inverse metres). One without a point (an inverse
-                // depth ≤ 0) is the least informative.
-                let c = self.state.ekf.covariance();
-                self.state
-                    .landmarks
-                    .keys()
-                    .filter_map(|&id| {
-                        let r = self.state.ekf.block_range(id).ok()?;
-                        let mean = self.state.ekf.block_mean(id).ok()?;
-                        if mean.len() != L {
-                            return None;
-                        }
-                        let point = self
-                            .sensor
-                            .landmark_point(&SVector::from_column_slice(mean));
-                        let p = SMatrix::<f64, L, L>::from_fn(|a, b| c[(r.start + a, r.start + b)]);
-                        let spread =
-                            point.map_or(f64::INFINITY, |(_, j)| (j * p * j.transpose()).trace());
-                        Some((spread, id))
-                    })
-                    .max_by(|a, b| a.0.total_cmp(&b.0))
-                    .map(|x| x.1)
-            }
+            RemovalRule::LeastInformative => least_informative(self.sensor, self.state),
         }
+    }
+}
+
+/// The landmark whose point is least certain: the largest trace of the point's covariance
+/// J P Jᵀ (for a point, P itself; the landmark's own parameters may mix units — inverse
+/// depth: metres, radians, inverse metres). One without a point (an inverse depth ≤ 0)
+/// ranks first.
+fn least_informative<O, const R: usize, const Z: usize, const L: usize>(
+    sensor: &O,
+    state: &MapState<R>,
+) -> Option<LandmarkId>
+where
+    O: InverseModel<Z, L>,
+{
+    let c = state.ekf.covariance();
+    (state.landmarks.keys())
+        .filter_map(|&id| {
+            let r = state.ekf.block_range(id).ok()?;
+            let mean = state.ekf.block_mean(id).ok()?;
+            if mean.len() != L {
+                return None;
+            }
+            let point = sensor.landmark_point(&SVector::from_column_slice(mean));
+            let p = SMatrix::<f64, L, L>::from_fn(|a, b| c[(r.start + a, r.start + b)]);
+            let spread = point.map_or(f64::INFINITY, |(_, j)| (j * p * j.transpose()).trace());
+            Some((spread, id))
+        })
+        .max_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|x| x.1)
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Matrix3, Matrix4, Vector3, Vector4};
+    use vslam_ekf::UpdateOptions;
+    use vslam_sensors::InverseDepthBearing;
+
+    use super::*;
+
+    /// Two inverse-depth landmarks (x₀, y₀, θ, ρ): A is 0.1 m from its anchor (ρ = 10)
+    /// with a loose inverse depth (0.1 m⁻²: the largest own variance, but ∂p/∂ρ = 1/ρ² =
+    /// 0.01 leaves 1e-5 m² of point variance), B 1 m away with a loose anchor (0.02 m² on
+    /// each axis). B's point is the less certain; the sum of the own variances would pick
+    /// A.
+    #[test]
+    fn the_least_informative_landmark_is_judged_by_its_point() {
+        let sensor = InverseDepthBearing::new(0.01, 0.1, 0.5);
+        let mut state = MapState::<3>::new(
+            &Vector3::zeros(),
+            &Matrix3::zeros(),
+            &[2],
+            &[2],
+            &[],
+            false,
+            UpdateOptions::default(),
+        )
+        .unwrap();
+        let a = Vector4::new(0.0, 0.0, 0.0, 10.0);
+        let b = Vector4::new(3.0, 0.0, 0.0, 1.0);
+        let cov_a = Matrix4::from_diagonal(&Vector4::new(1e-6, 1e-6, 1e-6, 0.1));
+        let cov_b = Matrix4::from_diagonal(&Vector4::new(0.02, 0.02, 1e-6, 1e-8));
+        let id_a = state.insert_landmark(None, &a, &[], &cov_a, None).unwrap();
+        let id_b = state.insert_landmark(None, &b, &[], &cov_b, None).unwrap();
+        assert_eq!(least_informative(&sensor, &state), Some(id_b));
+        // A landmark behind its anchor (ρ ≤ 0) has no point and goes first.
+        let behind = Vector4::new(0.0, 0.0, 0.0, -0.1);
+        let id_c = state
+            .insert_landmark(None, &behind, &[], &(Matrix4::identity() * 1e-6), None)
+            .unwrap();
+        assert_eq!(least_informative(&sensor, &state), Some(id_c));
+        assert_ne!(id_a, id_c);
     }
 }
