@@ -25,9 +25,9 @@ pub struct SimInfo {
     /// What the filter learned of the odometry, for a run with `[calibration]`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub calibration: Option<LearnedCalibration>,
-    /// The filter's landmark model, when it is not the default point.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub landmark_model: Option<LandmarkModel>,
+    /// The filter's landmark model (written only when it is not the default point).
+    #[serde(skip_serializing_if = "LandmarkModel::is_point")]
+    pub landmark_model: LandmarkModel,
 }
 
 /// One calibration state at the end of a run: the estimate, its σ, and the simulated

@@ -57,7 +57,7 @@ pub fn run_sim(scenario: &ScenarioArgs, seed: Option<u64>, images: bool, out: &P
             seed: s.seed,
             front_end,
             calibration,
-            landmark_model: (s.landmark_model != LandmarkModel::Point).then_some(s.landmark_model),
+            landmark_model: s.landmark_model,
         },
     )
     .with_context(|| format!("writing the outputs to {}", out.display()))?;

@@ -5,7 +5,6 @@
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
-use nalgebra::Matrix3;
 use serde::Serialize;
 use vslam_geometry::Pose2;
 use vslam_map::{Event, Feedback, LandmarkId, Slam, StepSource, World};
@@ -74,9 +73,10 @@ pub struct RunResult {
 }
 
 /// The estimate the source may steer by: the pose and every landmark's point with the
-/// trace of that point's covariance, J P Jᵀ with J the point's Jacobian in the landmark's
-/// own parameters (for a point, P itself; an inverse-depth landmark's own covariance mixes
-/// metres, radians and inverse metres, and its trace would rank them by their units).
+/// trace of that point's covariance
+/// ([`landmark_point_covariance`](vslam_sensors::ObservationModel::landmark_point_covariance):
+/// for a point its own; an inverse-depth landmark's own covariance mixes metres, radians
+/// and inverse metres, and its trace would rank them by their units).
 fn feedback<M, O, const R: usize, const U: usize, const Z: usize, const L: usize>(
     slam: &Slam<M, O, R, U, Z, L>,
 ) -> Feedback
@@ -90,8 +90,8 @@ where
             .landmarks()
             .iter()
             .filter_map(|l| {
-                let (p, j) = slam.sensor().landmark_point(&l.mean)?;
-                Some((p, (j * l.cov * j.transpose()).trace()))
+                let (p, c) = slam.sensor().landmark_point_covariance(&l.mean, &l.cov)?;
+                Some((p, c.trace()))
             })
             .collect(),
     }
@@ -268,7 +268,7 @@ where
         .landmarks()
         .into_iter()
         .filter_map(|l| {
-            let (p, j) = slam.sensor().landmark_point(&l.mean)?;
+            let (p, cov) = slam.sensor().landmark_point_covariance(&l.mean, &l.cov)?;
             let by_feature = l.info.feature.filter(|_| named_by_feature);
             let Some(id) = truth_of
                 .get(&l.info.id)
@@ -285,7 +285,7 @@ where
             Some(EstimatedLandmark {
                 feature_id: id,
                 mean: p,
-                cov: point_covariance(&j, &l.cov),
+                cov,
             })
         })
         .collect();
@@ -356,14 +356,6 @@ impl Span {
             .map(|(a, b)| b.saturating_sub(a));
         (wall, cpu)
     }
-}
-
-/// J C Jᵀ: a landmark's covariance carried to its Euclidean point.
-fn point_covariance<const L: usize>(
-    j: &nalgebra::SMatrix<f64, 3, L>,
-    c: &nalgebra::SMatrix<f64, L, L>,
-) -> Matrix3<f64> {
-    j * c * j.transpose()
 }
 
 /// Most records reserved up front: a long run (up to 10⁸ steps) grows its vector as it

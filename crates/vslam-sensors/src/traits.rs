@@ -251,6 +251,29 @@ pub trait ObservationModel<const Z: usize, const L: usize> {
         None
     }
 
+    /// The landmark's point and that point's covariance J C Jᵀ, carried from the
+    /// landmark's covariance `cov` through [`landmark_point`](Self::landmark_point)'s
+    /// Jacobian: what ranks or draws landmarks of any parametrization in metres (an
+    /// inverse-depth landmark's own covariance mixes metres, radians and inverse metres).
+    /// `None` where there is no point.
+    ///
+    /// ```
+    /// use nalgebra::{Matrix3, Vector3};
+    /// use vslam_sensors::{ObservationModel, PtzCamera};
+    /// let camera = PtzCamera::default();
+    /// let cov = Matrix3::from_diagonal(&Vector3::new(0.1, 0.2, 0.3));
+    /// let (p, c) = camera.landmark_point_covariance(&Vector3::new(1.0, 2.0, 3.0), &cov).unwrap();
+    /// assert_eq!((p, c), (Vector3::new(1.0, 2.0, 3.0), cov)); // a point: J = I
+    /// ```
+    fn landmark_point_covariance(
+        &self,
+        landmark: &SVector<f64, L>,
+        cov: &SMatrix<f64, L, L>,
+    ) -> Option<(nalgebra::Vector3<f64>, nalgebra::Matrix3<f64>)> {
+        let (p, j) = self.landmark_point(landmark)?;
+        Some((p, j * cov * j.transpose()))
+    }
+
     /// Checks the model's own parameters (finite, positive noise and so on); the error
     /// names the parameter. The SLAM pipeline calls it once, when it is built. Default:
     /// always valid.

@@ -369,9 +369,9 @@ where
 }
 
 /// The landmark whose point is least certain: the largest trace of the point's covariance
-/// J P Jᵀ (for a point, P itself; the landmark's own parameters may mix units — inverse
-/// depth: metres, radians, inverse metres). One without a point (an inverse depth ≤ 0)
-/// ranks first.
+/// ([`landmark_point_covariance`](vslam_sensors::ObservationModel::landmark_point_covariance);
+/// the landmark's own parameters may mix units — inverse depth: metres, radians, inverse
+/// metres). One without a point (an inverse depth ≤ 0) ranks first.
 fn least_informative<O, const R: usize, const Z: usize, const L: usize>(
     sensor: &O,
     state: &MapState<R>,
@@ -387,10 +387,9 @@ where
             if mean.len() != L {
                 return None;
             }
-            let point = sensor.landmark_point(&SVector::from_column_slice(mean));
             let p = SMatrix::<f64, L, L>::from_fn(|a, b| c[(r.start + a, r.start + b)]);
-            let spread = point.map_or(f64::INFINITY, |(_, j)| (j * p * j.transpose()).trace());
-            Some((spread, id))
+            let point = sensor.landmark_point_covariance(&SVector::from_column_slice(mean), &p);
+            Some((point.map_or(f64::INFINITY, |(_, pc)| pc.trace()), id))
         })
         .max_by(|a, b| a.0.total_cmp(&b.0))
         .map(|x| x.1)

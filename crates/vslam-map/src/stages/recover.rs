@@ -12,10 +12,9 @@
 //! the pose only part of the way, with a covariance computed for the wrong place.
 
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+use vslam_ekf::Observations;
 use vslam_geometry::{Pose2, wrap_angle};
 use vslam_sensors::ObservationModel;
-
-use vslam_ekf::Observations;
 
 use crate::LandmarkId;
 use crate::report::Measurement;

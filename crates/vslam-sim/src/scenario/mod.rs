@@ -142,7 +142,8 @@ impl LandmarkModel {
         MAX_MAPPED_LANDMARKS * 3 / self.dim() as u64
     }
 
-    fn is_point(&self) -> bool {
+    /// Whether this is the default, [`LandmarkModel::Point`] (outputs leave it unsaid).
+    pub fn is_point(&self) -> bool {
         *self == Self::Point
     }
 }
